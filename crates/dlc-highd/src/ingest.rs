@@ -1,0 +1,386 @@
+//! `dlc ingest`: highD folder → `recordings`, `tracks_meta` and `tracks` stores, one atomic commit per
+//! recording, skipping recordings whose three source files are unchanged (by content hash).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::fmt;
+use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use arrow::array::{
+    ArrayRef, BooleanArray, Float64Array, Float64Builder, Int32Array, Int32Builder, ListBuilder, StringArray,
+};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use arrow::record_batch::RecordBatch;
+use dlc_store::{PartitionCommit, Store, write_parquet_file};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::columns::{RECORDING_ID, RECORDING_META, TRACKS_META, tables};
+use crate::error::{HighdError, IssueKind, Result};
+use crate::hash::hash_file;
+use crate::meta::{RecordingMeta, TrackMeta, parse_recording_meta, parse_tracks_meta, read_small};
+use crate::select::RecordingFiles;
+use crate::tracks::{IssueSink, TracksJob, read_tracks};
+
+/// Options of an ingest run.
+#[derive(Debug, Clone)]
+pub struct IngestOptions {
+    /// Turn consistency errors into counted warnings (parse errors stay errors).
+    pub lenient: bool,
+    /// Re-ingest recordings even when their sources are unchanged.
+    pub force: bool,
+    /// zstd level of the Parquet files.
+    pub zstd_level: i32,
+}
+
+impl Default for IngestOptions {
+    fn default() -> Self {
+        IngestOptions { lenient: false, force: false, zstd_level: 1 }
+    }
+}
+
+/// What happened to one recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RecordingStatus {
+    /// Read and committed.
+    Ingested,
+    /// Sources unchanged since the last ingest: left as is.
+    Unchanged,
+}
+
+/// Per-recording outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingReport {
+    /// Recording id.
+    pub id: u32,
+    /// Outcome.
+    pub status: RecordingStatus,
+    /// Tracks in tracksMeta.
+    pub tracks: u64,
+    /// Rows written to `tracks`.
+    pub rows: u64,
+    /// Warnings by kind (lenient mode).
+    pub warnings: BTreeMap<IssueKind, u64>,
+    /// The first warnings, formatted.
+    pub warning_examples: Vec<String>,
+    /// Seconds spent.
+    pub seconds: f64,
+}
+
+/// Outcome of an ingest run.
+#[derive(Debug, Clone, Serialize)]
+pub struct IngestReport {
+    /// Per recording, by id.
+    pub recordings: Vec<RecordingReport>,
+    /// Source bytes read.
+    pub bytes: u64,
+    /// Wall time in seconds.
+    pub seconds: f64,
+}
+
+impl IngestReport {
+    /// Total warnings.
+    pub fn warnings(&self) -> u64 {
+        self.recordings.iter().flat_map(|r| r.warnings.values()).sum()
+    }
+}
+
+impl fmt::Display for IngestReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let ingested = self.recordings.iter().filter(|r| r.status == RecordingStatus::Ingested).count();
+        let rows: u64 =
+            self.recordings.iter().filter(|r| r.status == RecordingStatus::Ingested).map(|r| r.rows).sum();
+        writeln!(
+            f,
+            "{} recordings: {ingested} ingested ({rows} rows), {} unchanged; {:.1} MB in {:.2} s ({:.0} MB/s)",
+            self.recordings.len(),
+            self.recordings.len() - ingested,
+            self.bytes as f64 / 1e6,
+            self.seconds,
+            self.bytes as f64 / 1e6 / self.seconds.max(1e-9)
+        )?;
+        let w = self.warnings();
+        if w > 0 {
+            let mut by: BTreeMap<IssueKind, u64> = BTreeMap::new();
+            for r in &self.recordings {
+                for (k, v) in &r.warnings {
+                    *by.entry(*k).or_default() += v;
+                }
+            }
+            let kinds: Vec<String> = by.iter().map(|(k, v)| format!("{}: {v}", k.name())).collect();
+            writeln!(f, "{w} warnings ({})", kinds.join(", "))?;
+            for r in &self.recordings {
+                for e in r.warning_examples.iter().take(3) {
+                    writeln!(f, "  warning: {e}")?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Version tag recorded with each partition's inputs: a change of reader forces re-ingest.
+const READER_VERSION: &str = concat!("dlc-highd ", env!("CARGO_PKG_VERSION"), " layout 1");
+
+/// Ingests `recordings` into the store at `store_dir`. `on_bytes` is called with source bytes consumed.
+pub fn ingest(
+    recordings: &[RecordingFiles],
+    store_dir: &Path,
+    opts: &IngestOptions,
+    on_bytes: &(dyn Fn(u64) + Sync),
+) -> Result<IngestReport> {
+    let started = Instant::now();
+    let store = Mutex::new(Store::open(store_dir)?);
+    let abort = AtomicBool::new(false);
+    let bytes: u64 = recordings.iter().map(RecordingFiles::total_bytes).sum();
+    let mut reports = recordings
+        .par_iter()
+        .map(|rec| {
+            let r = ingest_one(rec, &store, opts, &abort, on_bytes);
+            if r.is_err() {
+                abort.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+            r
+        })
+        .collect::<Vec<_>>();
+    // Report a real error in preference to the cancellations it caused.
+    if let Some(pos) = reports.iter().position(|r| matches!(r, Err(e) if !matches!(e, HighdError::Cancelled)))
+    {
+        return Err(reports.swap_remove(pos).err().unwrap_or(HighdError::Cancelled));
+    }
+    let mut recordings = reports.into_iter().collect::<Result<Vec<_>>>()?;
+    recordings.sort_by_key(|r| r.id);
+    Ok(IngestReport { recordings, bytes, seconds: started.elapsed().as_secs_f64() })
+}
+
+fn ingest_one(
+    rec: &RecordingFiles,
+    store: &Mutex<Store>,
+    opts: &IngestOptions,
+    abort: &AtomicBool,
+    on_bytes: &(dyn Fn(u64) + Sync),
+) -> Result<RecordingReport> {
+    let started = Instant::now();
+    let key = format!("{:02}", rec.id);
+    let mut inputs = BTreeMap::new();
+    inputs.insert("recordingMeta".to_string(), hash_file(&rec.recording_meta)?);
+    inputs.insert("tracksMeta".to_string(), hash_file(&rec.tracks_meta)?);
+    inputs.insert("tracks".to_string(), hash_file(&rec.tracks)?);
+    inputs.insert(
+        "reader".to_string(),
+        format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
+    );
+    {
+        let s = store.lock().map_err(|_| HighdError::Cancelled)?;
+        let unchanged = [tables::RECORDINGS, tables::TRACKS_META, tables::TRACKS]
+            .iter()
+            .all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs));
+        if unchanged && !opts.force {
+            on_bytes(rec.total_bytes());
+            let p = s.partition(tables::TRACKS, &key);
+            return Ok(RecordingReport {
+                id: rec.id,
+                status: RecordingStatus::Unchanged,
+                tracks: s.partition(tables::TRACKS_META, &key).map_or(0, |p| p.rows),
+                rows: p.map_or(0, |p| p.rows),
+                warnings: BTreeMap::new(),
+                warning_examples: Vec::new(),
+                seconds: started.elapsed().as_secs_f64(),
+            });
+        }
+    }
+
+    let mut sink = IssueSink::default();
+    let mut issues = Vec::new();
+    let rm_bytes = read_small(&rec.recording_meta)?;
+    let meta = parse_recording_meta(&rec.recording_meta, &rm_bytes, rec.id, &mut issues)?;
+    let tm_bytes = read_small(&rec.tracks_meta)?;
+    let tracks_meta = parse_tracks_meta(&rec.tracks_meta, &tm_bytes, rec.id, &mut issues)?;
+    for i in issues {
+        sink.push(i, opts.lenient)?;
+    }
+    on_bytes((rm_bytes.len() + tm_bytes.len()) as u64);
+    let layout = meta.lane_layout();
+
+    let (tmp_recordings, tmp_meta, root) = {
+        let s = store.lock().map_err(|_| HighdError::Cancelled)?;
+        (s.tmp_path("recordings"), s.tmp_path("tracks_meta"), s.root().to_path_buf())
+    };
+    let job = TracksJob {
+        path: &rec.tracks,
+        recording: rec.id,
+        metas: &tracks_meta,
+        layout: &layout,
+        frame_rate: meta.frame_rate as f64,
+        lenient: opts.lenient,
+        zstd_level: opts.zstd_level,
+        abort,
+        on_bytes,
+    };
+    let out = read_tracks(&job, &root)?;
+    let mut sink_all = sink;
+    sink_all.merge(out.issues, 0);
+
+    let (p_r, _) = write_parquet_file(
+        tmp_recordings,
+        recordings_schema(),
+        &[recordings_batch(&meta, &layout)?],
+        opts.zstd_level,
+    )?;
+    let (p_m, _) = write_parquet_file(
+        tmp_meta,
+        tracks_meta_schema(),
+        &[tracks_meta_batch(rec.id, &tracks_meta)?],
+        opts.zstd_level,
+    )?;
+    let info = serde_json::json!({
+        "source": rec.tracks.parent().map(|p| p.display().to_string()),
+        "lane_layout": &layout,
+        "warnings": sink_all.counts.iter().map(|(k, v)| (k.name(), *v)).collect::<BTreeMap<_, _>>(),
+        "warning_examples": sink_all.examples.iter().map(ToString::to_string).collect::<Vec<_>>(),
+    });
+    let commit = |table: &str, files: Vec<std::path::PathBuf>, rows: u64| PartitionCommit {
+        table: table.to_string(),
+        key: key.clone(),
+        tmp_files: files,
+        rows,
+        inputs: inputs.clone(),
+        info: info.clone(),
+    };
+    let commits = vec![
+        commit(tables::TRACKS, out.parts.iter().map(|(p, _)| p.clone()).collect(), out.rows),
+        commit(tables::TRACKS_META, vec![p_m], tracks_meta.len() as u64),
+        commit(tables::RECORDINGS, vec![p_r], 1),
+    ];
+    store.lock().map_err(|_| HighdError::Cancelled)?.commit(commits)?;
+    Ok(RecordingReport {
+        id: rec.id,
+        status: RecordingStatus::Ingested,
+        tracks: tracks_meta.len() as u64,
+        rows: out.rows,
+        warnings: sink_all.counts.clone(),
+        warning_examples: sink_all.examples.iter().map(ToString::to_string).collect(),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Schema of the `recordings` store.
+pub fn recordings_schema() -> SchemaRef {
+    let list = |name: &str, item: DataType| {
+        Field::new(name, DataType::List(Arc::new(Field::new("item", item, true))), false)
+    };
+    let mut fields = vec![Field::new(RECORDING_ID, DataType::Int32, false)];
+    for (i, name) in RECORDING_META.iter().enumerate() {
+        fields.push(match i {
+            0 | 1 | 2 | 10 | 11 | 12 => Field::new(*name, DataType::Int32, false),
+            4..=6 => Field::new(*name, DataType::Utf8, false),
+            13 | 14 => list(name, DataType::Float64),
+            _ => Field::new(*name, DataType::Float64, false),
+        });
+    }
+    fields.push(Field::new("num_upper_lanes", DataType::Int32, false));
+    fields.push(Field::new("num_lower_lanes", DataType::Int32, false));
+    fields.push(list("upper_lane_ids", DataType::Int32));
+    fields.push(list("lower_lane_ids", DataType::Int32));
+    fields.push(list("acceleration_lane_ids", DataType::Int32));
+    Arc::new(Schema::new(fields))
+}
+
+fn recordings_batch(m: &RecordingMeta, layout: &crate::lanes::LaneLayout) -> Result<RecordBatch> {
+    let i32a = |v: i32| -> ArrayRef { Arc::new(Int32Array::from(vec![v])) };
+    let f64a = |v: f64| -> ArrayRef { Arc::new(Float64Array::from(vec![v])) };
+    let stra = |v: &str| -> ArrayRef { Arc::new(StringArray::from(vec![v])) };
+    let f64l = |v: &[f64]| -> ArrayRef {
+        let mut b = ListBuilder::new(Float64Builder::new());
+        b.values().append_slice(v);
+        b.append(true);
+        Arc::new(b.finish())
+    };
+    let i32l = |v: &[i32]| -> ArrayRef {
+        let mut b = ListBuilder::new(Int32Builder::new());
+        b.values().append_slice(v);
+        b.append(true);
+        Arc::new(b.finish())
+    };
+    let (ulo, uhi) = layout.lane_range(1);
+    let (llo, lhi) = layout.lane_range(2);
+    let cols = vec![
+        i32a(m.id),
+        i32a(m.id),
+        i32a(m.frame_rate),
+        i32a(m.location_id),
+        f64a(m.speed_limit),
+        stra(&m.month),
+        stra(&m.week_day),
+        stra(&m.start_time),
+        f64a(m.duration),
+        f64a(m.total_driven_distance),
+        f64a(m.total_driven_time),
+        i32a(m.num_vehicles),
+        i32a(m.num_cars),
+        i32a(m.num_trucks),
+        f64l(&m.upper_lane_markings),
+        f64l(&m.lower_lane_markings),
+        i32a(layout.upper_lanes as i32),
+        i32a(layout.lower_lanes as i32),
+        i32l(&(ulo..=uhi).collect::<Vec<_>>()),
+        i32l(&(llo..=lhi).collect::<Vec<_>>()),
+        i32l(&layout.acceleration_lanes),
+    ];
+    Ok(RecordBatch::try_new(recordings_schema(), cols)?)
+}
+
+/// Schema of the `tracks_meta` store.
+pub fn tracks_meta_schema() -> SchemaRef {
+    let mut fields = vec![Field::new(RECORDING_ID, DataType::Int32, false)];
+    for (i, name) in TRACKS_META.iter().enumerate() {
+        fields.push(match i {
+            0 | 3 | 4 | 5 | 7 | 15 => Field::new(*name, DataType::Int32, false),
+            6 => Field::new(*name, DataType::Utf8, false),
+            _ => Field::new(*name, DataType::Float64, false),
+        });
+    }
+    fields.push(Field::new("is_truck", DataType::Boolean, false));
+    Arc::new(Schema::new(fields))
+}
+
+fn tracks_meta_batch(recording: u32, t: &[TrackMeta]) -> Result<RecordBatch> {
+    let i = |f: &dyn Fn(&TrackMeta) -> i32| -> ArrayRef {
+        Arc::new(Int32Array::from(t.iter().map(f).collect::<Vec<_>>()))
+    };
+    let x = |f: &dyn Fn(&TrackMeta) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from(t.iter().map(f).collect::<Vec<_>>()))
+    };
+    let cols = vec![
+        i(&|_| recording as i32),
+        i(&|m| m.id),
+        x(&|m| m.width),
+        x(&|m| m.height),
+        i(&|m| m.initial_frame),
+        i(&|m| m.final_frame),
+        i(&|m| m.num_frames),
+        Arc::new(StringArray::from(t.iter().map(|m| m.class.as_str()).collect::<Vec<_>>())) as ArrayRef,
+        i(&|m| m.driving_direction as i32),
+        x(&|m| m.traveled_distance),
+        x(&|m| m.min_x_velocity),
+        x(&|m| m.max_x_velocity),
+        x(&|m| m.mean_x_velocity),
+        x(&|m| m.min_dhw),
+        x(&|m| m.min_thw),
+        x(&|m| m.min_ttc),
+        i(&|m| m.num_lane_changes),
+        Arc::new(BooleanArray::from(t.iter().map(|m| m.class == "Truck").collect::<Vec<_>>())) as ArrayRef,
+    ];
+    Ok(RecordBatch::try_new(tracks_meta_schema(), cols)?)
+}
+
+/// Recording ids present in a store's `recordings` table.
+pub fn stored_recordings(store: &Store) -> BTreeSet<u32> {
+    store
+        .table(tables::RECORDINGS)
+        .map(|t| t.partitions.keys().filter_map(|k| k.parse().ok()).collect())
+        .unwrap_or_default()
+}

@@ -1,0 +1,115 @@
+//! `dlc-sim`: a built-in microscopic highway traffic simulator that writes recordings in exactly the highD file
+//! format (`NN_recordingMeta.csv`, `NN_tracksMeta.csv`, `NN_tracks.csv`) plus a ground-truth file
+//! `NN_laneChanges.csv` per recording.
+//!
+//! # Model
+//! A straight road with two independent carriageways (layouts `2x2`, `2x3`, `2x3-merge`, the last with an
+//! acceleration lane on the upper carriageway whose vehicles must merge left). Vehicles are inserted at the
+//! upstream end of a simulated road longer than the recorded ~420 m window and are recorded, like highD tracks,
+//! while their centre is inside the window. Longitudinal motion follows the IDM; lane changes follow MOBIL with
+//! politeness, changing threshold, keep-right bias and the b_safe safety criterion ([`mobil_decision`]),
+//! evaluated every `decision_interval_s`. A decision is followed by a per-driver reaction delay during which
+//! safety is re-checked (an unsafe change is aborted before any lateral motion and is not recorded), then by a
+//! quintic lateral profile over the driver's lane-change duration. While changing, a vehicle occupies both lanes.
+//!
+//! # Style matters
+//! Every driver carries a [`DriverStyle`] drawn from configurable per-class distributions. The decision rule is
+//! the pure function [`mobil_decision`]`(style, situation)`: drivers with different styles decide differently in
+//! the same [`LaneChangeSituation`]. A low threshold and low politeness accept gaps that a conservative, polite
+//! driver rejects; the keep-right bias decides who returns right; the look-ahead bounds what is perceived; the
+//! reaction delay and lane-change duration shape the ground-truth timing.
+//!
+//! # Output conventions
+//! Direction 1 is the upper carriageway driving toward −x, direction 2 the lower one toward +x; y grows
+//! downward; bbox x, y is the upper-left corner, width = vehicle length, height = vehicle width. laneId is
+//! derived from the written (possibly noisy) centre y and the markings. `dhw` is front-bumper to front-bumper,
+//! `thw = dhw / speed` (speed floored at 0.01 m/s), `ttc = dhw / (speed − preceding speed)`, signed, 0 when there
+//! is no preceding vehicle or equal speeds. See [`LANE_CHANGE_COLUMNS`] for the ground truth's frame conventions.
+//!
+//! Neighbour ids are computed per frame from the written rows' laneIds (as in highD): the changer counts in
+//! its origin lane until its centre crosses the marking and in the target lane from `crossFrame` on; the
+//! simulation itself (IDM, MOBIL gaps) treats a changer as occupying both lanes for the whole manoeuvre.
+//! Only vehicles whose true centre is inside the window are visible (tracks are contiguous even with noise).
+//!
+//! # Ground truth
+//! `NN_laneChanges.csv` has one row per simulated lane change whose laneId switch appears in the track's rows
+//! (crossing inside the recorded window, in time and space). Without noise, the sum of `numLaneChanges` equals
+//! its row count; with noise, a jittered centre can flicker across a marking, and `numLaneChanges` counts
+//! every switch while the ground truth keeps one row per manoeuvre (its `crossFrame` is the first frame in the
+//! target lane). Reasons: `mandatory` = out of the acceleration lane, everything else `discretionary`.
+//!
+//! # Configuration
+//! [`SimConfig`] reads TOML (`SimConfig::from_toml_str`); every key is optional and partial tables keep their
+//! defaults. `cargo run -p dlc-sim --example default_config` prints every key with its default;
+//! `cargo run -p dlc-sim --example simulate -- OUT_DIR [CONFIG.toml [ID]]` simulates and prints the summary.
+//!
+//! Output is deterministic per seed: recording `r` uses RNG streams derived from `(seed, r)`, so parallelism
+//! does not change results.
+
+mod config;
+mod decision;
+mod driver;
+mod engine;
+mod error;
+mod output;
+mod rng;
+mod road;
+mod summary;
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+pub use config::{ClassConfig, Dist, Layout, NoiseConfig, RampConfig, SimConfig};
+pub use decision::{
+    Follower, LaneChangeSituation, LaneDirection, Leader, MAX_DECELERATION, TargetLane, idm_acceleration,
+    lane_change_safe, mobil_decision, mobil_incentive, pending_change_safe,
+};
+pub use driver::{DriverStyle, VehicleClass, VehicleSpec, draw_vehicle};
+pub use engine::FRAME_RATE;
+pub use error::{Result, SimError};
+pub use output::{LANE_CHANGE_COLUMNS, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
+pub use rng::Rng;
+pub use road::RoadGeometry;
+pub use summary::{LaneStats, RecordingSummary, SimSummary, THW_BIN_EDGES, ThwHistogram};
+
+/// Simulates and writes one recording (1-based `id`) into `out_dir`, which must exist.
+pub fn simulate_recording(cfg: &SimConfig, id: u32, out_dir: &Path) -> Result<RecordingSummary> {
+    let data = engine::simulate_recording(cfg, id);
+    output::write_recording(cfg, id, &data, out_dir)
+}
+
+#[derive(Serialize)]
+struct SimulationJson<'a> {
+    config: &'a SimConfig,
+    summary: &'a SimSummary,
+}
+
+/// Simulate cfg.recordings recordings into `out_dir` (created if missing), recordings in parallel with rayon.
+/// Calls `on_recording_done(recording_id)` after each recording's files are written. Also writes
+/// `simulation.json` (the config used and the summary). Every file is written under a temporary name and
+/// renamed into place.
+pub fn simulate(
+    cfg: &SimConfig,
+    out_dir: &Path,
+    on_recording_done: &(dyn Fn(u32) + Sync),
+) -> Result<SimSummary> {
+    cfg.validate()?;
+    std::fs::create_dir_all(out_dir).map_err(|e| SimError::io(out_dir, e))?;
+    let ids: Vec<u32> = (1..=cfg.recordings as u32).collect();
+    let per: Vec<RecordingSummary> = ids
+        .par_iter()
+        .map(|&id| {
+            let s = simulate_recording(cfg, id, out_dir)?;
+            on_recording_done(id);
+            Ok(s)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let summary = SimSummary::from_recordings(per);
+    let path = out_dir.join("simulation.json");
+    let json = serde_json::to_vec_pretty(&SimulationJson { config: cfg, summary: &summary })
+        .map_err(|e| SimError::Json { path: path.clone(), source: e })?;
+    output::write_atomic(path, &json)?;
+    Ok(summary)
+}

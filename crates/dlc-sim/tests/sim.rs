@@ -1,0 +1,477 @@
+//! End-to-end tests: simulate short recordings, parse the written CSV files back and check the highD format
+//! rules, the ground truth, the neighbour ids and determinism.
+#![allow(clippy::unwrap_used)] // tests may panic on malformed output: that is the failure being tested
+
+use std::collections::{HashMap, HashSet};
+use std::path::Path;
+
+use dlc_sim::{Layout, SimConfig};
+
+/// One parsed `NN_tracks.csv` row (the columns the checks need).
+#[derive(Debug, Clone)]
+struct Row {
+    frame: u32,
+    id: u32,
+    x: f64,
+    width: f64,
+    x_velocity: f64,
+    dhw: f64,
+    neighbours: [u32; 8],
+    lane_id: u8,
+}
+
+#[derive(Debug, Clone)]
+struct TrackMeta {
+    id: u32,
+    initial: u32,
+    final_: u32,
+    num_frames: u32,
+    class: String,
+    direction: u8,
+    num_lane_changes: u32,
+}
+
+#[derive(Debug, Clone)]
+struct Change {
+    track: u32,
+    decision: i64,
+    start: i64,
+    cross: u32,
+    end: i64,
+    from: u8,
+    to: u8,
+    direction: String,
+    reason: String,
+    reaction_delay: f64,
+    duration: f64,
+}
+
+struct Recording {
+    upper: Vec<f64>,
+    lower: Vec<f64>,
+    num_vehicles: usize,
+    meta: Vec<TrackMeta>,
+    rows: Vec<Row>,
+    changes: Vec<Change>,
+}
+
+fn read_csv(path: &Path) -> (String, Vec<Vec<String>>) {
+    let text = std::fs::read_to_string(path).unwrap();
+    assert!(!text.contains('\r') && !text.contains('"'), "{}: CR or quote", path.display());
+    assert!(text.ends_with('\n'));
+    let mut lines = text.lines();
+    let header = lines.next().unwrap().to_string();
+    let rows = lines.map(|l| l.split(',').map(str::to_string).collect()).collect();
+    (header, rows)
+}
+
+fn num(s: &str) -> f64 {
+    let v: f64 = s.parse().unwrap_or_else(|_| panic!("not a number: {s}"));
+    assert!(v.is_finite());
+    v
+}
+
+fn load(dir: &Path, id: u32) -> Recording {
+    let p = |n: &str| dir.join(format!("{id:02}_{n}"));
+    let (h, r) = read_csv(&p("recordingMeta.csv"));
+    assert_eq!(h, dlc_sim::RECORDING_META_COLUMNS.join(","));
+    assert_eq!(
+        h,
+        "id,frameRate,locationId,speedLimit,month,weekDay,startTime,duration,totalDrivenDistance,totalDrivenTime,\
+         numVehicles,numCars,numTrucks,upperLaneMarkings,lowerLaneMarkings"
+    );
+    assert_eq!(r.len(), 1);
+    let rm = &r[0];
+    assert_eq!(rm[0], id.to_string());
+    assert_eq!(rm[1], "25");
+    assert_eq!(rm[4].len(), 7);
+    assert_eq!(&rm[4][2..3], ".");
+    let upper: Vec<f64> = rm[13].split(';').map(num).collect();
+    let lower: Vec<f64> = rm[14].split(';').map(num).collect();
+    let num_vehicles: usize = rm[10].parse().unwrap();
+    assert_eq!(num_vehicles, rm[11].parse::<usize>().unwrap() + rm[12].parse::<usize>().unwrap());
+
+    let (h, r) = read_csv(&p("tracksMeta.csv"));
+    assert_eq!(
+        h,
+        "id,width,height,initialFrame,finalFrame,numFrames,class,drivingDirection,traveledDistance,minXVelocity,\
+         maxXVelocity,meanXVelocity,minDHW,minTHW,minTTC,numLaneChanges"
+    );
+    let meta: Vec<TrackMeta> = r
+        .iter()
+        .map(|c| {
+            assert_eq!(c.len(), 16);
+            for k in [1, 2, 8, 9, 10, 11, 12, 13, 14] {
+                num(&c[k]);
+            }
+            TrackMeta {
+                id: c[0].parse().unwrap(),
+                initial: c[3].parse().unwrap(),
+                final_: c[4].parse().unwrap(),
+                num_frames: c[5].parse().unwrap(),
+                class: c[6].clone(),
+                direction: c[7].parse().unwrap(),
+                num_lane_changes: c[15].parse().unwrap(),
+            }
+        })
+        .collect();
+
+    let (h, r) = read_csv(&p("tracks.csv"));
+    assert_eq!(
+        h,
+        "frame,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,frontSightDistance,\
+         backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,followingId,leftPrecedingId,leftAlongsideId,\
+         leftFollowingId,rightPrecedingId,rightAlongsideId,rightFollowingId,laneId"
+    );
+    let rows: Vec<Row> = r
+        .iter()
+        .map(|c| {
+            assert_eq!(c.len(), 25);
+            for v in &c[2..16] {
+                num(v);
+            }
+            let mut nb = [0u32; 8];
+            for (k, n) in nb.iter_mut().enumerate() {
+                *n = c[16 + k].parse().unwrap();
+            }
+            Row {
+                frame: c[0].parse().unwrap(),
+                id: c[1].parse().unwrap(),
+                x: num(&c[2]),
+                width: num(&c[4]),
+                x_velocity: num(&c[6]),
+                dhw: num(&c[12]),
+                neighbours: nb,
+                lane_id: c[24].parse().unwrap(),
+            }
+        })
+        .collect();
+
+    let (h, r) = read_csv(&p("laneChanges.csv"));
+    assert_eq!(h, dlc_sim::LANE_CHANGE_COLUMNS.join(","));
+    let changes = r
+        .iter()
+        .map(|c| {
+            assert_eq!(c.len(), 20);
+            assert!(c[19] == "Car" || c[19] == "Truck");
+            Change {
+                track: c[0].parse().unwrap(),
+                decision: c[1].parse().unwrap(),
+                start: c[2].parse().unwrap(),
+                cross: c[3].parse().unwrap(),
+                end: c[4].parse().unwrap(),
+                from: c[5].parse().unwrap(),
+                to: c[6].parse().unwrap(),
+                direction: c[7].clone(),
+                reason: c[8].clone(),
+                reaction_delay: num(&c[16]),
+                duration: num(&c[17]),
+            }
+        })
+        .collect();
+    Recording { upper, lower, num_vehicles, meta, rows, changes }
+}
+
+/// laneId range of a direction from the markings (rule of highd-format.md).
+fn lane_range(rec: &Recording, direction: u8) -> (u8, u8) {
+    let nu = rec.upper.len() as u8 - 1;
+    let nl = rec.lower.len() as u8 - 1;
+    if direction == 1 { (2, 1 + nu) } else { (nu + 3, nu + 2 + nl) }
+}
+
+fn by_track(rec: &Recording) -> HashMap<u32, Vec<&Row>> {
+    let mut m: HashMap<u32, Vec<&Row>> = HashMap::new();
+    for r in &rec.rows {
+        m.entry(r.id).or_default().push(r);
+    }
+    m
+}
+
+/// The format rules an ingest validator checks.
+fn check_format(rec: &Recording, frames: u32) {
+    assert_eq!(rec.meta.len(), rec.num_vehicles);
+    assert!(!rec.meta.is_empty());
+    // ids 1-based, contiguous, ascending by initial frame
+    for (k, m) in rec.meta.iter().enumerate() {
+        assert_eq!(m.id as usize, k + 1);
+        if k > 0 {
+            assert!(rec.meta[k - 1].initial <= m.initial);
+        }
+        assert!(m.class == "Car" || m.class == "Truck");
+        assert!(m.direction == 1 || m.direction == 2);
+        assert_eq!(m.num_frames, m.final_ - m.initial + 1);
+        assert!(m.initial >= 1 && m.final_ <= frames);
+    }
+    // rows grouped by id ascending, frames contiguous
+    let mut prev: Option<&Row> = None;
+    for r in &rec.rows {
+        if let Some(p) = prev {
+            if p.id == r.id {
+                assert_eq!(r.frame, p.frame + 1, "track {} frames not contiguous", r.id);
+            } else {
+                assert_eq!(r.id, p.id + 1, "rows not grouped by ascending id");
+            }
+        }
+        prev = Some(r);
+    }
+    let present: HashSet<(u32, u32)> = rec.rows.iter().map(|r| (r.frame, r.id)).collect();
+    let tracks = by_track(rec);
+    assert_eq!(tracks.len(), rec.meta.len());
+    for m in &rec.meta {
+        let rows = &tracks[&m.id];
+        assert_eq!(rows.len() as u32, m.num_frames);
+        assert_eq!(rows[0].frame, m.initial);
+        let (lo, hi) = lane_range(rec, m.direction);
+        let mut switches = 0;
+        for (k, r) in rows.iter().enumerate() {
+            assert!(
+                (lo..=hi).contains(&r.lane_id),
+                "track {} laneId {} outside {lo}..={hi}",
+                m.id,
+                r.lane_id
+            );
+            if m.direction == 1 {
+                assert!(r.x_velocity <= 0.0);
+            } else {
+                assert!(r.x_velocity >= 0.0);
+            }
+            if k > 0 && rows[k - 1].lane_id != r.lane_id {
+                switches += 1;
+            }
+            for &n in &r.neighbours {
+                assert!(
+                    n == 0 || present.contains(&(r.frame, n)),
+                    "neighbour {n} of {} absent at frame {}",
+                    m.id,
+                    r.frame
+                );
+                assert_ne!(n, r.id);
+            }
+            if r.neighbours[0] == 0 {
+                assert_eq!(r.dhw, 0.0);
+            } else {
+                assert!(r.dhw > 0.0);
+            }
+        }
+        assert_eq!(switches, m.num_lane_changes, "numLaneChanges of track {}", m.id);
+    }
+}
+
+/// Every ground-truth change has its laneId switch exactly at crossFrame.
+fn check_ground_truth(rec: &Recording) {
+    let tracks = by_track(rec);
+    for c in &rec.changes {
+        let m = &rec.meta[c.track as usize - 1];
+        let rows = &tracks[&c.track];
+        let k = (c.cross - m.initial) as usize;
+        assert!(k >= 1, "crossFrame must have a previous row");
+        assert_eq!(rows[k].frame, c.cross);
+        assert_eq!(rows[k].lane_id, c.to, "laneId at crossFrame");
+        assert_eq!(rows[k - 1].lane_id, c.from, "laneId before crossFrame");
+        assert!(c.decision <= c.start && c.start < i64::from(c.cross) && i64::from(c.cross) <= c.end);
+        let left = if m.direction == 1 { c.to > c.from } else { c.to < c.from };
+        assert_eq!(c.direction, if left { "left" } else { "right" });
+        assert!(c.reason == "discretionary" || c.reason == "mandatory");
+        // Timing follows the driver's style (parameters are written with 2 decimals, hence the 1-frame slack).
+        assert!(((c.start - c.decision) as f64 - c.reaction_delay * 25.0).abs() <= 1.0);
+        let factor = if c.reason == "mandatory" { 0.8 } else { 1.0 };
+        assert!(((c.end - c.start) as f64 - c.duration * factor * 25.0).abs() <= 1.0);
+    }
+}
+
+/// Longitudinal front position along the direction of travel, from the written row.
+fn front(r: &Row, direction: u8) -> f64 {
+    if direction == 2 { r.x + r.width } else { -r.x }
+}
+
+/// Recomputes the 8 neighbour ids from positions at every frame; returns (checked, mismatches).
+fn check_neighbours(rec: &Recording) -> (usize, usize) {
+    let dir: HashMap<u32, u8> = rec.meta.iter().map(|m| (m.id, m.direction)).collect();
+    let mut frames: HashMap<u32, Vec<&Row>> = HashMap::new();
+    for r in &rec.rows {
+        frames.entry(r.frame).or_default().push(r);
+    }
+    let (mut checked, mut bad) = (0, 0);
+    for rows in frames.values() {
+        for e in rows {
+            let d = dir[&e.id];
+            let fe = front(e, d);
+            let re = fe - e.width;
+            let same: Vec<&&Row> = rows.iter().filter(|o| o.lane_id == e.lane_id && o.id != e.id).collect();
+            let prec =
+                same.iter().filter(|o| front(o, d) > fe).min_by(|a, b| front(a, d).total_cmp(&front(b, d)));
+            let foll =
+                same.iter().filter(|o| front(o, d) < fe).max_by(|a, b| front(a, d).total_cmp(&front(b, d)));
+            let mut expect = [0u32; 8];
+            expect[0] = prec.map_or(0, |o| o.id);
+            expect[1] = foll.map_or(0, |o| o.id);
+            let (left, right) =
+                if d == 1 { (e.lane_id + 1, e.lane_id - 1) } else { (e.lane_id - 1, e.lane_id + 1) };
+            for (lane, base) in [(left, 2), (right, 5)] {
+                let others: Vec<&&Row> = rows.iter().filter(|o| o.lane_id == lane).collect();
+                let along = others.iter().filter(|o| front(o, d) - o.width < fe && front(o, d) > re).min_by(
+                    |a, b| {
+                        let ca = (front(a, d) - a.width / 2.0 - (fe - e.width / 2.0)).abs();
+                        let cb = (front(b, d) - b.width / 2.0 - (fe - e.width / 2.0)).abs();
+                        ca.total_cmp(&cb)
+                    },
+                );
+                let ahead = others
+                    .iter()
+                    .filter(|o| front(o, d) - o.width >= fe)
+                    .min_by(|a, b| front(a, d).total_cmp(&front(b, d)));
+                let behind = others
+                    .iter()
+                    .filter(|o| front(o, d) <= re)
+                    .max_by(|a, b| front(a, d).total_cmp(&front(b, d)));
+                expect[base] = ahead.map_or(0, |o| o.id);
+                expect[base + 1] = along.map_or(0, |o| o.id);
+                expect[base + 2] = behind.map_or(0, |o| o.id);
+            }
+            checked += 1;
+            if expect != e.neighbours {
+                bad += 1;
+            }
+            if let Some(p) = prec {
+                assert!((front(p, d) - fe - e.dhw).abs() < 0.05, "dhw of {} at {}", e.id, e.frame);
+            }
+        }
+    }
+    (checked, bad)
+}
+
+fn config(layouts: Vec<Layout>, recordings: usize, duration_s: f64, seed: u64) -> SimConfig {
+    SimConfig { recordings, seed, duration_s, warmup_s: 60.0, layouts, ..Default::default() }
+}
+
+fn run(cfg: &SimConfig) -> (tempfile::TempDir, dlc_sim::SimSummary) {
+    let dir = tempfile::tempdir().unwrap();
+    let done = std::sync::Mutex::new(Vec::new());
+    let s = dlc_sim::simulate(cfg, dir.path(), &|id| done.lock().unwrap().push(id)).unwrap();
+    let mut done = done.into_inner().unwrap();
+    done.sort_unstable();
+    assert_eq!(done, (1..=cfg.recordings as u32).collect::<Vec<_>>());
+    (dir, s)
+}
+
+#[test]
+fn format_ground_truth_and_neighbours() {
+    let cfg = config(vec![Layout::TwoByThree, Layout::TwoByTwo], 2, 90.0, 11);
+    let (dir, summary) = run(&cfg);
+    assert!(dir.path().join("simulation.json").exists());
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty());
+    let mut total_changes = 0;
+    for id in 1..=2 {
+        let rec = load(dir.path(), id);
+        check_format(&rec, 90 * 25);
+        check_ground_truth(&rec);
+        let (checked, bad) = check_neighbours(&rec);
+        eprintln!("recording {id}: {bad} of {checked} rows differ from recomputed neighbours");
+        assert!(checked > 1000);
+        // Recomputing from 2-decimal positions can flip exact ties; anything more is a bug.
+        assert!(bad * 1000 <= checked, "{bad} of {checked} rows with wrong neighbours");
+        total_changes += rec.changes.len();
+        // Without noise, every laneId switch is a ground-truth change.
+        let switches: u32 = rec.meta.iter().map(|m| m.num_lane_changes).sum();
+        assert_eq!(switches as usize, rec.changes.len());
+        assert!(rec.changes.iter().all(|c| c.reason == "discretionary"));
+        // Trucks stay in the right two lanes (only binding on three-lane carriageways).
+        if rec.upper.len() == 4 {
+            let tracks = by_track(&rec);
+            for m in rec.meta.iter().filter(|m| m.class == "Truck") {
+                let leftmost = if m.direction == 1 { 4 } else { 6 };
+                assert!(
+                    tracks[&m.id].iter().all(|r| r.lane_id != leftmost),
+                    "truck {} in the left lane",
+                    m.id
+                );
+            }
+        }
+    }
+    assert!(total_changes > 0, "no lane changes at all");
+    assert_eq!(summary.total.lane_changes as usize, total_changes);
+    assert_eq!(summary.recordings.len(), 2);
+    let table = summary.to_string();
+    assert!(table.contains("total"));
+}
+
+#[test]
+fn merge_layout_has_mandatory_changes_out_of_the_acceleration_lane_only() {
+    let cfg = config(vec![Layout::TwoByThreeMerge], 1, 120.0, 5);
+    let (dir, summary) = run(&cfg);
+    let rec = load(dir.path(), 1);
+    assert_eq!(rec.upper.len(), 5);
+    assert_eq!(lane_range(&rec, 1), (2, 5));
+    check_format(&rec, 120 * 25);
+    check_ground_truth(&rec);
+    let mandatory: Vec<&Change> = rec.changes.iter().filter(|c| c.reason == "mandatory").collect();
+    assert!(!mandatory.is_empty(), "no mandatory changes");
+    assert_eq!(summary.total.mandatory as usize, mandatory.len());
+    for c in &rec.changes {
+        assert_ne!(c.to, 2, "change into the acceleration lane");
+        assert_eq!(c.reason == "mandatory", c.from == 2, "mandatory iff out of the acceleration lane");
+        if c.reason == "mandatory" {
+            assert_eq!((c.to, c.direction.as_str()), (3, "left"));
+        }
+    }
+    // No laneId switch into lane 2 anywhere in the tracks file.
+    let tracks = by_track(&rec);
+    for rows in tracks.values() {
+        for w in rows.windows(2) {
+            assert!(!(w[1].lane_id == 2 && w[0].lane_id != 2), "switch into the acceleration lane");
+        }
+    }
+}
+
+#[test]
+fn noise_keeps_the_format_exact() {
+    let mut cfg = config(vec![Layout::TwoByThree], 1, 60.0, 3);
+    cfg.noise.enabled = true;
+    cfg.noise.lateral_sd_m = 0.1;
+    let (dir, _) = run(&cfg);
+    let rec = load(dir.path(), 1);
+    check_format(&rec, 60 * 25);
+    check_ground_truth(&rec);
+}
+
+fn read_all(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).unwrap())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn same_seed_is_byte_identical_and_other_seed_differs() {
+    let cfg = config(vec![Layout::TwoByThreeMerge, Layout::TwoByTwo], 2, 40.0, 42);
+    let (a, _) = run(&cfg);
+    let (b, _) = run(&cfg);
+    let fa = read_all(a.path());
+    assert_eq!(fa.len(), 9);
+    assert_eq!(fa, read_all(b.path()));
+    let (c, _) = run(&SimConfig { seed: 43, ..cfg });
+    let fc = read_all(c.path());
+    let tracks =
+        |f: &[(String, Vec<u8>)]| f.iter().find(|(n, _)| n == "01_tracks.csv").map(|(_, b)| b.clone());
+    assert_ne!(tracks(&fa), tracks(&fc));
+}
+
+#[test]
+fn invalid_config_is_rejected_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let cfg = SimConfig { truck_share: -0.1, ..Default::default() };
+    let err = dlc_sim::simulate(&cfg, &out, &|_| {}).unwrap_err().to_string();
+    assert!(err.contains("truck_share"), "{err}");
+    assert!(!out.exists());
+}

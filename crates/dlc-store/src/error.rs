@@ -1,0 +1,59 @@
+//! Error type of the store crate.
+
+use std::path::PathBuf;
+
+/// Errors raised while reading or writing a store.
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    /// A filesystem operation failed.
+    #[error("{op} {path}: {source}")]
+    Io {
+        /// What was being done.
+        op: &'static str,
+        /// The path involved.
+        path: PathBuf,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// The manifest could not be read or written.
+    #[error("manifest {path}: {message}")]
+    Manifest {
+        /// Path of the manifest.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// Parquet encoding or decoding failed.
+    #[error("parquet {path}: {source}")]
+    Parquet {
+        /// The file involved.
+        path: PathBuf,
+        /// The underlying error.
+        source: parquet::errors::ParquetError,
+    },
+    /// Arrow failed (formatting, schema mismatch).
+    #[error("arrow: {0}")]
+    Arrow(#[from] arrow::error::ArrowError),
+    /// DataFusion failed to plan or run a query.
+    #[error("sql: {0}")]
+    Sql(#[from] datafusion::error::DataFusionError),
+    /// The store holds no table of that name.
+    #[error("store {store} has no table `{table}` (tables present: {present})")]
+    NoSuchTable {
+        /// The store directory.
+        store: PathBuf,
+        /// The table asked for.
+        table: String,
+        /// The tables that exist.
+        present: String,
+    },
+}
+
+/// Result with [`StoreError`].
+pub type Result<T> = std::result::Result<T, StoreError>;
+
+/// Shorthand to wrap an io error with its operation and path.
+pub(crate) fn io(op: &'static str, path: impl Into<PathBuf>) -> impl FnOnce(std::io::Error) -> StoreError {
+    let path = path.into();
+    move |source| StoreError::Io { op, path, source }
+}

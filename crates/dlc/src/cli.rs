@@ -1,0 +1,136 @@
+//! Command-line flags of `dlc` (clap derive): one struct per subcommand.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Lane-change decision models on highD-format trajectory data.
+#[derive(Debug, Parser)]
+#[command(name = "dlc", version, about)]
+pub struct Cli {
+    /// No progress bars.
+    #[arg(long, global = true)]
+    pub quiet: bool,
+    /// Worker threads (default: all cores).
+    #[arg(long, global = true)]
+    pub threads: Option<usize>,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Read highD-format recordings (NN_recordingMeta/tracksMeta/tracks.csv) into Parquet stores.
+    Ingest(IngestArgs),
+    /// Run SQL over every store of a store directory (DataFusion).
+    Sql(SqlArgs),
+    /// Simulate highway traffic and write highD-format recordings with ground truth.
+    Simulate(SimulateArgs),
+    /// Benchmarks against the named peers.
+    Bench(BenchArgs),
+}
+
+/// `dlc ingest`.
+#[derive(Debug, Args)]
+pub struct IngestArgs {
+    /// Folder holding NN_*.csv files.
+    pub data_dir: PathBuf,
+    /// Store directory to write (created if missing).
+    #[arg(long)]
+    pub store: PathBuf,
+    /// Recordings to read, e.g. `1-57,60` (default: all in the folder).
+    #[arg(long)]
+    pub recordings: Option<String>,
+    /// Turn consistency errors into counted warnings (parse errors stay errors).
+    #[arg(long)]
+    pub lenient: bool,
+    /// Re-ingest recordings whose sources are unchanged.
+    #[arg(long)]
+    pub force: bool,
+    /// zstd compression level of the Parquet files.
+    #[arg(long, default_value_t = 1)]
+    pub zstd_level: i32,
+}
+
+/// Output formats of `dlc sql`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum Format {
+    /// Aligned text table.
+    Table,
+    /// CSV with header.
+    Csv,
+    /// JSON lines.
+    Json,
+}
+
+/// `dlc sql`.
+#[derive(Debug, Args)]
+pub struct SqlArgs {
+    /// Store directory.
+    #[arg(long)]
+    pub store: PathBuf,
+    /// The query; tables are named after the stores (recordings, tracks_meta, tracks, ...).
+    pub query: String,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    pub format: Format,
+}
+
+/// `dlc simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Output folder for NN_*.csv files.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Simulator config (TOML); defaults land near highD.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Number of recordings (overrides the config).
+    #[arg(long)]
+    pub recordings: Option<usize>,
+    /// Seed (overrides the config).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Simulated duration per recording in seconds (overrides the config).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Print the realism summary (vehicles, lane changes, speeds, headways).
+    #[arg(long)]
+    pub summary: bool,
+}
+
+/// `dlc bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// What to benchmark.
+    #[command(subcommand)]
+    pub which: BenchCommand,
+}
+
+/// Benchmarks.
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// dlc ingest vs polars (read_csv → write_parquet zstd) and DuckDB (COPY … TO parquet zstd).
+    Ingest {
+        /// Size of the generated tracks file in MB.
+        #[arg(long, default_value_t = 1000)]
+        size_mb: u64,
+        /// Working folder (generated data, virtualenv, outputs).
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+        /// Skip the Python peers (no virtualenv).
+        #[arg(long)]
+        no_peers: bool,
+    },
+    /// Time to simulate and write a highD-scale set.
+    Simulate {
+        /// Recordings.
+        #[arg(long, default_value_t = 60)]
+        recordings: usize,
+        /// Working folder.
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+    },
+}

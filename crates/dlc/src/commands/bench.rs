@@ -1,0 +1,26 @@
+//! `dlc bench`: runs the benchmarks of the dlc-bench crate and prints their tables.
+
+use anyhow::Result;
+
+use crate::cli::{BenchArgs, BenchCommand};
+
+pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
+    let exe = std::env::current_exe()?;
+    match a.which {
+        BenchCommand::Ingest { size_mb, work, no_peers } => {
+            let r = dlc_bench::ingest::run(&dlc_bench::ingest::IngestBench {
+                size_mb,
+                work,
+                peers: !no_peers,
+                dlc_exe: exe,
+                quiet,
+            })?;
+            print!("{r}");
+        }
+        BenchCommand::Simulate { recordings, work } => {
+            let r = dlc_bench::simulate::run(recordings, &work)?;
+            print!("{r}");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,27 @@
+//! Dispatch of the subcommands.
+
+mod bench;
+mod ingest;
+mod simulate;
+mod sql;
+
+use anyhow::Result;
+
+use crate::cli::{Cli, Command};
+
+/// Runs the parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    if let Some(n) = cli.threads {
+        rayon_threads(n)?;
+    }
+    match cli.command {
+        Command::Ingest(a) => ingest::run(a, cli.quiet),
+        Command::Sql(a) => sql::run(a),
+        Command::Simulate(a) => simulate::run(a, cli.quiet),
+        Command::Bench(a) => bench::run(a, cli.quiet),
+    }
+}
+
+fn rayon_threads(n: usize) -> Result<()> {
+    dlc_highd::tracks::set_threads(n).map_err(|e| anyhow::anyhow!("--threads {n}: {e}"))
+}
