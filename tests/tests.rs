@@ -1,1 +1,9 @@
-fn x() {}
+//! End-to-end tests: they run the real `dlc` executable on generated data (hand-built fixtures and the
+//! built-in simulator), never on real highD.
+
+#![allow(clippy::unwrap_used)]
+
+mod ingest;
+mod simulate;
+mod sql;
+mod util;

@@ -82,7 +82,7 @@ pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
         for frame in s0..s0 + FRAMES_PER_TRACK {
             let travelled = pos(k, frame);
             let (x, vx) = if d == 1 { (ROAD - travelled - len, -v) } else { (travelled, v) };
-            let prev = same_lane_prev(k).filter(|&p| frame <= start_of(p) + FRAMES_PER_TRACK - 1);
+            let prev = same_lane_prev(k).filter(|&p| frame < start_of(p) + FRAMES_PER_TRACK);
             let next = same_lane_next(k).filter(|&n| frame >= start_of(n));
             let (dhw, thw, ttc, pv) = match prev {
                 Some(p) => {

@@ -105,6 +105,7 @@ impl FixtureRecording {
     /// Adds a car driving at `speed` m/s in `lane` from `first_frame` for `frames` frames, its front starting
     /// at longitudinal road position `s0`; with `change = Some((frame, to_lane, duration_frames))` it moves
     /// laterally to `to_lane` with a cosine profile centred on `frame`. Returns the track id.
+    #[allow(clippy::too_many_arguments)]
     pub fn add_car(
         &mut self,
         direction: u8,

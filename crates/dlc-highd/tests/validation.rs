@@ -1,6 +1,8 @@
 //! One test per validation error kind of the highD reader, each asserting the file, line and column (or
 //! track/frame) the message names; plus lenient mode and the multi-range line numbering.
 
+#![allow(clippy::unwrap_used)]
+
 use std::path::Path;
 
 use dlc_highd::fixture::{FixtureRecording, two_recordings};

@@ -28,6 +28,14 @@ pub enum Command {
     Sql(SqlArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.
     Simulate(SimulateArgs),
+    /// Run an experiment file (experiments/*.toml): every configured stage in order.
+    Run {
+        /// The experiment file.
+        experiment: PathBuf,
+        /// Print the plan only.
+        #[arg(long)]
+        dry_run: bool,
+    },
     /// Benchmarks against the named peers.
     Bench(BenchArgs),
 }

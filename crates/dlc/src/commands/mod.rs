@@ -2,6 +2,7 @@
 
 mod bench;
 mod ingest;
+mod run;
 mod simulate;
 mod sql;
 
@@ -18,6 +19,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Ingest(a) => ingest::run(a, cli.quiet),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
+        Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),
         Command::Bench(a) => bench::run(a, cli.quiet),
     }
 }

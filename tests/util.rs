@@ -1,0 +1,46 @@
+//! Helpers of the end-to-end tests: running `dlc`, writing fixtures, reading query results.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// A `dlc` command with progress bars off.
+pub fn dlc() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_dlc"));
+    c.arg("--quiet");
+    c
+}
+
+/// Runs `dlc args…`, asserting success; returns stdout.
+pub fn ok(args: &[&str]) -> String {
+    let out = dlc().args(args).output().expect("run dlc");
+    assert!(out.status.success(), "dlc {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).expect("utf8")
+}
+
+/// Runs `dlc args…`, asserting failure; returns the output.
+pub fn fails(args: &[&str]) -> Output {
+    let out = dlc().args(args).output().expect("run dlc");
+    assert!(!out.status.success(), "dlc {args:?} should fail");
+    out
+}
+
+/// Writes the two-recording fixture set into `dir`.
+pub fn write_fixture(dir: &Path) {
+    for r in dlc_highd::fixture::two_recordings() {
+        r.write(dir).expect("write fixture");
+    }
+}
+
+/// Path as &str.
+pub fn s(p: &Path) -> &str {
+    p.to_str().expect("utf8 path")
+}
+
+/// Parses `dlc sql --format csv` output into rows of fields (header dropped).
+pub fn csv_rows(text: &str) -> Vec<Vec<String>> {
+    text.lines()
+        .skip(1)
+        .filter(|l| !l.is_empty())
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
