@@ -4,43 +4,15 @@
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
+use dlc_sim::{push_f2, push_u64};
+
 use crate::{Result, io};
 
-const TRACKS_HEADER: &str = "frame,id,x,y,width,height,xVelocity,yVelocity,xAcceleration,yAcceleration,frontSightDistance,backSightDistance,dhw,thw,ttc,precedingXVelocity,precedingId,followingId,leftPrecedingId,leftAlongsideId,leftFollowingId,rightPrecedingId,rightAlongsideId,rightFollowingId,laneId";
 const UPPER: [f64; 4] = [8.5, 12.25, 16.0, 19.75];
 const LOWER: [f64; 4] = [24.0, 27.75, 31.5, 35.25];
 const ROAD: f64 = 420.0;
 const FRAMES_PER_TRACK: i64 = 500;
 const SPAWN_EVERY: i64 = 4;
-
-/// Appends `v` with two decimals (like highD's files).
-pub fn push_fixed2(buf: &mut Vec<u8>, v: f64) {
-    let scaled = (v * 100.0).round() as i64;
-    if scaled < 0 {
-        buf.push(b'-');
-    }
-    let a = scaled.unsigned_abs();
-    push_uint(buf, a / 100);
-    buf.push(b'.');
-    let frac = a % 100;
-    buf.push(b'0' + (frac / 10) as u8);
-    buf.push(b'0' + (frac % 10) as u8);
-}
-
-/// Appends an unsigned integer.
-pub fn push_uint(buf: &mut Vec<u8>, mut v: u64) {
-    let mut tmp = [0u8; 20];
-    let mut i = tmp.len();
-    loop {
-        i -= 1;
-        tmp[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
-    }
-    buf.extend_from_slice(&tmp[i..]);
-}
 
 /// Writes recording `id` into `dir` with a tracks file of about `bytes` bytes; returns the row count.
 pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
@@ -62,7 +34,9 @@ pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
     let f = std::fs::File::create(&path).map_err(io(format!("create {}", path.display())))?;
     let mut w = BufWriter::with_capacity(1 << 20, f);
     let mut line = Vec::with_capacity(256);
-    w.write_all(TRACKS_HEADER.as_bytes()).and_then(|_| w.write_all(b"\n")).map_err(io("write"))?;
+    w.write_all(dlc_highd::columns::TRACKS.join(",").as_bytes())
+        .and_then(|_| w.write_all(b"\n"))
+        .map_err(io("write"))?;
     let mut meta = String::from(
         "id,width,height,initialFrame,finalFrame,numFrames,class,drivingDirection,traveledDistance,minXVelocity,maxXVelocity,meanXVelocity,minDHW,minTHW,minTTC,numLaneChanges\n",
     );
@@ -95,17 +69,17 @@ pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
                 None => (0.0, 0.0, 0.0, 0.0),
             };
             line.clear();
-            push_uint(&mut line, frame as u64);
+            push_u64(&mut line, frame as u64);
             line.push(b',');
-            push_uint(&mut line, (k + 1) as u64);
+            push_u64(&mut line, (k + 1) as u64);
             for val in [x, y_top, len, wid, vx, 0.0, 0.0, 0.0, ROAD - travelled, travelled, dhw, thw, ttc, pv]
             {
                 line.push(b',');
-                push_fixed2(&mut line, val);
+                push_f2(&mut line, val);
             }
             for n in [prev.map_or(0, |p| p + 1), next.map_or(0, |n| n + 1), 0, 0, 0, 0, 0, 0, lane_id] {
                 line.push(b',');
-                push_uint(&mut line, n as u64);
+                push_u64(&mut line, n as u64);
             }
             line.push(b'\n');
             w.write_all(&line).map_err(io("write"))?;
@@ -124,7 +98,8 @@ pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
     let join = |m: &[f64]| m.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>().join(";");
     let cars = n_tracks - (n_tracks + 4) / 5;
     let rec = format!(
-        "id,frameRate,locationId,speedLimit,month,weekDay,startTime,duration,totalDrivenDistance,totalDrivenTime,numVehicles,numCars,numTrucks,upperLaneMarkings,lowerLaneMarkings\n{id},25,1,-1.00,09.2017,Tue,08:00,{:.2},0.00,0.00,{n_tracks},{cars},{},{},{}\n",
+        "{}\n{id},25,1,-1.00,09.2017,Tue,08:00,{:.2},0.00,0.00,{n_tracks},{cars},{},{},{}\n",
+        dlc_highd::columns::RECORDING_META.join(","),
         final_frame as f64 / 25.0,
         n_tracks - cars,
         join(&UPPER),
@@ -133,19 +108,4 @@ pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
     std::fs::write(dir.join(format!("{nn}_tracksMeta.csv")), meta).map_err(io("write tracksMeta"))?;
     std::fs::write(dir.join(format!("{nn}_recordingMeta.csv")), rec).map_err(io("write recordingMeta"))?;
     Ok(rows)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn fixed_two_decimals() {
-        let mut b = Vec::new();
-        for v in [0.0, -0.004, 1.005, -12.345, 420.0, 0.1] {
-            push_fixed2(&mut b, v);
-            b.push(b' ');
-        }
-        assert_eq!(String::from_utf8(b).unwrap(), "0.00 0.00 1.00 -12.35 420.00 0.10 ");
-    }
 }

@@ -69,7 +69,9 @@ pub use decision::{
 pub use driver::{DriverStyle, VehicleClass, VehicleSpec, draw_vehicle};
 pub use engine::FRAME_RATE;
 pub use error::{Result, SimError};
-pub use output::{LANE_CHANGE_COLUMNS, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS};
+pub use output::{
+    LANE_CHANGE_COLUMNS, RECORDING_META_COLUMNS, TRACKS_COLUMNS, TRACKS_META_COLUMNS, push_f2, push_u64,
+};
 pub use rng::Rng;
 pub use road::RoadGeometry;
 pub use summary::{LaneStats, RecordingSummary, SimSummary, THW_BIN_EDGES, ThwHistogram};

@@ -11,73 +11,10 @@ use crate::error::{Result, SimError};
 use crate::rng::Rng;
 use crate::summary::{LaneStats, RecordingSummary, ThwHistogram};
 
-/// Columns of `NN_recordingMeta.csv`, in order.
-pub const RECORDING_META_COLUMNS: [&str; 15] = [
-    "id",
-    "frameRate",
-    "locationId",
-    "speedLimit",
-    "month",
-    "weekDay",
-    "startTime",
-    "duration",
-    "totalDrivenDistance",
-    "totalDrivenTime",
-    "numVehicles",
-    "numCars",
-    "numTrucks",
-    "upperLaneMarkings",
-    "lowerLaneMarkings",
-];
-
-/// Columns of `NN_tracksMeta.csv`, in order.
-pub const TRACKS_META_COLUMNS: [&str; 16] = [
-    "id",
-    "width",
-    "height",
-    "initialFrame",
-    "finalFrame",
-    "numFrames",
-    "class",
-    "drivingDirection",
-    "traveledDistance",
-    "minXVelocity",
-    "maxXVelocity",
-    "meanXVelocity",
-    "minDHW",
-    "minTHW",
-    "minTTC",
-    "numLaneChanges",
-];
-
-/// Columns of `NN_tracks.csv`, in order.
-pub const TRACKS_COLUMNS: [&str; 25] = [
-    "frame",
-    "id",
-    "x",
-    "y",
-    "width",
-    "height",
-    "xVelocity",
-    "yVelocity",
-    "xAcceleration",
-    "yAcceleration",
-    "frontSightDistance",
-    "backSightDistance",
-    "dhw",
-    "thw",
-    "ttc",
-    "precedingXVelocity",
-    "precedingId",
-    "followingId",
-    "leftPrecedingId",
-    "leftAlongsideId",
-    "leftFollowingId",
-    "rightPrecedingId",
-    "rightAlongsideId",
-    "rightFollowingId",
-    "laneId",
-];
+/// Column lists of the three highD files: the reader's, so writer and reader cannot drift apart.
+pub use dlc_highd::columns::{
+    RECORDING_META as RECORDING_META_COLUMNS, TRACKS as TRACKS_COLUMNS, TRACKS_META as TRACKS_META_COLUMNS,
+};
 
 /// Columns of the ground truth `NN_laneChanges.csv`, in order.
 ///
@@ -112,7 +49,7 @@ pub const LANE_CHANGE_COLUMNS: [&str; 20] = [
 ];
 
 /// Appends `v` with exactly two decimals (half away from zero); never writes `-0.00`.
-pub(crate) fn push_f2(buf: &mut Vec<u8>, v: f64) {
+pub fn push_f2(buf: &mut Vec<u8>, v: f64) {
     let v = if v.is_finite() { v } else { 0.0 };
     let mut r = (v * 100.0).round() as i64;
     if r < 0 {
@@ -125,7 +62,7 @@ pub(crate) fn push_f2(buf: &mut Vec<u8>, v: f64) {
 }
 
 /// Appends an unsigned integer.
-pub(crate) fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
+pub fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
     let mut tmp = [0u8; 20];
     let mut i = tmp.len();
     loop {
