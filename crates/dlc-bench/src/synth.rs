@@ -17,7 +17,7 @@ const SPAWN_EVERY: i64 = 4;
 /// Writes recording `id` into `dir` with a tracks file of about `bytes` bytes; returns the row count.
 pub fn write_recording(dir: &Path, id: u32, bytes: u64) -> Result<u64> {
     std::fs::create_dir_all(dir).map_err(io(format!("create {}", dir.display())))?;
-    let rows_wanted = bytes / 150 + 1;
+    let rows_wanted = bytes / 117 + 1; // about 117 bytes per row
     let n_tracks = (rows_wanted / FRAMES_PER_TRACK as u64).max(1) as i64;
     // Track k: direction 1 or 2, lane 0..3, starts at frame 1 + k*SPAWN_EVERY.
     let lane_of = |k: i64| (k / 2) % 3;
