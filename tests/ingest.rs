@@ -2,7 +2,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::util::{csv_rows, fails, ok, s, write_fixture};
+use crate::util::{csv_rows, fails, ingested_fixture, ok, s, write_fixture};
 
 #[test]
 fn ingest_then_rerun_is_incremental_and_force_reingests() {
@@ -32,11 +32,7 @@ fn ingest_then_rerun_is_incremental_and_force_reingests() {
 
 #[test]
 fn bad_input_fails_with_location_and_leaves_the_store_unchanged() {
-    let d = tempfile::tempdir().unwrap();
-    let data = d.path().join("data");
-    let store = d.path().join("store");
-    write_fixture(&data);
-    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let (_d, data, store) = ingested_fixture();
     let before = ok(&[
         "sql",
         "--store",
@@ -149,11 +145,7 @@ fn missing_file_and_bad_selection_are_clear_errors() {
 
 #[test]
 fn road_frame_columns_follow_the_spec_in_both_directions() {
-    let d = tempfile::tempdir().unwrap();
-    let data = d.path().join("data");
-    let store = d.path().join("store");
-    write_fixture(&data);
-    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let (_d, _data, store) = ingested_fixture();
     // Recording 1: track 2 (direction 2) and track 3 (direction 1) both change to their left.
     for (track, dir) in [(2, 2), (3, 1)] {
         let q = format!(

@@ -1,14 +1,10 @@
 //! `dlc sql` end to end: CSV → Parquet → DataFusion returns exactly the source values; formats.
 
-use crate::util::{csv_rows, ok, s, write_fixture};
+use crate::util::{csv_rows, ingested_fixture, ok, s};
 
 #[test]
 fn csv_to_parquet_to_sql_round_trip_is_exact() {
-    let d = tempfile::tempdir().unwrap();
-    let data = d.path().join("data");
-    let store = d.path().join("store");
-    write_fixture(&data);
-    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let (_d, _data, store) = ingested_fixture();
     for rec in dlc_highd::fixture::two_recordings() {
         let src = rec.tracks_csv();
         let header: Vec<&str> = src.lines().next().unwrap().split(',').collect();
@@ -44,11 +40,7 @@ fn csv_to_parquet_to_sql_round_trip_is_exact() {
 
 #[test]
 fn formats_and_example_queries() {
-    let d = tempfile::tempdir().unwrap();
-    let data = d.path().join("data");
-    let store = d.path().join("store");
-    write_fixture(&data);
-    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let (_d, _data, store) = ingested_fixture();
     let q = "SELECT recording_id, SUM(numLaneChanges) AS lane_changes FROM tracks_meta GROUP BY recording_id ORDER BY recording_id";
     let table = ok(&["sql", "--store", s(&store), q]);
     assert!(table.contains("| recording_id | lane_changes |"), "{table}");
@@ -71,11 +63,7 @@ fn formats_and_example_queries() {
 
 #[test]
 fn unknown_table_and_bad_sql_fail_cleanly() {
-    let d = tempfile::tempdir().unwrap();
-    let data = d.path().join("data");
-    let store = d.path().join("store");
-    write_fixture(&data);
-    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let (d, _data, store) = ingested_fixture();
     let out = crate::util::fails(&["sql", "--store", s(&store), "SELECT * FROM events"]);
     assert!(String::from_utf8_lossy(&out.stderr).contains("events"));
     let out = crate::util::fails(&["sql", "--store", s(&d.path().join("nope")), "SELECT 1"]);

@@ -44,3 +44,13 @@ pub fn csv_rows(text: &str) -> Vec<Vec<String>> {
         .map(|l| l.split(',').map(str::to_string).collect())
         .collect()
 }
+
+/// A temporary folder with the fixture set written to `data/` and ingested into `store/`.
+pub fn ingested_fixture() -> (tempfile::TempDir, std::path::PathBuf, std::path::PathBuf) {
+    let d = tempfile::tempdir().expect("tempdir");
+    let data = d.path().join("data");
+    let store = d.path().join("store");
+    write_fixture(&data);
+    ok(&["ingest", s(&data), "--store", s(&store)]);
+    (d, data, store)
+}
