@@ -13,6 +13,7 @@ pub mod fixture;
 pub mod hash;
 pub mod ingest;
 pub mod lanes;
+pub mod load;
 pub mod meta;
 pub mod road;
 pub mod select;

@@ -51,6 +51,7 @@ pub fn tracks_schema() -> SchemaRef {
 }
 
 /// Looks up a track's position in tracksMeta by id.
+#[derive(Debug, Clone)]
 pub struct TrackIndex {
     dense: Vec<u32>,
     sorted: Vec<(i32, u32)>,
@@ -59,16 +60,21 @@ pub struct TrackIndex {
 impl TrackIndex {
     /// Builds the index (dense when ids are compact, as in highD).
     pub fn new(metas: &[TrackMeta]) -> TrackIndex {
-        let max = metas.iter().map(|m| m.id).max().unwrap_or(0);
-        if max >= 0 && (max as usize) <= metas.len() * 4 + 1024 {
+        Self::from_ids(&metas.iter().map(|m| m.id).collect::<Vec<_>>())
+    }
+
+    /// Builds the index over `ids` (position i holds `ids[i]`); negative or sparse ids use a sorted table.
+    pub fn from_ids(ids: &[i32]) -> TrackIndex {
+        let max = ids.iter().copied().max().unwrap_or(0);
+        let min = ids.iter().copied().min().unwrap_or(0);
+        if min >= 0 && (max as usize) <= ids.len() * 4 + 1024 {
             let mut dense = vec![u32::MAX; max as usize + 1];
-            for (i, m) in metas.iter().enumerate() {
-                dense[m.id as usize] = i as u32;
+            for (i, &id) in ids.iter().enumerate() {
+                dense[id as usize] = i as u32;
             }
             TrackIndex { dense, sorted: Vec::new() }
         } else {
-            let mut sorted: Vec<(i32, u32)> =
-                metas.iter().enumerate().map(|(i, m)| (m.id, i as u32)).collect();
+            let mut sorted: Vec<(i32, u32)> = ids.iter().enumerate().map(|(i, &id)| (id, i as u32)).collect();
             sorted.sort_unstable();
             TrackIndex { dense: Vec::new(), sorted }
         }
@@ -743,4 +749,19 @@ fn check_tracks(sh: &Shared<'_>, segments: &[Segment], issues: &mut IssueSink) -
 /// Sets the number of worker threads used by ingest (rayon's global pool); call once, before any work.
 pub fn set_threads(n: usize) -> std::result::Result<(), rayon::ThreadPoolBuildError> {
     rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build_global()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::TrackIndex;
+
+    #[test]
+    fn index_handles_dense_sparse_and_negative_ids() {
+        let dense = TrackIndex::from_ids(&[1, 2, 3, 5]);
+        assert_eq!((dense.get(5), dense.get(4), dense.get(-1), dense.get(99)), (Some(3), None, None, None));
+        let neg = TrackIndex::from_ids(&[-5, 7]);
+        assert_eq!((neg.get(-5), neg.get(7), neg.get(0)), (Some(0), Some(1), None));
+        let sparse = TrackIndex::from_ids(&[1, 1_000_000_000]);
+        assert_eq!(sparse.get(1_000_000_000), Some(1));
+    }
 }

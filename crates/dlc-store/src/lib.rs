@@ -19,5 +19,8 @@ pub mod sql;
 
 pub use error::{Result, StoreError};
 pub use manifest::{Manifest, Partition, PartitionCommit, Store, TableManifest, tmp_file, write_atomic};
-pub use parquet_io::{PartWriter, parquet_schema, read_parquet_file, write_parquet_file, writer_properties};
+pub use parquet_io::{
+    PartWriter, parquet_schema, read_parquet_columns, read_parquet_file, write_parquet_file,
+    writer_properties,
+};
 pub use sql::{OutputFormat, format_batches, run_sql};

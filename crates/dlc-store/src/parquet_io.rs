@@ -83,6 +83,20 @@ pub fn read_parquet_file(path: &Path) -> Result<Vec<RecordBatch>> {
     reader.collect::<std::result::Result<Vec<_>, _>>().map_err(StoreError::Arrow)
 }
 
+/// Reads only the named columns of a Parquet file (all of them when `columns` is `None`).
+pub fn read_parquet_columns(path: &Path, columns: Option<&[&str]>) -> Result<Vec<RecordBatch>> {
+    use parquet::arrow::ProjectionMask;
+    let file = File::open(path).map_err(io("open", path))?;
+    let pq = |source| StoreError::Parquet { path: path.to_path_buf(), source };
+    let mut b = ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq)?.with_batch_size(65536);
+    if let Some(cols) = columns {
+        let mask = ProjectionMask::columns(b.parquet_schema(), cols.iter().copied());
+        b = b.with_projection(mask);
+    }
+    let reader = b.build().map_err(pq)?;
+    reader.collect::<std::result::Result<Vec<_>, _>>().map_err(StoreError::Arrow)
+}
+
 /// Schema of a Parquet file.
 pub fn parquet_schema(path: &Path) -> Result<SchemaRef> {
     let file = File::open(path).map_err(io("open", path))?;
