@@ -4,6 +4,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod ingest;
+mod label;
 mod simulate;
 mod sql;
 mod util;

@@ -2,6 +2,7 @@
 //! in tests. Each benchmark prints its figures side by side with the peer's, measured in the same run.
 
 pub mod ingest;
+pub mod label;
 pub mod measure;
 pub mod peers;
 pub mod simulate;
@@ -26,6 +27,9 @@ pub enum BenchError {
         /// Its stderr or exit status.
         detail: String,
     },
+    /// Labelling failed.
+    #[error(transparent)]
+    Label(#[from] dlc_label::LabelError),
     /// The simulator failed.
     #[error(transparent)]
     Sim(#[from] dlc_sim::SimError),

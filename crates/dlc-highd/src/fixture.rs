@@ -116,32 +116,69 @@ impl FixtureRecording {
         speed: f64,
         change: Option<(i32, i32, i32)>,
     ) -> i32 {
+        let changes: Vec<(i32, i32, i32)> = change.into_iter().collect();
+        self.add_car_changes(direction, lane, first_frame, frames, s0, speed, &changes)
+    }
+
+    /// Like [`FixtureRecording::add_car`] with any number of changes `(centre frame, to_lane, duration)`, in
+    /// order; each starts from where the previous one ended.
+    #[allow(clippy::too_many_arguments)]
+    pub fn add_car_changes(
+        &mut self,
+        direction: u8,
+        lane: i32,
+        first_frame: i32,
+        frames: i32,
+        s0: f64,
+        speed: f64,
+        changes: &[(i32, i32, i32)],
+    ) -> i32 {
+        let dt = 1.0 / self.frame_rate as f64;
+        let pi = std::f64::consts::PI;
+        let mut from_lane = lane;
+        let mut segs = Vec::new();
+        for &(mid, to, dur) in changes {
+            segs.push((mid - dur / 2, dur, self.lane_centre(from_lane), self.lane_centre(to)));
+            from_lane = to;
+        }
+        let y0 = self.lane_centre(lane);
+        self.add_car_path(direction, first_frame, frames, s0, speed, &|frame| {
+            let mut cy = y0;
+            let (mut vy, mut ay) = (0.0, 0.0);
+            for &(t0, dur, ya, yb) in &segs {
+                let u = ((frame - t0) as f64 / dur as f64).clamp(0.0, 1.0);
+                if frame >= t0 {
+                    cy = ya + (yb - ya) * (1.0 - (pi * u).cos()) / 2.0;
+                }
+                if frame > t0 && frame < t0 + dur {
+                    let w = pi / (dur as f64 * dt);
+                    vy = (yb - ya) * w / 2.0 * (pi * u).sin();
+                    ay = (yb - ya) * w * w / 2.0 * (pi * u).cos();
+                }
+            }
+            (cy, vy, ay)
+        })
+    }
+
+    /// Adds a car whose centre y, y velocity and y acceleration at each frame come from `path`.
+    pub fn add_car_path(
+        &mut self,
+        direction: u8,
+        first_frame: i32,
+        frames: i32,
+        s0: f64,
+        speed: f64,
+        path: &dyn Fn(i32) -> (f64, f64, f64),
+    ) -> i32 {
         let id = self.tracks.len() as i32 + 1;
         let (length, width) = (4.5, 1.9);
         let dt = 1.0 / self.frame_rate as f64;
-        let y_from = self.lane_centre(lane);
-        let mut rows = Vec::with_capacity(frames as usize);
+        let mut rows = Vec::with_capacity(frames.max(0) as usize);
         for k in 0..frames {
             let frame = first_frame + k;
             let s = s0 + speed * k as f64 * dt;
-            let (cy, vy, ay) = match change {
-                Some((mid, to, dur)) => {
-                    let y_to = self.lane_centre(to);
-                    let t0 = (mid - dur / 2) as f64;
-                    let u = ((frame as f64 - t0) / dur as f64).clamp(0.0, 1.0);
-                    let moving = frame as f64 > t0 && (frame as f64) < t0 + dur as f64;
-                    let dy = y_to - y_from;
-                    let pi = std::f64::consts::PI;
-                    let w = pi / (dur as f64 * dt);
-                    let cy = y_from + dy * (1.0 - (pi * u).cos()) / 2.0;
-                    let vy = if moving { dy * w / 2.0 * (pi * u).sin() } else { 0.0 };
-                    let ay = if moving { dy * w * w / 2.0 * (pi * u).cos() } else { 0.0 };
-                    (cy, vy, ay)
-                }
-                None => (y_from, 0.0, 0.0),
-            };
+            let (cy, vy, ay) = path(frame);
             let (x, vx) = if direction == 1 { (-s, -speed) } else { (s - length, speed) };
-            let lane_now = self.lane_of(cy);
             rows.push(FixtureRow {
                 frame,
                 x,
@@ -152,7 +189,7 @@ impl FixtureRecording {
                 ay,
                 headway: [0.0; 4],
                 neighbours: [0; 8],
-                lane: lane_now,
+                lane: self.lane_of(cy),
             });
         }
         self.tracks.push(FixtureTrack { id, class: "Car", direction, length, width, rows });

@@ -364,8 +364,8 @@ fn append_batch(
             series_mut(tr, *w).push(v[r]);
         }
         if let Some(n) = &neighbours {
-            for k in 0..8 {
-                tr.neighbours[k].push(n[k][r]);
+            for (dst, src) in tr.neighbours.iter_mut().zip(n) {
+                dst.push(src[r]);
             }
         }
         if let Some((lfr, acc)) = &facts {

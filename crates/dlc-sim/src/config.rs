@@ -243,6 +243,16 @@ impl Default for NoiseConfig {
     }
 }
 
+/// Shape of the lateral position over a lane change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LateralProfile {
+    /// `(1 − cos πτ)/2`: lateral speed a half sine.
+    Sinusoidal,
+    /// `10τ³ − 15τ⁴ + 6τ⁵`: minimum jerk.
+    Quintic,
+}
+
 /// Full simulator configuration; every field has a default (serde `default`), unknown keys are errors.
 #[derive(Debug, Clone, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -279,6 +289,10 @@ pub struct SimConfig {
     pub decision_interval_s: f64,
     /// Minimum time between the end of a lane change and the next decision, s.
     pub lane_change_cooldown_s: f64,
+    /// Shape of the lateral motion during a change: `sinusoidal` (lateral speed a half sine; default) or
+    /// `quintic` (minimum jerk). With `quintic` the lateral speed rises so slowly that SPEC's t_start rule
+    /// (first frame below 0.1 m/s) finds the start about 0.4 s late; with `sinusoidal` about 0.1–0.2 s.
+    pub lateral_profile: LateralProfile,
     /// MOBIL safety criterion b_safe: the largest deceleration a change may impose, m/s².
     pub safe_deceleration: f64,
     /// IDM jam distance s0, m.
@@ -324,6 +338,7 @@ impl Default for SimConfig {
             median_width_m: 4.5,
             decision_interval_s: 0.4,
             lane_change_cooldown_s: 4.0,
+            lateral_profile: LateralProfile::Sinusoidal,
             safe_deceleration: 4.0,
             min_gap_m: 2.0,
             ramp: RampConfig::default(),

@@ -4,6 +4,7 @@
 
 use std::collections::VecDeque;
 
+use crate::config::LateralProfile;
 use crate::config::SimConfig;
 use crate::decision::{
     Follower, LaneChangeSituation, LaneDirection, Leader, TargetLane, idm_acceleration, mobil_decision,
@@ -147,15 +148,28 @@ impl Vehicle {
     }
 
     /// Lateral position in lane units and its first two time derivatives at `step`.
-    fn lateral(&self, step: u64) -> (f64, f64, f64) {
+    fn lateral(&self, step: u64, profile: LateralProfile) -> (f64, f64, f64) {
         match self.lc {
             LcState::Changing { from, target, start_step, duration_steps } => {
                 let d = duration_steps as f64 * DT;
                 let tau = ((step.saturating_sub(start_step)) as f64 / duration_steps as f64).clamp(0.0, 1.0);
                 let delta = target as f64 - from as f64;
-                let p = tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau);
-                let dp = 30.0 * tau * tau * (1.0 - tau) * (1.0 - tau);
-                let ddp = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau);
+                let (p, dp, ddp) = match profile {
+                    LateralProfile::Quintic => (
+                        tau * tau * tau * (10.0 - 15.0 * tau + 6.0 * tau * tau),
+                        30.0 * tau * tau * (1.0 - tau) * (1.0 - tau),
+                        60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau),
+                    ),
+                    LateralProfile::Sinusoidal => {
+                        let pi = std::f64::consts::PI;
+                        let moving = tau > 0.0 && tau < 1.0;
+                        (
+                            (1.0 - (pi * tau).cos()) / 2.0,
+                            if moving { pi / 2.0 * (pi * tau).sin() } else { 0.0 },
+                            if moving { pi * pi / 2.0 * (pi * tau).cos() } else { 0.0 },
+                        )
+                    }
+                };
                 (from as f64 + delta * p, delta * dp / d, delta * ddp / (d * d))
             }
             _ => (self.lane as f64, 0.0, 0.0),
@@ -525,7 +539,7 @@ impl Carriageway {
                 continue;
             }
             let a = if v.v <= 0.0 && self.acc[vi] < 0.0 { 0.0 } else { self.acc[vi] };
-            let (q, qd, qdd) = v.lateral(step);
+            let (q, qd, qdd) = v.lateral(step, ctx.cfg.lateral_profile);
             let (nx, nxd, nxdd, ny, nyd, nydd) = match &v.jitter {
                 Some(j) => {
                     let x = Jitter::eval(&j.x, t);

@@ -61,7 +61,7 @@ use std::path::Path;
 use rayon::prelude::*;
 use serde::Serialize;
 
-pub use config::{ClassConfig, Dist, Layout, NoiseConfig, RampConfig, SimConfig};
+pub use config::{ClassConfig, Dist, LateralProfile, Layout, NoiseConfig, RampConfig, SimConfig};
 pub use decision::{
     Follower, LaneChangeSituation, LaneDirection, Leader, MAX_DECELERATION, TargetLane, idm_acceleration,
     lane_change_safe, mobil_decision, mobil_incentive, pending_change_safe,

@@ -24,6 +24,8 @@ pub struct Cli {
 pub enum Command {
     /// Read highD-format recordings (NN_recordingMeta/tracksMeta/tracks.csv) into Parquet stores.
     Ingest(IngestArgs),
+    /// Label lane-change events and lane-keep windows (the `events` and `cases` stores).
+    Label(LabelArgs),
     /// Run SQL over every store of a store directory (DataFusion).
     Sql(SqlArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.
@@ -60,6 +62,35 @@ pub struct IngestArgs {
     /// zstd compression level of the Parquet files.
     #[arg(long, default_value_t = 1)]
     pub zstd_level: i32,
+}
+
+/// Protocols.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ProtocolArg {
+    /// The paper's text (SPEC §2–3).
+    Paper,
+    /// The authors' released code (SPEC §8).
+    Authors,
+}
+
+/// `dlc label`.
+#[derive(Debug, Args)]
+pub struct LabelArgs {
+    /// Store directory (ingested).
+    #[arg(long)]
+    pub store: PathBuf,
+    /// Labelling config (TOML: a `[labelling]` table, or its keys at top level).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Protocol (overrides the config).
+    #[arg(long, value_enum)]
+    pub protocol: Option<ProtocolArg>,
+    /// Folder with the simulator's NN_laneChanges.csv files: compare detected events with them.
+    #[arg(long)]
+    pub truth: Option<PathBuf>,
+    /// Relabel recordings whose inputs are unchanged.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Output formats of `dlc sql`.
@@ -131,6 +162,12 @@ pub enum BenchCommand {
         /// Skip the Python peers (no virtualenv).
         #[arg(long)]
         no_peers: bool,
+    },
+    /// Time to label a store (e.g. a highD-scale simulated one).
+    Label {
+        /// An ingested store.
+        #[arg(long)]
+        store: PathBuf,
     },
     /// Time to simulate and write a highD-scale set.
     Simulate {

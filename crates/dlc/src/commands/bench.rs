@@ -17,6 +17,10 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             })?;
             print!("{r}");
         }
+        BenchCommand::Label { store } => {
+            let r = dlc_bench::label::run(&store)?;
+            print!("{r}");
+        }
         BenchCommand::Simulate { recordings, work } => {
             let r = dlc_bench::simulate::run(recordings, &work)?;
             print!("{r}");

@@ -2,6 +2,7 @@
 
 mod bench;
 mod ingest;
+mod label;
 mod run;
 mod simulate;
 mod sql;
@@ -17,6 +18,7 @@ pub fn run(cli: Cli) -> Result<()> {
     }
     match cli.command {
         Command::Ingest(a) => ingest::run(a, cli.quiet),
+        Command::Label(a) => label::run(a, cli.quiet),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),

@@ -1,0 +1,557 @@
+//! The `features` store: `compute_features` (cases + tracks → one partition per recording, atomic commits,
+//! unchanged partitions skipped) and `load_features` (contiguous buffers for the model crates).
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use arrow::array::{
+    Array, ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Int32Array, Int64Array, RecordBatch,
+};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use dlc_highd::load::load_recording;
+use dlc_store::{PartWriter, PartitionCommit, Store, read_parquet_columns, writer_properties};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::config::{FeaturesConfig, Protocol, TimeHeadway};
+use crate::error::{FeaturesError, Result};
+use crate::scene::{
+    CaseFeatures, CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_NEIGHBOURS, Scratch, VEHICLES,
+    case_features,
+};
+
+/// Table names this stage reads and writes.
+pub mod tables {
+    /// Input: one row per case (written by `dlc-label`).
+    pub const CASES: &str = "cases";
+    /// Input: one row per track and frame (written by ingest).
+    pub const TRACKS: &str = "tracks";
+    /// Output: one row per case.
+    pub const FEATURES: &str = "features";
+}
+
+/// Version tag recorded with each partition's inputs: a change of the computation forces recomputation.
+const FEATURES_VERSION: &str = concat!("dlc-features ", env!("CARGO_PKG_VERSION"), " layout 1");
+
+/// What happened to one recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PartitionStatus {
+    /// Computed and committed.
+    Computed,
+    /// Inputs and config unchanged: left as is.
+    Unchanged,
+}
+
+/// Per-recording outcome.
+#[derive(Debug, Clone, Serialize)]
+pub struct RecordingFeatures {
+    /// Recording id.
+    pub id: u32,
+    /// Outcome.
+    pub status: PartitionStatus,
+    /// Cases in the partition.
+    pub cases: u64,
+    /// Cases with each neighbour present (P … ASR); zeros when unchanged.
+    pub present: [u64; N_NEIGHBOURS],
+    /// Seconds spent.
+    pub seconds: f64,
+}
+
+/// Outcome of [`compute_features`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FeaturesReport {
+    /// Per recording, by id.
+    pub recordings: Vec<RecordingFeatures>,
+    /// Protocol used.
+    pub protocol: Protocol,
+    /// Wall time in seconds.
+    pub seconds: f64,
+}
+
+impl FeaturesReport {
+    /// Cases over all recordings (computed or unchanged).
+    pub fn cases(&self) -> u64 {
+        self.recordings.iter().map(|r| r.cases).sum()
+    }
+
+    /// Cases computed in this run.
+    pub fn computed_cases(&self) -> u64 {
+        self.recordings.iter().filter(|r| r.status == PartitionStatus::Computed).map(|r| r.cases).sum()
+    }
+}
+
+impl fmt::Display for FeaturesReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let computed = self.recordings.iter().filter(|r| r.status == PartitionStatus::Computed).count();
+        let n = self.computed_cases();
+        writeln!(
+            f,
+            "{} recordings ({} protocol): {computed} computed ({n} cases), {} unchanged; {:.2} s ({:.0} cases/s)",
+            self.recordings.len(),
+            self.protocol.name(),
+            self.recordings.len() - computed,
+            self.seconds,
+            n as f64 / self.seconds.max(1e-9)
+        )?;
+        if n > 0 {
+            let mut present = [0u64; N_NEIGHBOURS];
+            for r in &self.recordings {
+                for (p, q) in present.iter_mut().zip(r.present) {
+                    *p += q;
+                }
+            }
+            let parts: Vec<String> = VEHICLES[1..]
+                .iter()
+                .zip(present)
+                .map(|(v, p)| format!("{} {:.0}%", v.name(), 100.0 * p as f64 / n as f64))
+                .collect();
+            writeln!(f, "neighbours present: {}", parts.join(", "))?;
+        }
+        Ok(())
+    }
+}
+
+/// Schema of the `features` store (see the crate docs).
+pub fn features_schema() -> SchemaRef {
+    let fsl = |name: &str, item: DataType, n: usize| {
+        Field::new(name, DataType::FixedSizeList(Arc::new(Field::new("item", item, false)), n as i32), false)
+    };
+    Arc::new(Schema::new(vec![
+        Field::new("case_id", DataType::Int64, false),
+        Field::new("recording_id", DataType::Int32, false),
+        Field::new("track_id", DataType::Int32, false),
+        Field::new("label", DataType::Int32, false),
+        Field::new("window_start_frame", DataType::Int32, false),
+        Field::new("window_end_frame", DataType::Int32, false),
+        fsl("dop", DataType::Float32, DOP_LEN),
+        fsl("factors", DataType::Float32, N_FACTORS),
+        fsl("mask", DataType::Boolean, N_NEIGHBOURS),
+        fsl("neighbour_ids", DataType::Int32, N_NEIGHBOURS),
+    ]))
+}
+
+/// One row of the `cases` store, as this stage needs it.
+#[derive(Debug, Clone, Copy)]
+struct CaseRow {
+    case_id: i64,
+    track_id: i32,
+    label: i32,
+    start: i32,
+    end: i32,
+}
+
+/// Recording ids with a `cases` partition.
+fn case_recordings(store: &Store) -> Result<Vec<u32>> {
+    let t = store.table(tables::CASES).ok_or_else(|| FeaturesError::MissingTable {
+        store: store.root().to_path_buf(),
+        table: tables::CASES,
+        detail: String::new(),
+    })?;
+    let mut ids = Vec::new();
+    for k in t.partitions.keys() {
+        ids.push(k.parse::<u32>().map_err(|_| FeaturesError::Format {
+            store: store.root().to_path_buf(),
+            table: tables::CASES,
+            recording: 0,
+            message: format!("partition key `{k}` is not a recording id"),
+        })?);
+    }
+    Ok(ids)
+}
+
+fn read_cases(store: &Store, recording: u32) -> Result<Vec<CaseRow>> {
+    let key = format!("{recording:02}");
+    let bad = |message: String| FeaturesError::Format {
+        store: store.root().to_path_buf(),
+        table: tables::CASES,
+        recording,
+        message,
+    };
+    let files = store.partition_files(tables::CASES, &key).ok_or_else(|| {
+        FeaturesError::MissingPartition { store: store.root().to_path_buf(), table: tables::CASES, recording }
+    })?;
+    let names = ["case_id", "track_id", "label", "window_start_frame", "window_end_frame"];
+    let mut out = Vec::new();
+    for f in &files {
+        for b in read_parquet_columns(f, Some(&names))? {
+            let col = |name: &str| {
+                b.column_by_name(name).ok_or_else(|| bad(format!("{}: no column `{name}`", f.display())))
+            };
+            let i32col = |name: &str| -> Result<&Int32Array> {
+                let c = col(name)?;
+                let a = c
+                    .as_any()
+                    .downcast_ref::<Int32Array>()
+                    .ok_or_else(|| bad(format!("column `{name}` is {}, expected Int32", c.data_type())))?;
+                if a.null_count() > 0 {
+                    return Err(bad(format!("column `{name}` has nulls")));
+                }
+                Ok(a)
+            };
+            let c = col("case_id")?;
+            let case_id = c
+                .as_any()
+                .downcast_ref::<Int64Array>()
+                .ok_or_else(|| bad(format!("column `case_id` is {}, expected Int64", c.data_type())))?;
+            if case_id.null_count() > 0 {
+                return Err(bad("column `case_id` has nulls".into()));
+            }
+            let (track, label, start, end) = (
+                i32col("track_id")?,
+                i32col("label")?,
+                i32col("window_start_frame")?,
+                i32col("window_end_frame")?,
+            );
+            for r in 0..b.num_rows() {
+                out.push(CaseRow {
+                    case_id: case_id.value(r),
+                    track_id: track.value(r),
+                    label: label.value(r),
+                    start: start.value(r),
+                    end: end.value(r),
+                });
+            }
+        }
+    }
+    out.sort_by_key(|c| c.case_id);
+    Ok(out)
+}
+
+fn partition_inputs(store: &Store, recording: u32, cfg: &FeaturesConfig) -> Result<BTreeMap<String, String>> {
+    let key = format!("{recording:02}");
+    let describe = |table: &'static str| -> Result<String> {
+        let p = store.partition(table, &key).ok_or_else(|| FeaturesError::MissingPartition {
+            store: store.root().to_path_buf(),
+            table,
+            recording,
+        })?;
+        let inputs = serde_json::to_string(&p.inputs).unwrap_or_default();
+        Ok(format!("g{} rows {} {inputs}", p.generation, p.rows))
+    };
+    let mut m = BTreeMap::new();
+    m.insert(tables::CASES.to_string(), describe(tables::CASES)?);
+    m.insert(tables::TRACKS.to_string(), describe(tables::TRACKS)?);
+    m.insert("config".to_string(), cfg.fingerprint());
+    m.insert("version".to_string(), FEATURES_VERSION.to_string());
+    Ok(m)
+}
+
+/// Computes the `features` store of the store at `store_dir` from its `cases` and `tracks` tables, one
+/// partition per recording with cases, in parallel over recordings. `on_case_done(n)` is called as `n` more
+/// cases are finished (or found unchanged).
+pub fn compute_features(
+    store_dir: &Path,
+    cfg: &FeaturesConfig,
+    on_case_done: &(dyn Fn(u64) + Sync),
+) -> Result<FeaturesReport> {
+    cfg.validate()?;
+    let started = Instant::now();
+    // A read-only snapshot for loading (commits below only touch the `features` table); read first, so a
+    // folder that is not a store is reported as such and left alone.
+    let snapshot = Store::open_read(store_dir)?;
+    let recordings = case_recordings(&snapshot)?;
+    let store = Store::open(store_dir)?;
+    let store = Mutex::new(store);
+    let abort = AtomicBool::new(false);
+    let mut results: Vec<Result<RecordingFeatures>> = recordings
+        .par_iter()
+        .map(|&rec| {
+            if abort.load(Ordering::Relaxed) {
+                return Err(FeaturesError::Cancelled);
+            }
+            let r = compute_one(&snapshot, &store, rec, cfg, &abort, on_case_done);
+            if r.is_err() {
+                abort.store(true, Ordering::Relaxed);
+            }
+            r
+        })
+        .collect();
+    if let Some(pos) =
+        results.iter().position(|r| matches!(r, Err(e) if !matches!(e, FeaturesError::Cancelled)))
+    {
+        return Err(results.swap_remove(pos).err().unwrap_or(FeaturesError::Cancelled));
+    }
+    let mut recordings = results.into_iter().collect::<Result<Vec<_>>>()?;
+    recordings.sort_by_key(|r| r.id);
+    Ok(FeaturesReport { recordings, protocol: cfg.protocol, seconds: started.elapsed().as_secs_f64() })
+}
+
+/// Cases per parallel work item inside one recording.
+const CHUNK: usize = 256;
+
+fn compute_one(
+    snapshot: &Store,
+    store: &Mutex<Store>,
+    recording: u32,
+    cfg: &FeaturesConfig,
+    abort: &AtomicBool,
+    on_case_done: &(dyn Fn(u64) + Sync),
+) -> Result<RecordingFeatures> {
+    let started = Instant::now();
+    let key = format!("{recording:02}");
+    let inputs = partition_inputs(snapshot, recording, cfg)?;
+    if !cfg.force
+        && let Some(p) = snapshot.partition(tables::FEATURES, &key)
+        && p.inputs == inputs
+    {
+        on_case_done(p.rows);
+        return Ok(RecordingFeatures {
+            id: recording,
+            status: PartitionStatus::Unchanged,
+            cases: p.rows,
+            present: [0; N_NEIGHBOURS],
+            seconds: started.elapsed().as_secs_f64(),
+        });
+    }
+    let cases = read_cases(snapshot, recording)?;
+    let rec = load_recording(snapshot, recording, cfg.protocol.series_columns())?;
+    let t_h = cfg.effective_t_h();
+    let chunks: Vec<Result<Vec<CaseFeatures>>> = cases
+        .par_chunks(CHUNK)
+        .map(|chunk| {
+            if abort.load(Ordering::Relaxed) {
+                return Err(FeaturesError::Cancelled);
+            }
+            let mut scratch = Scratch::default();
+            let out = chunk
+                .iter()
+                .map(|c| {
+                    let w = CaseWindow { track_id: c.track_id, start_frame: c.start, end_frame: c.end };
+                    case_features(&rec, &w, cfg.protocol, t_h, &mut scratch).map_err(|message| {
+                        FeaturesError::Case { recording, case_id: c.case_id, track_id: c.track_id, message }
+                    })
+                })
+                .collect::<Result<Vec<_>>>()?;
+            on_case_done(chunk.len() as u64);
+            Ok(out)
+        })
+        .collect();
+    let mut features = Vec::with_capacity(cases.len());
+    for c in chunks {
+        features.extend(c?);
+    }
+    let batch = features_batch(recording, &cases, &features)?;
+    let mut present = [0u64; N_NEIGHBOURS];
+    for f in &features {
+        for (p, m) in present.iter_mut().zip(f.mask) {
+            *p += u64::from(m);
+        }
+    }
+    let tmp = store.lock().map_err(|_| FeaturesError::Cancelled)?.tmp_path("features");
+    let mut w = PartWriter::create(tmp, features_schema(), writer_properties(cfg.zstd_level))?;
+    w.write(&batch)?;
+    let (path, rows) = w.finish()?;
+    let t_h_text = match t_h {
+        TimeHeadway::Seconds(s) => serde_json::json!(s),
+        TimeHeadway::EgoThw => serde_json::json!("ego_thw"),
+    };
+    let info = serde_json::json!({
+        "protocol": cfg.protocol.name(),
+        "t_h": t_h_text,
+        "vehicles": VEHICLES.iter().map(|v| v.name()).collect::<Vec<_>>(),
+        "dop_features": cfg.protocol.features(),
+        "dop_stats": cfg.protocol.stats().iter().map(|s| s.name()).collect::<Vec<_>>(),
+        "factors": FACTOR_NAMES,
+        "present": VEHICLES[1..].iter().map(|v| v.name()).zip(present).collect::<BTreeMap<_, _>>(),
+    });
+    let commit = PartitionCommit {
+        table: tables::FEATURES.to_string(),
+        key,
+        tmp_files: vec![path],
+        rows,
+        inputs,
+        info,
+    };
+    store.lock().map_err(|_| FeaturesError::Cancelled)?.commit(vec![commit])?;
+    Ok(RecordingFeatures {
+        id: recording,
+        status: PartitionStatus::Computed,
+        cases: rows,
+        present,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+fn fixed_list(item: DataType, n: usize, values: ArrayRef) -> Result<ArrayRef> {
+    let field = Arc::new(Field::new("item", item, false));
+    Ok(Arc::new(FixedSizeListArray::try_new(field, n as i32, values, None)?))
+}
+
+fn features_batch(recording: u32, cases: &[CaseRow], f: &[CaseFeatures]) -> Result<RecordBatch> {
+    let i32s = |g: &dyn Fn(&CaseRow) -> i32| -> ArrayRef {
+        Arc::new(Int32Array::from(cases.iter().map(g).collect::<Vec<_>>()))
+    };
+    let dop: Vec<f32> = f.iter().flat_map(|c| c.dop).collect();
+    let factors: Vec<f32> = f.iter().flat_map(|c| c.factors).collect();
+    let mask: Vec<bool> = f.iter().flat_map(|c| c.mask).collect();
+    let ids: Vec<i32> = f.iter().flat_map(|c| c.neighbour_ids).collect();
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(cases.iter().map(|c| c.case_id).collect::<Vec<_>>())),
+        i32s(&|_| recording as i32),
+        i32s(&|c| c.track_id),
+        i32s(&|c| c.label),
+        i32s(&|c| c.start),
+        i32s(&|c| c.end),
+        fixed_list(DataType::Float32, DOP_LEN, Arc::new(Float32Array::from(dop)))?,
+        fixed_list(DataType::Float32, N_FACTORS, Arc::new(Float32Array::from(factors)))?,
+        fixed_list(DataType::Boolean, N_NEIGHBOURS, Arc::new(BooleanArray::from(mask)))?,
+        fixed_list(DataType::Int32, N_NEIGHBOURS, Arc::new(Int32Array::from(ids)))?,
+    ];
+    Ok(RecordBatch::try_new(features_schema(), cols)?)
+}
+
+/// Features of many cases as contiguous buffers, in recording order then `case_id` order.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FeatureSet {
+    /// Protocol the features were computed with (`None` when the set is empty).
+    pub protocol: Option<Protocol>,
+    /// Case ids.
+    pub case_id: Vec<i64>,
+    /// Recording of each case.
+    pub recording_id: Vec<u32>,
+    /// Ego track of each case.
+    pub track_id: Vec<i32>,
+    /// Window end (decision) frame of each case.
+    pub decision_frame: Vec<i32>,
+    /// Class: 0 keep, 1 left, 2 right.
+    pub label: Vec<u8>,
+    /// `n × 448` DOP tensors, `[vehicle][feature][stat]`.
+    pub dop: Vec<f32>,
+    /// `n × 10` traffic factors.
+    pub factors: Vec<f32>,
+    /// `n × 7` neighbour presence, 0.0 / 1.0.
+    pub mask: Vec<f32>,
+    /// `n × 7` neighbour track ids (0 = none).
+    pub neighbour_ids: Vec<i32>,
+}
+
+impl FeatureSet {
+    /// Number of cases.
+    pub fn len(&self) -> usize {
+        self.case_id.len()
+    }
+
+    /// True when there are no cases.
+    pub fn is_empty(&self) -> bool {
+        self.case_id.is_empty()
+    }
+
+    /// Case `i`'s DOP tensor.
+    pub fn dop_of(&self, i: usize) -> &[f32] {
+        &self.dop[i * DOP_LEN..(i + 1) * DOP_LEN]
+    }
+
+    /// Case `i`'s traffic factors.
+    pub fn factors_of(&self, i: usize) -> &[f32] {
+        &self.factors[i * N_FACTORS..(i + 1) * N_FACTORS]
+    }
+
+    /// Case `i`'s neighbour mask.
+    pub fn mask_of(&self, i: usize) -> &[f32] {
+        &self.mask[i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS]
+    }
+}
+
+/// Opens the store at `store_dir` read-only and loads its features (see [`load_features`]).
+pub fn load_features_dir(store_dir: &Path, recordings: Option<&[u32]>) -> Result<FeatureSet> {
+    load_features(&Store::open_read(store_dir)?, recordings)
+}
+
+/// Loads the `features` store: every recording, or only `recordings` (each must be present).
+pub fn load_features(store: &Store, recordings: Option<&[u32]>) -> Result<FeatureSet> {
+    let table = store.table(tables::FEATURES).ok_or_else(|| FeaturesError::MissingTable {
+        store: store.root().to_path_buf(),
+        table: tables::FEATURES,
+        detail: String::new(),
+    })?;
+    let mut keys: Vec<(u32, String)> = match recordings {
+        Some(ids) => ids.iter().map(|&id| (id, format!("{id:02}"))).collect(),
+        None => table.partitions.keys().map(|k| (k.parse().unwrap_or(0), k.clone())).collect(),
+    };
+    keys.sort();
+    keys.dedup();
+    let mut set = FeatureSet::default();
+    for (id, key) in keys {
+        let part = table.partitions.get(&key).ok_or_else(|| FeaturesError::MissingPartition {
+            store: store.root().to_path_buf(),
+            table: tables::FEATURES,
+            recording: id,
+        })?;
+        let bad = |message: String| FeaturesError::Format {
+            store: store.root().to_path_buf(),
+            table: tables::FEATURES,
+            recording: id,
+            message,
+        };
+        let protocol = match part.info.get("protocol").and_then(|p| p.as_str()) {
+            Some("paper") => Protocol::Paper,
+            Some("authors") => Protocol::Authors,
+            other => return Err(bad(format!("partition info names no known protocol ({other:?})"))),
+        };
+        if let Some(p) = set.protocol
+            && p != protocol
+        {
+            return Err(bad(format!(
+                "computed with the {} protocol, other recordings with {} (re-run `dlc features --force`)",
+                protocol.name(),
+                p.name()
+            )));
+        }
+        set.protocol = Some(protocol);
+        for f in &part.files {
+            for b in read_parquet_columns(&store.root().join(f), None)? {
+                append_batch(&mut set, &b, &bad)?;
+            }
+        }
+    }
+    Ok(set)
+}
+
+fn append_batch(set: &mut FeatureSet, b: &RecordBatch, bad: &dyn Fn(String) -> FeaturesError) -> Result<()> {
+    let n = b.num_rows();
+    let col = |name: &str| b.column_by_name(name).ok_or_else(|| bad(format!("no column `{name}`")));
+    let typed = |name: &str, want: &str| bad(format!("column `{name}` is not {want}"));
+    let i32s = |name: &str| -> Result<Vec<i32>> {
+        let c = col(name)?;
+        let a = c.as_any().downcast_ref::<Int32Array>().ok_or_else(|| typed(name, "Int32"))?;
+        Ok(a.values().to_vec())
+    };
+    let c = col("case_id")?;
+    let ids = c.as_any().downcast_ref::<Int64Array>().ok_or_else(|| typed("case_id", "Int64"))?;
+    set.case_id.extend_from_slice(ids.values());
+    set.recording_id.extend(i32s("recording_id")?.into_iter().map(|v| v.max(0) as u32));
+    set.track_id.extend(i32s("track_id")?);
+    set.decision_frame.extend(i32s("window_end_frame")?);
+    set.label.extend(i32s("label")?.into_iter().map(|v| v.clamp(0, 255) as u8));
+    let list = |name: &str, size: usize| -> Result<ArrayRef> {
+        let c = col(name)?;
+        let l = c
+            .as_any()
+            .downcast_ref::<FixedSizeListArray>()
+            .ok_or_else(|| typed(name, "a fixed-size list"))?;
+        if l.value_length() as usize != size || l.values().len() != n * size {
+            return Err(bad(format!("column `{name}` does not hold {size} values per case")));
+        }
+        Ok(Arc::clone(l.values()))
+    };
+    let f32s = |name: &str, size: usize| -> Result<Vec<f32>> {
+        let v = list(name, size)?;
+        let a = v.as_any().downcast_ref::<Float32Array>().ok_or_else(|| typed(name, "a list of Float32"))?;
+        Ok(a.values().to_vec())
+    };
+    set.dop.extend(f32s("dop", DOP_LEN)?);
+    set.factors.extend(f32s("factors", N_FACTORS)?);
+    let m = list("mask", N_NEIGHBOURS)?;
+    let m = m.as_any().downcast_ref::<BooleanArray>().ok_or_else(|| typed("mask", "a list of Boolean"))?;
+    set.mask.extend(m.values().iter().map(|v| if v { 1.0 } else { 0.0 }));
+    let ids = list("neighbour_ids", N_NEIGHBOURS)?;
+    let ids =
+        ids.as_any().downcast_ref::<Int32Array>().ok_or_else(|| typed("neighbour_ids", "a list of Int32"))?;
+    set.neighbour_ids.extend_from_slice(ids.values());
+    Ok(())
+}

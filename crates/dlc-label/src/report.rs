@@ -1,0 +1,137 @@
+//! The labelling report: events by direction and kind, cases by label, drops by reason, and the
+//! t_start − t_cross distribution; printed by `dlc label` and saved as JSON.
+
+use std::collections::BTreeMap;
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+use crate::truth::TruthComparison;
+
+/// Counts of one recording (also stored in its partition, so unchanged recordings need no relabelling).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RecordingCounts {
+    /// Events by `"<kind> <direction>"`, e.g. `"DLC left"`.
+    pub events: BTreeMap<String, u64>,
+    /// Cases by label name (`keep`, `left`, `right`).
+    pub cases: BTreeMap<String, u64>,
+    /// Events that did not become cases, by reason.
+    pub drops: BTreeMap<String, u64>,
+    /// t_start − t_cross of DLC events (s).
+    pub start_offsets_s: Vec<f64>,
+}
+
+impl RecordingCounts {
+    /// Adds another recording's counts.
+    pub fn add(&mut self, o: &RecordingCounts) {
+        for (map, other) in
+            [(&mut self.events, &o.events), (&mut self.cases, &o.cases), (&mut self.drops, &o.drops)]
+        {
+            for (k, v) in other {
+                *map.entry(k.clone()).or_default() += v;
+            }
+        }
+        self.start_offsets_s.extend_from_slice(&o.start_offsets_s);
+    }
+}
+
+/// Quantile summary.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Quantiles {
+    /// Values.
+    pub n: usize,
+    /// Median.
+    pub median: f64,
+    /// 5th percentile.
+    pub p5: f64,
+    /// 95th percentile.
+    pub p95: f64,
+}
+
+/// Linear-interpolation percentile (numpy's default) of sorted values.
+pub fn percentile_sorted(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q / 100.0 * (sorted.len() - 1) as f64;
+    let lo = pos.floor() as usize;
+    let hi = pos.ceil() as usize;
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+/// Median, 5th and 95th percentile.
+pub fn quantiles(values: &[f64]) -> Quantiles {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    Quantiles {
+        n: v.len(),
+        median: percentile_sorted(&v, 50.0),
+        p5: percentile_sorted(&v, 5.0),
+        p95: percentile_sorted(&v, 95.0),
+    }
+}
+
+/// The whole report.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LabellingReport {
+    /// Protocol name.
+    pub protocol: String,
+    /// Recordings labelled.
+    pub recordings: Vec<u32>,
+    /// Recordings recomputed (the rest were unchanged).
+    pub relabelled: Vec<u32>,
+    /// Totals.
+    pub totals: RecordingCounts,
+    /// t_start − t_cross over DLC events.
+    pub start_offset_s: Quantiles,
+    /// Ground-truth comparison, when asked for.
+    pub truth: Option<TruthComparison>,
+    /// Wall time (s).
+    pub seconds: f64,
+}
+
+impl fmt::Display for LabellingReport {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let t = &self.totals;
+        let sum = |m: &BTreeMap<String, u64>| m.values().sum::<u64>();
+        writeln!(
+            f,
+            "labelled {} recordings ({} recomputed) with protocol {} in {:.2} s",
+            self.recordings.len(),
+            self.relabelled.len(),
+            self.protocol,
+            self.seconds
+        )?;
+        let show = |m: &BTreeMap<String, u64>| {
+            m.iter().map(|(k, v)| format!("{k}: {v}")).collect::<Vec<_>>().join(", ")
+        };
+        writeln!(f, "events: {} ({})", sum(&t.events), show(&t.events))?;
+        writeln!(f, "cases:  {} ({})", sum(&t.cases), show(&t.cases))?;
+        writeln!(f, "drops:  {} ({})", sum(&t.drops), show(&t.drops))?;
+        let q = &self.start_offset_s;
+        writeln!(
+            f,
+            "t_start − t_cross (DLC, s): median {:.2}, 5% {:.2}, 95% {:.2} (n = {})",
+            q.median, q.p5, q.p95, q.n
+        )?;
+        if let Some(tr) = &self.truth {
+            write!(f, "{tr}")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentiles_match_numpy_linear() {
+        // numpy.percentile([1, 2, 3, 4], [5, 50, 95]) = [1.15, 2.5, 3.85]
+        let v = [1.0, 2.0, 3.0, 4.0];
+        assert!((percentile_sorted(&v, 5.0) - 1.15).abs() < 1e-12);
+        assert_eq!(percentile_sorted(&v, 50.0), 2.5);
+        assert!((percentile_sorted(&v, 95.0) - 3.85).abs() < 1e-12);
+        assert_eq!(quantiles(&[3.0, 1.0, 2.0]).median, 2.0);
+    }
+}

@@ -1,0 +1,329 @@
+//! `dlc label`: reads the ingested store, labels every selected recording in parallel and commits the
+//! `events` and `cases` partitions of each recording atomically; recordings whose tracks and config are
+//! unchanged are skipped.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::Instant;
+
+use dlc_highd::load::{SeriesColumn, load_recording, stored_recording_ids};
+use dlc_store::{PartitionCommit, Store, write_parquet_file};
+use rayon::prelude::*;
+
+use crate::cases::{DropReason, WindowRules, decision_row, keep_windows, lane_change_window};
+use crate::config::{LabelConfig, Protocol};
+use crate::error::Result;
+use crate::events::{EventKind, Timing, detect_events};
+use crate::report::{LabellingReport, RecordingCounts, quantiles};
+use crate::schema::{
+    CASES, CaseRecord, EVENTS, EventRecord, cases_batch, cases_schema, events_batch, events_schema,
+};
+use crate::truth::{compare_with_truth, read_truth};
+
+/// Stride of ids per recording: `id = recording · 10⁷ + n`.
+pub const ID_STRIDE: i64 = 10_000_000;
+
+/// Labels of one recording.
+#[derive(Debug, Clone)]
+pub struct RecordingLabels {
+    /// Events.
+    pub events: Vec<EventRecord>,
+    /// Cases.
+    pub cases: Vec<CaseRecord>,
+    /// Counts.
+    pub counts: RecordingCounts,
+}
+
+/// Labels one loaded recording (pure apart from the data it is given).
+pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig) -> RecordingLabels {
+    let fr = rec.frame_rate;
+    let frames = |s: f64| cfg.frames(s, fr).max(0) as usize;
+    let timing = Timing {
+        smooth_half: frames(cfg.smooth_s) / 2,
+        threshold: cfg.v_lat_start,
+        min_rows: frames(cfg.start_min_s),
+        max_rows: frames(cfg.start_max_s),
+    };
+    let rules = WindowRules {
+        protocol: cfg.protocol,
+        window_rows: frames(cfg.window_s).max(1),
+        react_rows: frames(cfg.t_react),
+        drop_incomplete_end: cfg.drop_incomplete_end,
+        keep_min_rows: frames(cfg.keep_min_s),
+        keep_windows: cfg.keep_windows(),
+    };
+    let layout = match cfg.merge_lanes.get(&rec.id.to_string()) {
+        Some(lanes) => rec.layout.clone().with_acceleration_lanes(lanes.clone()),
+        None => rec.layout.clone(),
+    };
+    let mut out =
+        RecordingLabels { events: Vec::new(), cases: Vec::new(), counts: RecordingCounts::default() };
+    let rid = rec.id as i32;
+    for t in &rec.tracks {
+        if t.is_empty() {
+            continue;
+        }
+        let events = detect_events(t.driving_direction, &t.lane, &t.v_lat, &timing, &|l| {
+            layout.is_acceleration_lane(l)
+        });
+        let frame = |row: usize| t.frame[row];
+        for (k, e) in events.iter().enumerate() {
+            let event_id = rid as i64 * ID_STRIDE + out.events.len() as i64;
+            let window = lane_change_window(&events, k, &t.lane, &rules);
+            let status = match window {
+                Ok((ws, we)) => {
+                    out.cases.push(CaseRecord {
+                        case_id: 0,
+                        recording_id: rid,
+                        track_id: t.id,
+                        label: e.direction.label(),
+                        window_start_frame: frame(ws),
+                        window_end_frame: frame(we),
+                        decision_frame: frame(we),
+                        event_id: Some(event_id),
+                        driving_direction: i32::from(t.driving_direction),
+                        lane_id: t.lane[we],
+                    });
+                    *out.counts.cases.entry(e.direction.name().to_string()).or_default() += 1;
+                    "case".to_string()
+                }
+                Err(reason) => {
+                    *out.counts.drops.entry(reason.name().to_string()).or_default() += 1;
+                    reason.name().to_string()
+                }
+            };
+            *out.counts.events.entry(format!("{} {}", e.kind.name(), e.direction.name())).or_default() += 1;
+            let offset = (e.start_row as f64 - e.cross_row as f64) / fr;
+            if e.kind == EventKind::Dlc {
+                out.counts.start_offsets_s.push(offset);
+            }
+            out.events.push(EventRecord {
+                recording_id: rid,
+                track_id: t.id,
+                event_id,
+                driving_direction: i32::from(t.driving_direction),
+                from_lane: e.from_lane,
+                to_lane: e.to_lane,
+                direction: e.direction.name().to_string(),
+                kind: e.kind.name().to_string(),
+                start_frame: frame(e.start_row),
+                cross_frame: frame(e.cross_row),
+                end_frame: frame(e.end_row),
+                decision_frame: t.first_frame() + decision_row(e, &rules) as i32,
+                start_clamped: e.start_clamped,
+                end_clamped: e.end_clamped,
+                end_unobserved: e.end_unobserved,
+                case_status: status,
+                start_offset_s: offset,
+                track_first_frame: t.first_frame(),
+                track_last_frame: t.last_frame(),
+            });
+        }
+        for (ws, we) in keep_windows(&t.lane, !events.is_empty(), &rules) {
+            out.cases.push(CaseRecord {
+                case_id: 0,
+                recording_id: rid,
+                track_id: t.id,
+                label: 0,
+                window_start_frame: frame(ws),
+                window_end_frame: frame(we),
+                decision_frame: frame(we),
+                event_id: None,
+                driving_direction: i32::from(t.driving_direction),
+                lane_id: t.lane[we],
+            });
+            *out.counts.cases.entry("keep".to_string()).or_default() += 1;
+        }
+    }
+    out.cases.sort_by_key(|c| (c.track_id, c.window_end_frame, c.label));
+    for (n, c) in out.cases.iter_mut().enumerate() {
+        c.case_id = rid as i64 * ID_STRIDE + n as i64;
+    }
+    out
+}
+
+/// Labels the store at `store_dir`; with `truth_dir`, compares events with `NN_laneChanges.csv` files there.
+/// `force` relabels unchanged recordings. `on_recording_done` is called after each recording.
+pub fn label_store(
+    store_dir: &Path,
+    cfg: &LabelConfig,
+    truth_dir: Option<&Path>,
+    force: bool,
+    on_recording_done: &(dyn Fn(u32) + Sync),
+) -> Result<LabellingReport> {
+    cfg.validate()?;
+    let started = Instant::now();
+    let store = Mutex::new(Store::open(store_dir)?);
+    let (ids, config_hash) = {
+        let s = store.lock().map_err(|_| poisoned())?;
+        let mut ids = stored_recording_ids(&s);
+        if let Some(sel) = cfg.recording_selection() {
+            let sel = dlc_highd::parse_selection(&sel)?;
+            ids.retain(|i| sel.contains(i));
+        }
+        let json = serde_json::to_string(cfg).unwrap_or_default();
+        (ids, format!("xxh3-64:{:016x}", xxhash_rust::xxh3::xxh3_64(json.as_bytes())))
+    };
+    let results = ids
+        .par_iter()
+        .map(|&id| -> Result<(u32, bool, RecordingLabels)> {
+            let key = format!("{id:02}");
+            let mut inputs = BTreeMap::new();
+            {
+                let s = store.lock().map_err(|_| poisoned())?;
+                let tracks = s.partition(dlc_highd::columns::tables::TRACKS, &key);
+                inputs.insert(
+                    "tracks".to_string(),
+                    tracks.map(|p| format!("g{}", p.generation)).unwrap_or_default(),
+                );
+                inputs.insert("config".to_string(), config_hash.clone());
+                inputs.insert(
+                    "labeller".to_string(),
+                    concat!("dlc-label ", env!("CARGO_PKG_VERSION")).to_string(),
+                );
+                if !force
+                    && let (Some(ev), Some(ca)) = (s.partition(EVENTS, &key), s.partition(CASES, &key))
+                    && ev.inputs == inputs
+                    && ca.inputs == inputs
+                    && let Ok(saved) = serde_json::from_value::<SavedPartition>(ev.info.clone())
+                {
+                    on_recording_done(id);
+                    return Ok((
+                        id,
+                        false,
+                        RecordingLabels { events: saved.events, cases: Vec::new(), counts: saved.counts },
+                    ));
+                }
+            }
+            let rec = {
+                let s = store.lock().map_err(|_| poisoned())?;
+                let root = s.root().to_path_buf();
+                drop(s);
+                load_recording(&Store::open_read(&root)?, id, &[SeriesColumn::VLat])?
+            };
+            let labels = label_recording(&rec, cfg);
+            let (tmp_e, tmp_c) = {
+                let s = store.lock().map_err(|_| poisoned())?;
+                (s.tmp_path(EVENTS), s.tmp_path(CASES))
+            };
+            let (pe, ne) = write_parquet_file(tmp_e, events_schema(), &[events_batch(&labels.events)?], 3)?;
+            let (pc, nc) = write_parquet_file(tmp_c, cases_schema(), &[cases_batch(&labels.cases)?], 3)?;
+            let info = serde_json::to_value(SavedPartition {
+                counts: labels.counts.clone(),
+                events: labels.events.clone(),
+            })
+            .unwrap_or(serde_json::Value::Null);
+            let commit = |table: &str, file, rows| PartitionCommit {
+                table: table.to_string(),
+                key: key.clone(),
+                tmp_files: vec![file],
+                rows,
+                inputs: inputs.clone(),
+                info: if table == EVENTS { info.clone() } else { serde_json::Value::Null },
+            };
+            store
+                .lock()
+                .map_err(|_| poisoned())?
+                .commit(vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)])?;
+            on_recording_done(id);
+            Ok((id, true, labels))
+        })
+        .collect::<Result<Vec<_>>>()?;
+
+    let mut totals = RecordingCounts::default();
+    let mut relabelled = Vec::new();
+    let mut all_events = Vec::new();
+    for (id, fresh, labels) in &results {
+        totals.add(&labels.counts);
+        if *fresh {
+            relabelled.push(*id);
+        }
+        all_events.extend(labels.events.iter().cloned());
+    }
+    let truth = match truth_dir {
+        Some(dir) => {
+            let mut changes = Vec::new();
+            for id in &ids {
+                changes.extend(read_truth(dir, *id)?.unwrap_or_default());
+            }
+            let s = store.lock().map_err(|_| poisoned())?;
+            let fr = ids.first().map(|id| frame_rate_of(&s, *id)).transpose()?.unwrap_or(25.0);
+            Some(compare_with_truth(&all_events, &changes, fr))
+        }
+        None => None,
+    };
+    let report = LabellingReport {
+        protocol: match cfg.protocol {
+            Protocol::Paper => "paper".into(),
+            Protocol::Authors => "authors".into(),
+        },
+        recordings: ids,
+        relabelled,
+        start_offset_s: quantiles(&totals.start_offsets_s),
+        totals,
+        truth,
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    let s = store.lock().map_err(|_| poisoned())?;
+    let json = serde_json::to_vec_pretty(&ReportJson::from(&report)).unwrap_or_default();
+    dlc_store::write_atomic(&s.root().join("labelling.json"), &json)?;
+    Ok(report)
+}
+
+/// What an `events` partition keeps in its manifest info, so an unchanged recording's report needs no relabel.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct SavedPartition {
+    counts: RecordingCounts,
+    events: Vec<EventRecord>,
+}
+
+/// The saved report without the raw offsets list.
+#[derive(serde::Serialize)]
+struct ReportJson<'a> {
+    protocol: &'a str,
+    recordings: &'a [u32],
+    events: &'a BTreeMap<String, u64>,
+    cases: &'a BTreeMap<String, u64>,
+    drops: &'a BTreeMap<String, u64>,
+    start_offset_s: &'a crate::report::Quantiles,
+    truth: &'a Option<crate::truth::TruthComparison>,
+}
+
+impl<'a> From<&'a LabellingReport> for ReportJson<'a> {
+    fn from(r: &'a LabellingReport) -> Self {
+        ReportJson {
+            protocol: &r.protocol,
+            recordings: &r.recordings,
+            events: &r.totals.events,
+            cases: &r.totals.cases,
+            drops: &r.totals.drops,
+            start_offset_s: &r.start_offset_s,
+            truth: &r.truth,
+        }
+    }
+}
+
+fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {
+    let files = store
+        .partition_files(dlc_highd::columns::tables::RECORDINGS, &format!("{id:02}"))
+        .unwrap_or_default();
+    for f in files {
+        for b in dlc_store::read_parquet_columns(&f, Some(&["frameRate"]))? {
+            if let Some(a) = b.column(0).as_any().downcast_ref::<arrow::array::Int32Array>()
+                && !a.is_empty()
+            {
+                return Ok(f64::from(a.value(0)));
+            }
+        }
+    }
+    Ok(25.0)
+}
+
+fn poisoned() -> crate::error::LabelError {
+    crate::error::LabelError::ConfigParse("internal lock poisoned by an earlier failure".into())
+}
+
+/// Reasons, for documentation and reports.
+pub const DROP_REASONS: [DropReason; 4] =
+    [DropReason::ShortHistory, DropReason::PriorEvent, DropReason::Mandatory, DropReason::IncompleteEnd];

@@ -1,0 +1,178 @@
+//! Rows and Arrow schemas of the `events` and `cases` stores (the column names SQL users and scripts rely on).
+
+use std::sync::Arc;
+
+use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int32Array, Int64Array, StringArray};
+use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use arrow::record_batch::RecordBatch;
+use serde::{Deserialize, Serialize};
+
+use crate::error::Result;
+
+/// Table names.
+pub const EVENTS: &str = "events";
+/// Table names.
+pub const CASES: &str = "cases";
+
+/// One row of `events`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EventRecord {
+    /// Recording.
+    pub recording_id: i32,
+    /// Track.
+    pub track_id: i32,
+    /// Unique in the store: `recording_id · 10⁷ + n`.
+    pub event_id: i64,
+    /// 1 or 2.
+    pub driving_direction: i32,
+    /// Origin laneId.
+    pub from_lane: i32,
+    /// Target laneId.
+    pub to_lane: i32,
+    /// `left` / `right`.
+    pub direction: String,
+    /// `DLC` / `MLC`.
+    pub kind: String,
+    /// t_start.
+    pub start_frame: i32,
+    /// t_cross: first frame in the new lane.
+    pub cross_frame: i32,
+    /// t_end.
+    pub end_frame: i32,
+    /// t_decision (window end).
+    pub decision_frame: i32,
+    /// Quality flag.
+    pub start_clamped: bool,
+    /// Quality flag.
+    pub end_clamped: bool,
+    /// Quality flag: the track ends before the manoeuvre does.
+    pub end_unobserved: bool,
+    /// `case`, or the drop reason.
+    pub case_status: String,
+    /// (t_start − t_cross) in seconds.
+    pub start_offset_s: f64,
+    /// The track's first frame.
+    pub track_first_frame: i32,
+    /// The track's last frame.
+    pub track_last_frame: i32,
+}
+
+/// One row of `cases`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CaseRecord {
+    /// Unique in the store: `recording_id · 10⁷ + n`.
+    pub case_id: i64,
+    /// Recording.
+    pub recording_id: i32,
+    /// Track.
+    pub track_id: i32,
+    /// 0 keep, 1 left, 2 right.
+    pub label: i32,
+    /// First frame of the history window.
+    pub window_start_frame: i32,
+    /// Last frame (inclusive) = decision frame.
+    pub window_end_frame: i32,
+    /// Decision frame.
+    pub decision_frame: i32,
+    /// The event it came from (lane changes).
+    pub event_id: Option<i64>,
+    /// 1 or 2.
+    pub driving_direction: i32,
+    /// laneId at the window's last frame.
+    pub lane_id: i32,
+}
+
+/// Schema of `events`.
+pub fn events_schema() -> SchemaRef {
+    let i = |n: &str| Field::new(n, DataType::Int32, false);
+    let b = |n: &str| Field::new(n, DataType::Boolean, false);
+    Arc::new(Schema::new(vec![
+        i("recording_id"),
+        i("track_id"),
+        Field::new("event_id", DataType::Int64, false),
+        i("driving_direction"),
+        i("from_lane"),
+        i("to_lane"),
+        Field::new("direction", DataType::Utf8, false),
+        Field::new("kind", DataType::Utf8, false),
+        i("start_frame"),
+        i("cross_frame"),
+        i("end_frame"),
+        i("decision_frame"),
+        b("start_clamped"),
+        b("end_clamped"),
+        b("end_unobserved"),
+        Field::new("case_status", DataType::Utf8, false),
+        Field::new("start_offset_s", DataType::Float64, false),
+        i("track_first_frame"),
+        i("track_last_frame"),
+    ]))
+}
+
+/// Schema of `cases`.
+pub fn cases_schema() -> SchemaRef {
+    let i = |n: &str| Field::new(n, DataType::Int32, false);
+    Arc::new(Schema::new(vec![
+        Field::new("case_id", DataType::Int64, false),
+        i("recording_id"),
+        i("track_id"),
+        i("label"),
+        i("window_start_frame"),
+        i("window_end_frame"),
+        i("decision_frame"),
+        Field::new("event_id", DataType::Int64, true),
+        i("driving_direction"),
+        i("lane_id"),
+    ]))
+}
+
+fn ints<T>(rows: &[T], f: impl Fn(&T) -> i32) -> ArrayRef {
+    Arc::new(Int32Array::from(rows.iter().map(f).collect::<Vec<_>>()))
+}
+
+fn bools<T>(rows: &[T], f: impl Fn(&T) -> bool) -> ArrayRef {
+    Arc::new(BooleanArray::from(rows.iter().map(f).collect::<Vec<_>>()))
+}
+
+/// Events as a batch.
+pub fn events_batch(rows: &[EventRecord]) -> Result<RecordBatch> {
+    let cols: Vec<ArrayRef> = vec![
+        ints(rows, |r| r.recording_id),
+        ints(rows, |r| r.track_id),
+        Arc::new(Int64Array::from(rows.iter().map(|r| r.event_id).collect::<Vec<_>>())),
+        ints(rows, |r| r.driving_direction),
+        ints(rows, |r| r.from_lane),
+        ints(rows, |r| r.to_lane),
+        Arc::new(StringArray::from(rows.iter().map(|r| r.direction.as_str()).collect::<Vec<_>>())),
+        Arc::new(StringArray::from(rows.iter().map(|r| r.kind.as_str()).collect::<Vec<_>>())),
+        ints(rows, |r| r.start_frame),
+        ints(rows, |r| r.cross_frame),
+        ints(rows, |r| r.end_frame),
+        ints(rows, |r| r.decision_frame),
+        bools(rows, |r| r.start_clamped),
+        bools(rows, |r| r.end_clamped),
+        bools(rows, |r| r.end_unobserved),
+        Arc::new(StringArray::from(rows.iter().map(|r| r.case_status.as_str()).collect::<Vec<_>>())),
+        Arc::new(Float64Array::from(rows.iter().map(|r| r.start_offset_s).collect::<Vec<_>>())),
+        ints(rows, |r| r.track_first_frame),
+        ints(rows, |r| r.track_last_frame),
+    ];
+    Ok(RecordBatch::try_new(events_schema(), cols)?)
+}
+
+/// Cases as a batch.
+pub fn cases_batch(rows: &[CaseRecord]) -> Result<RecordBatch> {
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(rows.iter().map(|r| r.case_id).collect::<Vec<_>>())),
+        ints(rows, |r| r.recording_id),
+        ints(rows, |r| r.track_id),
+        ints(rows, |r| r.label),
+        ints(rows, |r| r.window_start_frame),
+        ints(rows, |r| r.window_end_frame),
+        ints(rows, |r| r.decision_frame),
+        Arc::new(Int64Array::from(rows.iter().map(|r| r.event_id).collect::<Vec<_>>())),
+        ints(rows, |r| r.driving_direction),
+        ints(rows, |r| r.lane_id),
+    ];
+    Ok(RecordBatch::try_new(cases_schema(), cols)?)
+}

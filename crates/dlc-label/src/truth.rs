@@ -1,0 +1,150 @@
+//! Comparison of detected events with the simulator's ground truth (`NN_laneChanges.csv`): recall, precision,
+//! DLC/MLC and left/right agreement, and the t_start error.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{LabelError, Result};
+use crate::report::{Quantiles, quantiles};
+use crate::schema::EventRecord;
+
+/// One ground-truth lane change.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TruthChange {
+    /// Recording.
+    pub recording: u32,
+    /// Track.
+    pub track: i32,
+    /// First frame of lateral motion.
+    pub start_frame: i32,
+    /// First frame in the new lane.
+    pub cross_frame: i32,
+    /// `left` / `right`.
+    pub direction: String,
+    /// `discretionary` / `mandatory`.
+    pub reason: String,
+}
+
+/// Reads `NN_laneChanges.csv` of `recording` from `dir` (None if the file does not exist).
+pub fn read_truth(dir: &Path, recording: u32) -> Result<Option<Vec<TruthChange>>> {
+    let path = dir.join(format!("{recording:02}_laneChanges.csv"));
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(source) => return Err(LabelError::Io { op: "read", path, source }),
+    };
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    let col = |name: &str| {
+        header.iter().position(|h| *h == name).ok_or_else(|| LabelError::Truth {
+            file: path.clone(),
+            line: 1,
+            message: format!("header has no column `{name}`"),
+        })
+    };
+    let (t, s, c, d, r) =
+        (col("trackId")?, col("startFrame")?, col("crossFrame")?, col("direction")?, col("reason")?);
+    let mut out = Vec::new();
+    for (i, line) in lines.enumerate() {
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        let bad = |what: &str| LabelError::Truth {
+            file: path.clone(),
+            line: i as u64 + 2,
+            message: format!("bad {what}"),
+        };
+        let int =
+            |k: usize, what: &str| f.get(k).and_then(|v| v.parse::<i32>().ok()).ok_or_else(|| bad(what));
+        out.push(TruthChange {
+            recording,
+            track: int(t, "trackId")?,
+            start_frame: int(s, "startFrame")?,
+            cross_frame: int(c, "crossFrame")?,
+            direction: f.get(d).ok_or_else(|| bad("direction"))?.to_string(),
+            reason: f.get(r).ok_or_else(|| bad("reason"))?.to_string(),
+        });
+    }
+    Ok(Some(out))
+}
+
+/// The comparison's figures.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TruthComparison {
+    /// Ground-truth changes.
+    pub truth: usize,
+    /// Detected events.
+    pub detected: usize,
+    /// Matched by (recording, track, crossing frame).
+    pub matched: usize,
+    /// matched / truth.
+    pub recall: f64,
+    /// matched / detected.
+    pub precision: f64,
+    /// Share of matched events whose DLC/MLC agrees with discretionary/mandatory.
+    pub kind_agreement: f64,
+    /// Share of matched events whose left/right agrees.
+    pub direction_agreement: f64,
+    /// |detected t_start − true start| in seconds, over matched events whose true start is inside the track.
+    pub start_error_s: Quantiles,
+    /// Matched events left out of the t_start error because the true start precedes the track's first frame.
+    pub start_unobservable: usize,
+}
+
+impl fmt::Display for TruthComparison {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "ground truth: {} changes, {} detected, {} matched: recall {:.2} %, precision {:.2} %, DLC/MLC agreement {:.2} %, left/right {:.2} %",
+            self.truth,
+            self.detected,
+            self.matched,
+            100.0 * self.recall,
+            100.0 * self.precision,
+            100.0 * self.kind_agreement,
+            100.0 * self.direction_agreement
+        )?;
+        writeln!(
+            f,
+            "|t_start error|: median {:.3} s, 95% {:.3} s (n = {}; {} with the true start before the track began left out)",
+            self.start_error_s.median, self.start_error_s.p95, self.start_error_s.n, self.start_unobservable
+        )
+    }
+}
+
+/// Compares `events` with `truth` at `frame_rate`.
+pub fn compare_with_truth(events: &[EventRecord], truth: &[TruthChange], frame_rate: f64) -> TruthComparison {
+    let by_key: HashMap<(u32, i32, i32), &EventRecord> =
+        events.iter().map(|e| ((e.recording_id as u32, e.track_id, e.cross_frame), e)).collect();
+    let (mut matched, mut kind_ok, mut dir_ok, mut unobservable) = (0usize, 0usize, 0usize, 0usize);
+    let mut errors = Vec::new();
+    for t in truth {
+        let Some(e) = by_key.get(&(t.recording, t.track, t.cross_frame)) else { continue };
+        matched += 1;
+        let kind = if t.reason == "mandatory" { "MLC" } else { "DLC" };
+        kind_ok += usize::from(e.kind == kind);
+        dir_ok += usize::from(e.direction == t.direction);
+        if t.start_frame < e.track_first_frame {
+            unobservable += 1;
+        } else {
+            errors.push(f64::from((e.start_frame - t.start_frame).abs()) / frame_rate);
+        }
+    }
+    let share = |n: usize, d: usize| if d == 0 { f64::NAN } else { n as f64 / d as f64 };
+    let q = quantiles(&errors);
+    TruthComparison {
+        truth: truth.len(),
+        detected: events.len(),
+        matched,
+        recall: share(matched, truth.len()),
+        precision: share(matched, events.len()),
+        kind_agreement: share(kind_ok, matched),
+        direction_agreement: share(dir_ok, matched),
+        start_error_s: q,
+        start_unobservable: unobservable,
+    }
+}

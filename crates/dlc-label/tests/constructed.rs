@@ -1,0 +1,128 @@
+//! Constructed tracks with known frames, through ingest → load → label: clean left changes in both
+//! directions, a change too early for a full history, a double change, a merge from an acceleration lane and a
+//! lateral wobble that is not a change.
+
+#![allow(clippy::unwrap_used)]
+
+use dlc_highd::fixture::FixtureRecording;
+use dlc_highd::load::{SeriesColumn, load_recording};
+use dlc_label::run::label_recording;
+use dlc_label::schema::EventRecord;
+use dlc_label::{LabelConfig, label_store};
+use dlc_store::Store;
+
+fn scene() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut r1 = FixtureRecording::new(1, 3, false); // upper lanes 2,3,4 (dir 1); lower 6,7,8 (dir 2)
+    r1.add_car(1, 2, 1, 600, 0.0, 30.0, Some((300, 3, 125))); // 1: clean left, dir 1
+    r1.add_car(2, 7, 1, 600, 0.0, 30.0, Some((300, 6, 125))); // 2: clean left, dir 2
+    r1.add_car(1, 3, 1, 300, 50.0, 30.0, Some((80, 4, 100))); // 3: too early for a full history
+    r1.add_car_changes(1, 2, 1, 600, 100.0, 30.0, &[(250, 3, 100), (330, 4, 100)]); // 4: double change
+    let pi = std::f64::consts::PI;
+    let c7 = r1.lane_centre(7);
+    r1.add_car_path(2, 1, 400, 200.0, 30.0, &move |f| {
+        let w = 2.0 * pi / 100.0;
+        (c7 + 0.8 * (w * f as f64).sin(), 0.8 * w * 25.0 * (w * f as f64).cos(), 0.0)
+    }); // 5: wobble, no change
+    r1.write(&data).unwrap();
+    let mut r2 = FixtureRecording::new(2, 3, true); // upper 2 (acceleration), 3, 4, 5
+    r2.add_car(1, 2, 1, 400, 0.0, 25.0, Some((250, 3, 100))); // merge
+    r2.write(&data).unwrap();
+    let store = dir.path().join("store");
+    let files = dlc_highd::discover(&data, None).unwrap();
+    dlc_highd::ingest(&files, &store, &Default::default(), &|_| {}).unwrap();
+    (dir, store)
+}
+
+fn events_of(labels: &dlc_label::run::RecordingLabels, track: i32) -> Vec<&EventRecord> {
+    labels.events.iter().filter(|e| e.track_id == track).collect()
+}
+
+#[test]
+fn constructed_tracks_give_the_expected_frames() {
+    let (_d, store_dir) = scene();
+    let store = Store::open_read(&store_dir).unwrap();
+    let rec = load_recording(&store, 1, &[SeriesColumn::VLat]).unwrap();
+    let cfg = LabelConfig::default();
+    let l = label_recording(&rec, &cfg);
+
+    // Clean left changes: motion frames 238..363, crossing at the half-way point (first frame in the new lane
+    // 301), t_start at the onset, decision 1 s earlier, window the 50 frames ending there.
+    for (track, dir) in [(1, 1), (2, 2)] {
+        let e = events_of(&l, track);
+        assert_eq!(e.len(), 1, "track {track}");
+        let e = e[0];
+        assert_eq!(
+            (e.cross_frame, e.direction.as_str(), e.kind.as_str(), e.driving_direction),
+            (301, "left", "DLC", dir)
+        );
+        assert!((238..=244).contains(&e.start_frame), "track {track}: start {}", e.start_frame);
+        assert!((357..=364).contains(&e.end_frame), "track {track}: end {}", e.end_frame);
+        assert_eq!(e.decision_frame, e.start_frame - 25);
+        assert_eq!(e.case_status, "case");
+        let c = l.cases.iter().find(|c| c.event_id == Some(e.event_id)).unwrap();
+        assert_eq!(
+            (c.label, c.window_end_frame, c.window_start_frame),
+            (1, e.decision_frame, e.decision_frame - 49)
+        );
+        assert_eq!(c.lane_id, e.from_lane);
+    }
+    // Too early: the 2-s window would start before the track.
+    let e = events_of(&l, 3);
+    assert_eq!((e.len(), e[0].case_status.as_str()), (1, "short_history"));
+    // Double change: two events; the second's window reaches back into the first lane.
+    let e = events_of(&l, 4);
+    assert_eq!(e.len(), 2);
+    assert_eq!((e[0].from_lane, e[0].to_lane, e[1].from_lane, e[1].to_lane), (2, 3, 3, 4));
+    assert_eq!((e[0].case_status.as_str(), e[1].case_status.as_str()), ("case", "prior_event"));
+    assert!(e[0].end_frame < e[1].cross_frame && e[1].start_frame >= e[0].cross_frame);
+    // Wobble: no event, and its 400 frames give 8 lane-keep windows.
+    assert!(events_of(&l, 5).is_empty());
+    let keep: Vec<_> = l.cases.iter().filter(|c| c.track_id == 5).collect();
+    assert_eq!(keep.len(), 8);
+    assert!(keep.iter().all(|c| c.label == 0 && c.window_end_frame - c.window_start_frame == 49));
+    // Tracks with events give no keep windows.
+    assert!(l.cases.iter().filter(|c| c.label == 0).all(|c| c.track_id == 5));
+
+    // The merge out of the acceleration lane is MLC and not a case.
+    let rec2 = load_recording(&store, 2, &[SeriesColumn::VLat]).unwrap();
+    let l2 = label_recording(&rec2, &cfg);
+    assert_eq!(l2.events.len(), 1);
+    assert_eq!(
+        (l2.events[0].kind.as_str(), l2.events[0].case_status.as_str(), l2.events[0].from_lane),
+        ("MLC", "mandatory", 2)
+    );
+    // ... unless the config says recording 2 has no merge lane.
+    let mut no_merge = cfg.clone();
+    no_merge.merge_lanes.insert("2".into(), vec![]);
+    assert_eq!(label_recording(&rec2, &no_merge).events[0].kind, "DLC");
+}
+
+#[test]
+fn label_store_writes_events_and_cases_and_skips_unchanged() {
+    let (_d, store_dir) = scene();
+    let cfg = LabelConfig::default();
+    let r = label_store(&store_dir, &cfg, None, false, &|_| {}).unwrap();
+    assert_eq!(r.relabelled, vec![1, 2]);
+    assert_eq!(r.totals.drops.get("mandatory"), Some(&1));
+    assert_eq!(r.totals.drops.get("short_history"), Some(&1));
+    assert_eq!(r.totals.drops.get("prior_event"), Some(&1));
+    assert_eq!(r.totals.cases.get("left"), Some(&3));
+    let store = Store::open_read(&store_dir).unwrap();
+    let rows: u64 = store.table("cases").unwrap().partitions.values().map(|p| p.rows).sum();
+    assert_eq!(rows, r.totals.cases.values().sum::<u64>());
+    let again = label_store(&store_dir, &cfg, None, false, &|_| {}).unwrap();
+    assert!(again.relabelled.is_empty(), "unchanged inputs are not relabelled");
+    assert_eq!(again.totals, r.totals);
+    let authors = LabelConfig { protocol: dlc_label::Protocol::Authors, ..cfg };
+    let a = label_store(&store_dir, &authors, None, false, &|_| {}).unwrap();
+    assert_eq!(a.relabelled, vec![1, 2], "a config change relabels");
+    // Authors: one keep window per vehicle whose lane is unchanged for 301 frames (only the wobble track).
+    assert_eq!(a.totals.cases.get("keep"), Some(&1));
+    assert!(
+        std::fs::read_to_string(store_dir.join("labelling.json"))
+            .unwrap()
+            .contains("\"protocol\": \"authors\"")
+    );
+}

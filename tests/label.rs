@@ -1,0 +1,61 @@
+//! `dlc label` end to end on a small simulated recording: detected events against the simulator's ground
+//! truth, with the issue's targets.
+
+use crate::util::{csv_rows, ok, s};
+
+#[test]
+fn labels_match_the_simulators_ground_truth() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("sim.toml");
+    std::fs::write(
+        &cfg,
+        "recordings = 2\nseed = 3\nduration_s = 240\nwarmup_s = 60\nlayouts = [\"2x3\", \"2x3-merge\"]\n",
+    )
+    .unwrap();
+    let (data, store) = (d.path().join("sim"), d.path().join("store"));
+    ok(&["simulate", "--out", s(&data), "--config", s(&cfg)]);
+    ok(&["ingest", s(&data), "--store", s(&store)]);
+    let out = ok(&["label", "--store", s(&store), "--truth", s(&data)]);
+    assert!(out.contains("ground truth:"), "{out}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(store.join("labelling.json")).unwrap()).unwrap();
+    let t = &report["truth"];
+    let f = |k: &str| t[k].as_f64().unwrap_or(f64::NAN);
+    assert!(t["truth"].as_u64().unwrap() > 20, "enough changes to judge: {t}");
+    assert!(f("recall") >= 0.995 && f("precision") >= 0.995, "{t}");
+    assert!(f("kind_agreement") >= 0.99 && f("direction_agreement") == 1.0, "{t}");
+    assert!(t["start_error_s"]["median"].as_f64().unwrap() <= 0.2, "{t}");
+    assert!(t["start_error_s"]["p95"].as_f64().unwrap() <= 0.6, "{t}");
+    // The stores agree with the report, and MLC events come only from the merge recording's lane 2.
+    let cases = csv_rows(&ok(&[
+        "sql",
+        "--store",
+        s(&store),
+        "--format",
+        "csv",
+        "SELECT label, COUNT(*) FROM cases GROUP BY label ORDER BY label",
+    ]));
+    let n: u64 = cases.iter().map(|r| r[1].parse::<u64>().unwrap()).sum();
+    assert_eq!(n, report["cases"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum::<u64>());
+    let mlc = csv_rows(&ok(&[
+        "sql",
+        "--store",
+        s(&store),
+        "--format",
+        "csv",
+        "SELECT DISTINCT recording_id, from_lane FROM events WHERE kind = 'MLC'",
+    ]));
+    assert!(mlc.iter().all(|r| r == &vec!["2".to_string(), "2".to_string()]), "{mlc:?}");
+    // Every case's window is 50 frames ending at its decision frame, inside its track.
+    let bad = csv_rows(&ok(&[
+        "sql",
+        "--store",
+        s(&store),
+        "--format",
+        "csv",
+        "SELECT COUNT(*) FROM cases c JOIN tracks_meta m ON c.recording_id = m.recording_id AND c.track_id = m.id \
+         WHERE c.window_end_frame - c.window_start_frame <> 49 OR c.window_end_frame <> c.decision_frame \
+         OR c.window_start_frame < m.initialFrame OR c.window_end_frame > m.finalFrame",
+    ]));
+    assert_eq!(bad[0][0], "0");
+}
