@@ -5,6 +5,7 @@
 
 mod ingest;
 mod label;
+mod run;
 mod simulate;
 mod sql;
 mod util;

@@ -1,12 +1,14 @@
 //! Benchmarks of dlc's stages against the peers the issues name, run by `dlc bench`. Timings live here, never
 //! in tests. Each benchmark prints its figures side by side with the peer's, measured in the same run.
 
+pub mod features;
 pub mod ingest;
 pub mod label;
 pub mod measure;
 pub mod peers;
 pub mod simulate;
 pub mod synth;
+pub mod train;
 
 /// Errors of the benchmarks.
 #[derive(Debug, thiserror::Error)]

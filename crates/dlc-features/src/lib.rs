@@ -2,8 +2,9 @@
 //! picture) and the ten traffic factors, under the paper's definition or the authors' released code.
 //!
 //! [`compute_features`] reads the `cases` store (written by `dlc-label`) and the `tracks` store (ingest) and
-//! writes the **`features`** store, one partition per recording (key `"01"`, `"02"`, …), each committed
-//! atomically. A partition records its inputs (the `cases` and `tracks` partitions' generations, row counts and
+//! writes the **`features`** store, one partition per recording (key `"01"`, `"02"`, …). Partitions are
+//! written under the store's tmp folder and published by atomic manifest commits (partitions finished while a
+//! commit runs go into the next one, so a killed run keeps every committed recording). A partition records its inputs (the `cases` and `tracks` partitions' generations, row counts and
 //! input hashes, the config fingerprint and this crate's layout version) and is skipped when they are unchanged,
 //! unless [`FeaturesConfig::force`] is set. Recordings run in parallel (rayon), and so do chunks of cases inside
 //! a recording. [`load_features`] reads the store back as contiguous buffers ([`FeatureSet`]).

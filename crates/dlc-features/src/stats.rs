@@ -102,13 +102,20 @@ pub fn describe(x: &[f64], order: &[Stat; N_STATS], scratch: &mut Vec<f64>) -> [
     }
     scratch.clear();
     scratch.extend_from_slice(x);
-    scratch.sort_unstable_by(f64::total_cmp);
+    // Series that are already ordered (relative position, constant headways, absent leaders) skip the sort.
+    if !x.windows(2).all(|w| w[0] <= w[1]) {
+        if x.windows(2).all(|w| w[0] >= w[1]) {
+            scratch.reverse();
+        } else {
+            scratch.sort_unstable_by(f64::total_cmp);
+        }
+    }
     let s = scratch.as_slice();
     let m = mean(x);
     for (o, stat) in out.iter_mut().zip(order) {
         *o = match stat {
             Stat::Mean => m,
-            Stat::Std => (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64).sqrt(),
+            Stat::Std => std_pop(x),
             Stat::Median => median_sorted(s),
             Stat::P25 => percentile_sorted(s, 25.0),
             Stat::P75 => percentile_sorted(s, 75.0),
@@ -184,6 +191,16 @@ mod tests {
             // Authors' order is a permutation of the same values.
             let a = describe(&x, &AUTHORS_STATS, &mut Vec::new());
             prop_assert_eq!(a, [got[0], got[5], got[6], got[2], got[3], got[4], got[1]]);
+            // Already ordered series (the sort is skipped) give the same as shuffled ones.
+            let mut up = x.clone();
+            up.sort_by(f64::total_cmp);
+            let down: Vec<f64> = up.iter().rev().copied().collect();
+            for series in [up, down] {
+                let o = describe(&series, &PAPER_STATS, &mut Vec::new());
+                for (g, w) in o.iter().zip(want) {
+                    prop_assert!((g - w).abs() <= 1e-9 * (1.0 + w.abs()), "{o:?} vs {want:?}");
+                }
+            }
         }
     }
 }

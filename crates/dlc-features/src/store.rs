@@ -58,8 +58,12 @@ pub struct RecordingFeatures {
     pub cases: u64,
     /// Cases with each neighbour present (P … ASR); zeros when unchanged.
     pub present: [u64; N_NEIGHBOURS],
-    /// Seconds spent.
+    /// Seconds spent (total).
     pub seconds: f64,
+    /// Of which reading the cases and tracks.
+    pub load_seconds: f64,
+    /// Of which encoding and writing the partition (and committing it, when this recording's thread did).
+    pub write_seconds: f64,
 }
 
 /// Outcome of [`compute_features`].
@@ -111,6 +115,14 @@ impl fmt::Display for FeaturesReport {
                 .map(|(v, p)| format!("{} {:.0}%", v.name(), 100.0 * p as f64 / n as f64))
                 .collect();
             writeln!(f, "neighbours present: {}", parts.join(", "))?;
+            let sum = |g: &dyn Fn(&RecordingFeatures) -> f64| self.recordings.iter().map(g).sum::<f64>();
+            let (total, load, write) =
+                (sum(&|r| r.seconds), sum(&|r| r.load_seconds), sum(&|r| r.write_seconds));
+            writeln!(
+                f,
+                "time over recordings: {total:.2} s = load {load:.2} s + compute {:.2} s + write {write:.2} s",
+                total - load - write
+            )?;
         }
         Ok(())
     }
@@ -256,7 +268,7 @@ pub fn compute_features(
     let snapshot = Store::open_read(store_dir)?;
     let recordings = case_recordings(&snapshot)?;
     let store = Store::open(store_dir)?;
-    let store = Mutex::new(store);
+    let out = Output { store: Mutex::new(store), pending: Mutex::new(Vec::new()) };
     let abort = AtomicBool::new(false);
     let mut results: Vec<Result<RecordingFeatures>> = recordings
         .par_iter()
@@ -264,13 +276,15 @@ pub fn compute_features(
             if abort.load(Ordering::Relaxed) {
                 return Err(FeaturesError::Cancelled);
             }
-            let r = compute_one(&snapshot, &store, rec, cfg, &abort, on_case_done);
+            let r = compute_one(&snapshot, &out, rec, cfg, &abort, on_case_done);
             if r.is_err() {
                 abort.store(true, Ordering::Relaxed);
             }
             r
         })
         .collect();
+    // Whatever finished is published, even when another recording failed.
+    out.publish(true)?;
     if let Some(pos) =
         results.iter().position(|r| matches!(r, Err(e) if !matches!(e, FeaturesError::Cancelled)))
     {
@@ -281,12 +295,43 @@ pub fn compute_features(
     Ok(FeaturesReport { recordings, protocol: cfg.protocol, seconds: started.elapsed().as_secs_f64() })
 }
 
+/// Where finished partitions go: committed in groups, so that one manifest write (and fsync) covers every
+/// partition finished while the previous commit was running; the last group is committed at the end.
+struct Output {
+    store: Mutex<Store>,
+    pending: Mutex<Vec<PartitionCommit>>,
+}
+
+impl Output {
+    fn push(&self, commit: PartitionCommit) -> Result<()> {
+        self.pending.lock().map_err(|_| FeaturesError::Cancelled)?.push(commit);
+        self.publish(false)
+    }
+
+    /// Commits the pending partitions; without `wait`, only if no other commit is running.
+    fn publish(&self, wait: bool) -> Result<()> {
+        let mut store = match self.store.try_lock() {
+            Ok(s) => s,
+            Err(std::sync::TryLockError::WouldBlock) if wait => {
+                self.store.lock().map_err(|_| FeaturesError::Cancelled)?
+            }
+            Err(std::sync::TryLockError::WouldBlock) => return Ok(()),
+            Err(std::sync::TryLockError::Poisoned(_)) => return Err(FeaturesError::Cancelled),
+        };
+        let group = std::mem::take(&mut *self.pending.lock().map_err(|_| FeaturesError::Cancelled)?);
+        if !group.is_empty() {
+            store.commit(group)?;
+        }
+        Ok(())
+    }
+}
+
 /// Cases per parallel work item inside one recording.
 const CHUNK: usize = 256;
 
 fn compute_one(
     snapshot: &Store,
-    store: &Mutex<Store>,
+    out: &Output,
     recording: u32,
     cfg: &FeaturesConfig,
     abort: &AtomicBool,
@@ -306,10 +351,13 @@ fn compute_one(
             cases: p.rows,
             present: [0; N_NEIGHBOURS],
             seconds: started.elapsed().as_secs_f64(),
+            load_seconds: 0.0,
+            write_seconds: 0.0,
         });
     }
     let cases = read_cases(snapshot, recording)?;
     let rec = load_recording(snapshot, recording, cfg.protocol.series_columns())?;
+    let load_seconds = started.elapsed().as_secs_f64();
     let t_h = cfg.effective_t_h();
     let chunks: Vec<Result<Vec<CaseFeatures>>> = cases
         .par_chunks(CHUNK)
@@ -335,6 +383,7 @@ fn compute_one(
     for c in chunks {
         features.extend(c?);
     }
+    let write_started = Instant::now();
     let batch = features_batch(recording, &cases, &features)?;
     let mut present = [0u64; N_NEIGHBOURS];
     for f in &features {
@@ -342,8 +391,13 @@ fn compute_one(
             *p += u64::from(m);
         }
     }
-    let tmp = store.lock().map_err(|_| FeaturesError::Cancelled)?.tmp_path("features");
-    let mut w = PartWriter::create(tmp, features_schema(), writer_properties(cfg.zstd_level))?;
+    let tmp = dlc_store::tmp_file(snapshot.root(), "features");
+    // Page statistics of 448 float columns-in-a-list cost more than the encoding and serve no query.
+    let props = writer_properties(cfg.zstd_level)
+        .into_builder()
+        .set_statistics_enabled(parquet::file::properties::EnabledStatistics::None)
+        .build();
+    let mut w = PartWriter::create(tmp, features_schema(), props)?;
     w.write(&batch)?;
     let (path, rows) = w.finish()?;
     let t_h_text = match t_h {
@@ -367,13 +421,15 @@ fn compute_one(
         inputs,
         info,
     };
-    store.lock().map_err(|_| FeaturesError::Cancelled)?.commit(vec![commit])?;
+    out.push(commit)?;
     Ok(RecordingFeatures {
         id: recording,
         status: PartitionStatus::Computed,
         cases: rows,
         present,
         seconds: started.elapsed().as_secs_f64(),
+        load_seconds,
+        write_seconds: write_started.elapsed().as_secs_f64(),
     })
 }
 

@@ -376,6 +376,7 @@ fn errors_name_what_is_wrong() {
     let e = compute_features(&fx.store, &FeaturesConfig::default(), &|_| {}).unwrap_err().to_string();
     assert!(e.contains("case 42") && e.contains("recording 1"), "{e}");
     // Cases for a recording without tracks.
+    write_cases(&fx.store, 1, &[]);
     write_cases(&fx.store, 3, &[]);
     let e = compute_features(&fx.store, &FeaturesConfig::default(), &|_| {}).unwrap_err().to_string();
     assert!(e.contains("recording 3") && e.contains("tracks"), "{e}");
@@ -391,4 +392,16 @@ fn errors_name_what_is_wrong() {
     let bad = FeaturesConfig { t_h: Some(TimeHeadway::Seconds(f64::NAN)), ..Default::default() };
     let e = compute_features(&fx.store, &bad, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("features.t_h"), "{e}");
+}
+
+#[test]
+fn features_table_is_queryable_with_sql() {
+    let fx = fixture();
+    compute_features(&fx.store, &FeaturesConfig::default(), &|_| {}).unwrap();
+    let store = Store::open_read(&fx.store).unwrap();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let q = "SELECT count(*) AS n, sum(label) AS l, min(track_id) AS t FROM features";
+    let batches = rt.block_on(dlc_store::run_sql(&store, q)).unwrap();
+    let text = dlc_store::format_batches(&batches, dlc_store::OutputFormat::Csv).unwrap();
+    assert!(text.contains(&format!("2,1,{}", fx.scenes[0].e.min(fx.scenes[1].e))), "{text}");
 }

@@ -344,34 +344,34 @@ fn append_batch(
     } else {
         None
     };
-    let mut last: Option<(i32, usize)> = None;
-    for r in 0..b.num_rows() {
-        let t = match last {
-            Some((lid, ti)) if lid == id[r] => ti,
-            _ => {
-                let ti = rec.index.get(id[r]).ok_or_else(|| HighdError::Format {
-                    file: path.to_path_buf(),
-                    message: format!("track {} has rows but no tracks_meta row", id[r]),
-                })?;
-                last = Some((id[r], ti));
-                ti
-            }
-        };
-        let tr = &mut rec.tracks[t];
-        tr.frame.push(frame[r]);
-        tr.lane.push(lane[r]);
-        for (w, v) in &floats {
-            series_mut(tr, *w).push(v[r]);
+    // Rows come grouped by track: copy each run of one track id with slice extends.
+    let n = b.num_rows();
+    let mut r0 = 0;
+    while r0 < n {
+        let mut r1 = r0 + 1;
+        while r1 < n && id[r1] == id[r0] {
+            r1 += 1;
         }
-        if let Some(n) = &neighbours {
-            for (dst, src) in tr.neighbours.iter_mut().zip(n) {
-                dst.push(src[r]);
+        let t = rec.index.get(id[r0]).ok_or_else(|| HighdError::Format {
+            file: path.to_path_buf(),
+            message: format!("track {} has rows but no tracks_meta row", id[r0]),
+        })?;
+        let tr = &mut rec.tracks[t];
+        tr.frame.extend_from_slice(&frame[r0..r1]);
+        tr.lane.extend_from_slice(&lane[r0..r1]);
+        for (w, v) in &floats {
+            series_mut(tr, *w).extend_from_slice(&v[r0..r1]);
+        }
+        if let Some(nb) = &neighbours {
+            for (dst, src) in tr.neighbours.iter_mut().zip(nb) {
+                dst.extend_from_slice(&src[r0..r1]);
             }
         }
         if let Some((lfr, acc)) = &facts {
-            tr.lane_from_right.push(if lfr.is_null(r) { 0 } else { lfr.value(r) });
-            tr.acceleration_lane.push(acc.value(r));
+            tr.lane_from_right.extend((r0..r1).map(|r| if lfr.is_null(r) { 0 } else { lfr.value(r) }));
+            tr.acceleration_lane.extend((r0..r1).map(|r| acc.value(r)));
         }
+        r0 = r1;
     }
     Ok(())
 }

@@ -21,6 +21,8 @@ pub fn writer_properties(zstd_level: i32) -> WriterProperties {
     WriterProperties::builder()
         .set_compression(Compression::ZSTD(level))
         .set_dictionary_enabled(false)
+        // Column-chunk statistics only: per-page min/max on wide float lists costs more than it saves here.
+        .set_statistics_enabled(parquet::file::properties::EnabledStatistics::Chunk)
         .set_max_row_group_row_count(Some(1 << 20))
         .build()
 }

@@ -26,6 +26,8 @@ pub enum Command {
     Ingest(IngestArgs),
     /// Label lane-change events and lane-keep windows (the `events` and `cases` stores).
     Label(LabelArgs),
+    /// Compute DOP tensors and traffic factors for every case (the `features` store).
+    Features(FeaturesArgs),
     /// Run SQL over every store of a store directory (DataFusion).
     Sql(SqlArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.
@@ -89,6 +91,23 @@ pub struct LabelArgs {
     #[arg(long)]
     pub truth: Option<PathBuf>,
     /// Relabel recordings whose inputs are unchanged.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `dlc features`.
+#[derive(Debug, Args)]
+pub struct FeaturesArgs {
+    /// Store directory (ingested and labelled).
+    #[arg(long)]
+    pub store: PathBuf,
+    /// Features config (TOML: a `[features]` table, or its keys at top level).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Protocol (overrides the config).
+    #[arg(long, value_enum)]
+    pub protocol: Option<ProtocolArg>,
+    /// Recompute unchanged recordings.
     #[arg(long)]
     pub force: bool,
 }
@@ -162,6 +181,27 @@ pub enum BenchCommand {
         /// Skip the Python peers (no virtualenv).
         #[arg(long)]
         no_peers: bool,
+    },
+    /// Features of a labelled store vs a pandas/numpy DOP implementation on one recording.
+    Features {
+        /// A labelled store.
+        #[arg(long)]
+        store: PathBuf,
+        /// Working folder (virtualenv).
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+    },
+    /// DSA-DLC training throughput, burn (flex CPU) vs PyTorch CPU.
+    Train {
+        /// Synthetic samples per epoch.
+        #[arg(long, default_value_t = 20_000)]
+        samples: usize,
+        /// Epochs.
+        #[arg(long, default_value_t = 1)]
+        epochs: usize,
+        /// Working folder (virtualenv).
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
     },
     /// Time to label a store (e.g. a highD-scale simulated one).
     Label {

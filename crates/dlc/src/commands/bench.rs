@@ -17,6 +17,14 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             })?;
             print!("{r}");
         }
+        BenchCommand::Features { store, work } => {
+            let r = dlc_bench::features::run(&store, &work)?;
+            print!("{r}");
+        }
+        BenchCommand::Train { samples, epochs, work } => {
+            let r = dlc_bench::train::run(&work, samples, epochs)?;
+            print!("{r}");
+        }
         BenchCommand::Label { store } => {
             let r = dlc_bench::label::run(&store)?;
             print!("{r}");

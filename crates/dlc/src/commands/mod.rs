@@ -1,6 +1,7 @@
 //! Dispatch of the subcommands.
 
 mod bench;
+mod features;
 mod ingest;
 mod label;
 mod run;
@@ -19,6 +20,7 @@ pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Ingest(a) => ingest::run(a, cli.quiet),
         Command::Label(a) => label::run(a, cli.quiet),
+        Command::Features(a) => features::run(a, cli.quiet),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),

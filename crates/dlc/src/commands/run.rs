@@ -1,5 +1,7 @@
 //! `dlc run <experiment.toml>`: one config drives the stages. Today the stages are simulate (or a highD
-//! folder) → ingest → a summary over SQL; later stages (label, features, train, report) plug in here.
+//! folder) → ingest → label → features → a summary over SQL; later stages (train, report) plug in here. Each
+//! stage skips work whose inputs and config section are unchanged (simulation stamp, ingest content hashes,
+//! labelling config hash).
 
 use std::path::{Path, PathBuf};
 
@@ -64,6 +66,12 @@ pub struct Experiment {
     pub simulate: Option<dlc_sim::SimConfig>,
     /// Ingest settings.
     pub ingest: IngestSection,
+    /// Labelling settings (SPEC defaults when absent).
+    #[serde(default)]
+    pub labelling: dlc_label::LabelConfig,
+    /// Feature settings (SPEC defaults when absent).
+    #[serde(default)]
+    pub features: dlc_features::FeaturesConfig,
 }
 
 impl Experiment {
@@ -81,8 +89,18 @@ impl Experiment {
         if let Some(sel) = &exp.data.recordings {
             dlc_highd::parse_selection(sel)?;
         }
+        exp.labelling.validate().with_context(|| format!("{}: [labelling]", path.display()))?;
+        exp.features.validate().with_context(|| format!("{}: [features]", path.display()))?;
         Ok(exp)
     }
+}
+
+/// True when `dir/simulation.json` records exactly `cfg` (the output of an earlier, completed run).
+fn simulation_unchanged(dir: &Path, cfg: &dlc_sim::SimConfig) -> bool {
+    let Ok(bytes) = std::fs::read(dir.join("simulation.json")) else { return false };
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else { return false };
+    // Compare the JSON itself, so a key added to the simulator since (with its default) counts as a change.
+    serde_json::to_value(cfg).is_ok_and(|now| v["config"] == now)
 }
 
 pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
@@ -91,21 +109,31 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
         Source::Simulate => format!("simulate → {}", exp.data.dir.display()),
         Source::Highd => format!("read highD from {}", exp.data.dir.display()),
     };
-    println!("experiment {}: {plan}; ingest → {}; summary", exp.name, exp.ingest.store.display());
+    println!(
+        "experiment {}: {plan}; ingest → {}; label; features; summary",
+        exp.name,
+        exp.ingest.store.display()
+    );
     if dry_run {
         return Ok(());
     }
     if let (Source::Simulate, Some(sim)) = (exp.data.source, &exp.simulate) {
         let cfg = dlc_sim::SimConfig { seed: exp.seed, ..sim.clone() };
-        let pb = progress::count(cfg.recordings as u64, quiet, "simulate");
-        let summary = dlc_sim::simulate(&cfg, &exp.data.dir, &|_| pb.inc(1))?;
-        pb.finish_and_clear();
-        println!(
-            "simulated {} recordings: {} vehicles, {} lane changes",
-            summary.recordings.len(),
-            summary.total.vehicles,
-            summary.total.lane_changes
-        );
+        if simulation_unchanged(&exp.data.dir, &cfg) {
+            println!("simulate: unchanged ({} has this config's output)", exp.data.dir.display());
+        } else {
+            // A stale stamp must not survive a run that is interrupted half-way.
+            let _ = std::fs::remove_file(exp.data.dir.join("simulation.json"));
+            let pb = progress::count(cfg.recordings as u64, quiet, "simulate");
+            let summary = dlc_sim::simulate(&cfg, &exp.data.dir, &|_| pb.inc(1))?;
+            pb.finish_and_clear();
+            println!(
+                "simulated {} recordings: {} vehicles, {} lane changes",
+                summary.recordings.len(),
+                summary.total.vehicles,
+                summary.total.lane_changes
+            );
+        }
     }
     let selection = exp.data.recordings.as_deref().map(dlc_highd::parse_selection).transpose()?;
     let recs = dlc_highd::discover(&exp.data.dir, selection.as_ref())?;
@@ -119,6 +147,16 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
     let report = dlc_highd::ingest(&recs, &exp.ingest.store, &opts, &|n| pb.inc(n))?;
     pb.finish_and_clear();
     print!("{report}");
+    let truth = (exp.data.source == Source::Simulate).then_some(exp.data.dir.as_path());
+    let pb = progress::count(recs.len() as u64, quiet, "label");
+    let labels = dlc_label::label_store(&exp.ingest.store, &exp.labelling, truth, false, &|_| pb.inc(1))?;
+    pb.finish_and_clear();
+    print!("{labels}");
+    let n_cases: u64 = labels.totals.cases.values().sum();
+    let pb = progress::count(n_cases, quiet, "features");
+    let features = dlc_features::compute_features(&exp.ingest.store, &exp.features, &|n| pb.inc(n))?;
+    pb.finish_and_clear();
+    print!("{features}");
     let store = dlc_store::Store::open_read(&exp.ingest.store)?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     for q in [

@@ -1,0 +1,129 @@
+//! Config of the DSA-DLC network and its training (`[models.dsa]`), validated before training.
+
+use dlc_models::{ModelError, Result, Selection};
+use serde::{Deserialize, Serialize};
+
+/// Which parts of the network exist (SPEC §7 ablations).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Variant {
+    /// Factors, CNN1 (surroundings) and CNN2 (ego): 10 + 32 + 8 = 50 inputs to the classifier.
+    #[default]
+    Full,
+    /// CNN2 (ego driving style) removed: 10 + 32 = 42.
+    NoEgoDs,
+    /// CNN1 (surroundings' driving style) removed: 10 + 8 = 18.
+    NoSurroundDs,
+    /// Both removed: the classifier on the 10 factors only.
+    NoDs,
+}
+
+impl Variant {
+    /// The config spelling (`full`, `no_ego_ds`, `no_surround_ds`, `no_ds`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Full => "full",
+            Variant::NoEgoDs => "no_ego_ds",
+            Variant::NoSurroundDs => "no_surround_ds",
+            Variant::NoDs => "no_ds",
+        }
+    }
+
+    /// All variants.
+    pub const ALL: [Variant; 4] = [Variant::Full, Variant::NoEgoDs, Variant::NoSurroundDs, Variant::NoDs];
+
+    /// True when CNN1 (surroundings) is present.
+    pub fn has_surround(self) -> bool {
+        matches!(self, Variant::Full | Variant::NoEgoDs)
+    }
+
+    /// True when CNN2 (ego) is present.
+    pub fn has_ego(self) -> bool {
+        matches!(self, Variant::Full | Variant::NoSurroundDs)
+    }
+
+    /// Width of the classifier's input.
+    pub fn fc_input(self) -> usize {
+        crate::model::N_FACTORS
+            + if self.has_surround() { crate::model::SURROUND_OUT } else { 0 }
+            + if self.has_ego() { crate::model::EGO_OUT } else { 0 }
+    }
+}
+
+/// Network and training settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DsaConfig {
+    /// Ablation, default `full`.
+    pub variant: Variant,
+    /// Epochs, default 50.
+    pub epochs: usize,
+    /// Batch size, default 16.
+    pub batch_size: usize,
+    /// Adam learning rate, default 0.001.
+    pub learning_rate: f64,
+    /// Adam ε, default 1e-8 (PyTorch's; burn's own default is 1e-5).
+    pub adam_epsilon: f32,
+    /// Seed of the initial weights and the shuffling, default 42.
+    pub seed: u64,
+    /// Model selection, default `best_validation`.
+    pub selection: Selection,
+    /// Under `max_test_over_steps`: evaluate the test split every this many optimiser steps (1 = after every
+    /// step, as the authors' code), default 1.
+    pub eval_every_steps: usize,
+    /// Batch size for inference, default 1024.
+    pub predict_batch: usize,
+}
+
+impl Default for DsaConfig {
+    fn default() -> Self {
+        Self {
+            variant: Variant::Full,
+            epochs: 50,
+            batch_size: 16,
+            learning_rate: 1e-3,
+            adam_epsilon: 1e-8,
+            seed: 42,
+            selection: Selection::BestValidation,
+            eval_every_steps: 1,
+            predict_batch: 1024,
+        }
+    }
+}
+
+impl DsaConfig {
+    /// Rejects zero sizes and non-finite or non-positive rates.
+    pub fn check(&self) -> Result<()> {
+        let bad = |key: &str, message: &str| ModelError::Config {
+            key: format!("models.dsa.{key}"),
+            message: message.into(),
+        };
+        if self.epochs == 0 {
+            return Err(bad("epochs", "must be ≥ 1"));
+        }
+        if self.batch_size == 0 {
+            return Err(bad("batch_size", "must be ≥ 1"));
+        }
+        if self.predict_batch == 0 {
+            return Err(bad("predict_batch", "must be ≥ 1"));
+        }
+        if self.eval_every_steps == 0 {
+            return Err(bad("eval_every_steps", "must be ≥ 1"));
+        }
+        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
+            return Err(bad("learning_rate", "must be a finite number > 0"));
+        }
+        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
+            return Err(bad("adam_epsilon", "must be a finite number > 0"));
+        }
+        Ok(())
+    }
+
+    /// The model's kind name: `dsa_dlc` or `dsa_dlc_<variant>`.
+    pub fn kind(&self) -> String {
+        match self.variant {
+            Variant::Full => crate::KIND.to_string(),
+            v => format!("{}_{}", crate::KIND, v.name()),
+        }
+    }
+}

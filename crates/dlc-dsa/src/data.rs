@@ -1,0 +1,116 @@
+//! The batcher: standardises the inputs with training statistics and lays the DOP out as the network reads
+//! it, `[channels][7 stats][8 features]` (surroundings: 7 channels P…ASR; ego: 1 channel).
+
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use dlc_models::{DOP_LEN, ModelInput, N_FACTORS, N_FEATURES, N_STATS, N_VEHICLES, Standardizer};
+
+/// Values per case of the surroundings' tensor (7 × 7 × 8).
+pub const SURROUND_LEN: usize = (N_VEHICLES - 1) * N_STATS * N_FEATURES;
+/// Values per case of the ego's tensor (1 × 7 × 8).
+pub const EGO_LEN: usize = N_STATS * N_FEATURES;
+/// Width of the standardised columns: 10 factors then the 448 DOP values (`[vehicle][feature][stat]`).
+pub const STD_WIDTH: usize = N_FACTORS + DOP_LEN;
+
+/// Standardisation statistics over factors then DOP ([`STD_WIDTH`] columns) of the training split.
+pub fn fit_standardizer(train: &ModelInput) -> Standardizer {
+    Standardizer::fit(&raw_columns(train), STD_WIDTH)
+}
+
+fn raw_columns(input: &ModelInput) -> Vec<f32> {
+    let mut v = Vec::with_capacity(input.len() * STD_WIDTH);
+    for i in 0..input.len() {
+        v.extend_from_slice(input.factors_of(i));
+        v.extend_from_slice(input.dop_of(i));
+    }
+    v
+}
+
+/// Cases standardised and laid out for the network, in input order.
+#[derive(Debug, Clone, Default)]
+pub struct Prepared {
+    /// `n × 10`.
+    pub factors: Vec<f32>,
+    /// `n × 7 × 7 × 8` (channel P…ASR, stat, feature).
+    pub surround: Vec<f32>,
+    /// `n × 1 × 7 × 8`.
+    pub ego: Vec<f32>,
+    /// Classes.
+    pub labels: Vec<u8>,
+}
+
+impl Prepared {
+    /// Standardises `input` with `st` and transposes each vehicle's `[feature][stat]` to `[stat][feature]`.
+    pub fn new(input: &ModelInput, st: &Standardizer) -> Prepared {
+        let n = input.len();
+        let mut cols = raw_columns(input);
+        st.apply(&mut cols);
+        let mut p = Prepared {
+            factors: Vec::with_capacity(n * N_FACTORS),
+            surround: Vec::with_capacity(n * SURROUND_LEN),
+            ego: Vec::with_capacity(n * EGO_LEN),
+            labels: input.labels.clone(),
+        };
+        for row in cols.chunks_exact(STD_WIDTH) {
+            p.factors.extend_from_slice(&row[..N_FACTORS]);
+            let dop = &row[N_FACTORS..];
+            for v in 0..N_VEHICLES {
+                let out = if v == 0 { &mut p.ego } else { &mut p.surround };
+                for s in 0..N_STATS {
+                    for f in 0..N_FEATURES {
+                        out.push(dop[(v * N_FEATURES + f) * N_STATS + s]);
+                    }
+                }
+            }
+        }
+        p
+    }
+
+    /// Number of cases.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+}
+
+/// One batch as tensors.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    /// `[b, 10]`.
+    pub factors: Tensor<2>,
+    /// `[b, 7, 7, 8]` (None when the variant has no CNN1; the tensor is then not even built).
+    pub surround: Option<Tensor<4>>,
+    /// `[b, 1, 7, 8]` (None without CNN2).
+    pub ego: Option<Tensor<4>>,
+    /// `[b]` classes.
+    pub targets: Tensor<1, Int>,
+}
+
+/// Builds the batch of cases `idx` of `p` on `device`, only with the branches the network has.
+pub fn batch(p: &Prepared, idx: &[usize], surround: bool, ego: bool, device: &Device) -> Batch {
+    let b = idx.len();
+    let gather = |src: &[f32], w: usize| -> Vec<f32> {
+        let mut v = Vec::with_capacity(b * w);
+        for &i in idx {
+            v.extend_from_slice(&src[i * w..(i + 1) * w]);
+        }
+        v
+    };
+    let factors =
+        Tensor::<2>::from_data(TensorData::new(gather(&p.factors, N_FACTORS), [b, N_FACTORS]), device);
+    let surround = surround.then(|| {
+        Tensor::<4>::from_data(
+            TensorData::new(gather(&p.surround, SURROUND_LEN), [b, N_VEHICLES - 1, N_STATS, N_FEATURES]),
+            device,
+        )
+    });
+    let ego = ego.then(|| {
+        Tensor::<4>::from_data(TensorData::new(gather(&p.ego, EGO_LEN), [b, 1, N_STATS, N_FEATURES]), device)
+    });
+    let labels: Vec<i64> = idx.iter().map(|&i| p.labels[i] as i64).collect();
+    let targets = Tensor::<1, Int>::from_data(TensorData::new(labels, [b]), device);
+    Batch { factors, surround, ego, targets }
+}

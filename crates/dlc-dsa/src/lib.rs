@@ -1,0 +1,168 @@
+//! The DSA-DLC network (driving-style-aware discretionary lane-change decision, SPEC §7) in burn 0.22 on the
+//! flex CPU backend with autodiff, its ablations (`no_ego_ds`, `no_surround_ds`, `no_ds`), the training
+//! loop and save/load, behind the [`dlc_models::Model`] trait.
+//!
+//! Layout after burn's `examples/guide`: [`data`] (standardisation and the batcher), [`model`] (the module
+//! and its seeded initialisation), [`training`] (Adam, curves, selection), [`inference`] (probabilities).
+//!
+//! A model directory holds `model.json` (kind, config, standardisation statistics, fit report with the
+//! curves, parameter shapes) and `weights.f32` (every parameter, little-endian f32, in the order of
+//! `model.json`'s `shapes`), written atomically.
+
+pub mod config;
+pub mod data;
+pub mod inference;
+pub mod model;
+pub mod training;
+
+use std::path::Path;
+
+use burn::module::Module;
+use burn::tensor::Device;
+use dlc_models::{
+    EpochStats, FitData, FitReport, MODEL_JSON, Model, ModelError, ModelInput, N_CLASSES, Result,
+    Standardizer, read_f32_file, read_json, write_f32_file, write_json, write_model_dir,
+};
+use serde::{Deserialize, Serialize};
+
+pub use config::{DsaConfig, Variant};
+pub use data::{Prepared, fit_standardizer};
+pub use model::DsaNet;
+
+/// Kind name of the full network (ablations: `dsa_dlc_no_ego_ds`, `dsa_dlc_no_surround_ds`, `dsa_dlc_no_ds`).
+pub const KIND: &str = "dsa_dlc";
+/// Weights file of a model directory.
+pub const WEIGHTS_FILE: &str = "weights.f32";
+
+#[derive(Serialize, Deserialize)]
+struct Saved {
+    kind: String,
+    format_version: u32,
+    config: DsaConfig,
+    standardizer: Standardizer,
+    report: Option<FitReport>,
+    param_count: usize,
+    shapes: Vec<(String, Vec<usize>)>,
+}
+
+/// The DSA-DLC model (any variant).
+#[derive(Debug)]
+pub struct DsaModel {
+    /// Its config.
+    pub config: DsaConfig,
+    standardizer: Option<Standardizer>,
+    net: Option<DsaNet>,
+    report: Option<FitReport>,
+}
+
+impl DsaModel {
+    /// An unfitted model.
+    pub fn new(config: DsaConfig) -> Self {
+        Self { config, standardizer: None, net: None, report: None }
+    }
+
+    /// Parameter count of a fresh network of `variant` (no training needed).
+    pub fn param_count_of(variant: Variant) -> usize {
+        DsaNet::new(variant, 0, &Device::flex()).num_params()
+    }
+
+    /// Loads a model directory written by [`Model::save`].
+    pub fn load(dir: &Path) -> Result<Self> {
+        let s: Saved = read_json(&dir.join(MODEL_JSON))?;
+        if s.kind != s.config.kind() {
+            return Err(ModelError::ModelDir {
+                path: dir.into(),
+                message: format!("kind {} does not match its config ({})", s.kind, s.config.kind()),
+            });
+        }
+        let values = read_f32_file(&dir.join(WEIGHTS_FILE))?;
+        let device = Device::flex();
+        let net = DsaNet::new(s.config.variant, s.config.seed, &device)
+            .with_weights(&values, &device)
+            .map_err(|e| ModelError::ModelDir { path: dir.into(), message: e.to_string() })?;
+        Ok(Self { config: s.config, standardizer: Some(s.standardizer), net: Some(net), report: s.report })
+    }
+
+    /// The trained network (None before fitting).
+    pub fn net(&self) -> Option<&DsaNet> {
+        self.net.as_ref()
+    }
+}
+
+fn not_fitted() -> ModelError {
+    ModelError::Fit { model: KIND.into(), message: "predict before fit".into() }
+}
+
+impl Model for DsaModel {
+    fn kind(&self) -> String {
+        self.config.kind()
+    }
+
+    fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
+        self.config.check()?;
+        data.train.validate()?;
+        for d in [data.valid, data.test].into_iter().flatten() {
+            d.validate()?;
+        }
+        let st = fit_standardizer(data.train);
+        let train = Prepared::new(data.train, &st);
+        let valid = data.valid.map(|v| Prepared::new(v, &st));
+        let test = match self.config.selection {
+            dlc_models::Selection::MaxTestOverSteps => data.test.map(|t| Prepared::new(t, &st)),
+            _ => None,
+        };
+        let trained = training::train(&self.config, &train, valid.as_ref(), test.as_ref(), progress)?;
+        self.net = Some(trained.net.valid());
+        self.standardizer = Some(st);
+        self.report = Some(trained.report.clone());
+        Ok(trained.report)
+    }
+
+    fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>> {
+        let (net, st) = match (&self.net, &self.standardizer) {
+            (Some(n), Some(s)) => (n, s),
+            _ => return Err(not_fitted()),
+        };
+        input.validate()?;
+        let p = Prepared::new(input, st);
+        inference::predict_proba(net, &p, self.config.predict_batch, &Device::flex())
+    }
+
+    fn save(&self, dir: &Path) -> Result<()> {
+        let (net, st) = match (&self.net, &self.standardizer) {
+            (Some(n), Some(s)) => (n, s),
+            _ => return Err(not_fitted()),
+        };
+        let weights = net.weights()?;
+        let saved = Saved {
+            kind: self.kind(),
+            format_version: 1,
+            config: self.config.clone(),
+            standardizer: st.clone(),
+            report: self.report.clone(),
+            param_count: weights.len(),
+            shapes: net.shapes(),
+        };
+        write_model_dir(dir, |tmp| {
+            write_json(&tmp.join(MODEL_JSON), &saved)?;
+            write_f32_file(&tmp.join(WEIGHTS_FILE), &weights)
+        })
+    }
+
+    fn param_count(&self) -> usize {
+        match &self.net {
+            Some(n) => n.num_params(),
+            None => Self::param_count_of(self.config.variant),
+        }
+    }
+
+    fn fit_report(&self) -> Option<&FitReport> {
+        self.report.as_ref()
+    }
+}
+
+/// Loads any model directory: DSA-DLC variants here, baselines through [`dlc_models::load_baseline`].
+pub fn load_model(dir: &Path) -> Result<Box<dyn Model>> {
+    let kind = dlc_models::model_kind(dir)?;
+    if kind.starts_with(KIND) { Ok(Box::new(DsaModel::load(dir)?)) } else { dlc_models::load_baseline(dir) }
+}

@@ -1,0 +1,149 @@
+#![allow(clippy::unwrap_used)]
+//! Integration tests of the DSA-DLC network: learning, shapes, parameter counts, ablations, seeding,
+//! save/load and selection labels.
+
+use std::cell::RefCell;
+
+use dlc_dsa::{DsaConfig, DsaModel, Variant, load_model};
+use dlc_models::synthetic::lane_change_problem;
+use dlc_models::*;
+
+fn cfg(variant: Variant, epochs: usize, seed: u64) -> DsaConfig {
+    DsaConfig { variant, epochs, seed, ..DsaConfig::default() }
+}
+
+/// Parameters of Conv2d(c_in → c_out, k×k) and Linear(i → o), with biases.
+fn conv(c_in: usize, c_out: usize, k: usize) -> usize {
+    c_in * c_out * k * k + c_out
+}
+fn lin(i: usize, o: usize) -> usize {
+    i * o + o
+}
+
+#[test]
+fn parameter_counts_by_hand() {
+    let cnn1 = conv(7, 16, 4) + conv(16, 32, 5); // 1808 + 12832
+    let cnn2 = conv(1, 16, 4) + conv(16, 8, 5); // 272 + 3208
+    let fc = |input: usize| lin(input, 128) + lin(128, 32) + lin(32, 16) + lin(16, 3);
+    let want = [
+        (Variant::Full, cnn1 + cnn2 + fc(10 + 32 + 8)),
+        (Variant::NoEgoDs, cnn1 + fc(10 + 32)),
+        (Variant::NoSurroundDs, cnn2 + fc(10 + 8)),
+        (Variant::NoDs, fc(10)),
+    ];
+    for (v, n) in want {
+        assert_eq!(DsaModel::param_count_of(v), n, "{v:?}");
+    }
+    assert_eq!(want[0].1, 29_355);
+    assert_eq!(want[1].1, 24_851);
+    assert_eq!(want[2].1, 10_619);
+    assert_eq!(want[3].1, 6_115);
+}
+
+#[test]
+fn learns_a_separable_problem_and_reports_curves() {
+    let data = lane_change_problem(960, 8, 11);
+    let s = split(&data, SplitKind::Recording, 0.25, 1).unwrap();
+    let (train, test) = (data.select(&s.train), data.select(&s.test));
+    let v = split(&train, SplitKind::Recording, 0.2, 2).unwrap();
+    let (tr, va) = (train.select(&v.train), train.select(&v.test));
+    let mut m = DsaModel::new(cfg(Variant::Full, 3, 7));
+    let seen = RefCell::new(Vec::new());
+    let report =
+        m.fit(FitData { train: &tr, valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e)).unwrap();
+    assert_eq!(seen.borrow().len(), 3);
+    assert_eq!(report.curves.len(), 3);
+    assert_eq!(report.selection, Selection::BestValidation);
+    assert!(report.curves.iter().all(|e| e.train_loss.is_finite() && e.valid_accuracy.is_some()));
+    let probs = m.predict_proba(&test).unwrap();
+    assert_eq!(probs.len(), test.len());
+    assert!(probs.iter().all(|p| (p.iter().sum::<f32>() - 1.0).abs() < 1e-4));
+    let acc = accuracy(&probs, &test.labels);
+    assert!(acc > 0.95, "test accuracy {acc}");
+}
+
+#[test]
+fn same_seed_same_predictions_different_seed_different() {
+    let data = lane_change_problem(160, 2, 3);
+    let run = |seed| {
+        let mut m = DsaModel::new(cfg(Variant::Full, 1, seed));
+        m.fit(FitData::train(&data), &|_| {}).unwrap();
+        m.predict_proba(&data).unwrap()
+    };
+    let a = run(5);
+    assert_eq!(a, run(5));
+    assert_ne!(a, run(6));
+}
+
+#[test]
+fn saved_model_reloads_to_identical_predictions() {
+    let data = lane_change_problem(120, 2, 4);
+    let dir = tempfile::tempdir().unwrap();
+    for v in Variant::ALL {
+        let mut m = DsaModel::new(cfg(v, 1, 1));
+        m.fit(FitData::train(&data), &|_| {}).unwrap();
+        let path = dir.path().join(v.name());
+        m.save(&path).unwrap();
+        let back = load_model(&path).unwrap();
+        assert_eq!(back.kind(), m.kind());
+        assert_eq!(back.param_count(), m.param_count());
+        assert_eq!(back.predict_proba(&data).unwrap(), m.predict_proba(&data).unwrap(), "{v:?}");
+        assert_eq!(back.fit_report().unwrap().curves.len(), 1);
+    }
+}
+
+#[test]
+fn ablations_do_not_read_the_removed_inputs() {
+    let data = lane_change_problem(96, 2, 8);
+    // (variant, vehicles whose DOP is scrambled: 0 = ego, 1..8 = surroundings)
+    let cases: [(Variant, std::ops::Range<usize>); 3] =
+        [(Variant::NoEgoDs, 0..1), (Variant::NoSurroundDs, 1..8), (Variant::NoDs, 0..8)];
+    for (v, vehicles) in cases {
+        let mut m = DsaModel::new(cfg(v, 1, 2));
+        m.fit(FitData::train(&data), &|_| {}).unwrap();
+        let mut other = data.clone();
+        for i in 0..other.len() {
+            for veh in vehicles.clone() {
+                for k in 0..N_FEATURES * N_STATS {
+                    other.dop[i * DOP_LEN + veh * N_FEATURES * N_STATS + k] += 100.0 + k as f32;
+                }
+            }
+        }
+        assert_eq!(m.predict_proba(&data).unwrap(), m.predict_proba(&other).unwrap(), "{v:?}");
+    }
+    // the full model does read them
+    let mut m = DsaModel::new(cfg(Variant::Full, 1, 2));
+    m.fit(FitData::train(&data), &|_| {}).unwrap();
+    let mut other = data.clone();
+    for x in other.dop.iter_mut() {
+        *x += 50.0;
+    }
+    assert_ne!(m.predict_proba(&data).unwrap(), m.predict_proba(&other).unwrap());
+}
+
+#[test]
+fn max_test_over_steps_is_labelled() {
+    let data = lane_change_problem(64, 2, 9);
+    let mut c = cfg(Variant::NoDs, 2, 3);
+    c.selection = Selection::MaxTestOverSteps;
+    let mut m = DsaModel::new(c.clone());
+    assert!(m.fit(FitData::train(&data), &|_| {}).is_err(), "needs the test split");
+    let r = m.fit(FitData { train: &data, valid: None, test: Some(&data) }, &|_| {}).unwrap();
+    assert_eq!(r.selection, Selection::MaxTestOverSteps);
+    assert!(r.selected_step.is_some());
+    assert_eq!(r.reported_accuracy.as_ref().unwrap().0, "test");
+    assert!(r.summary().contains("max_test_over_steps"));
+    // without a validation split, best_validation falls back to (and says) last_epoch
+    let r = DsaModel::new(cfg(Variant::NoDs, 1, 3)).fit(FitData::train(&data), &|_| {}).unwrap();
+    assert_eq!(r.selection, Selection::LastEpoch);
+}
+
+#[test]
+fn bad_config_and_input_are_errors() {
+    let data = lane_change_problem(16, 1, 1);
+    assert!(DsaModel::new(cfg(Variant::Full, 0, 1)).fit(FitData::train(&data), &|_| {}).is_err());
+    let mut bad = data.clone();
+    bad.dop[3] = f32::NAN;
+    assert!(DsaModel::new(cfg(Variant::Full, 1, 1)).fit(FitData::train(&bad), &|_| {}).is_err());
+    assert!(DsaModel::new(cfg(Variant::Full, 1, 1)).predict_proba(&data).is_err());
+}

@@ -1,0 +1,68 @@
+//! Lane-change decision models behind one interface ([`Model`]), the protocols they are trained under, and
+//! the `predictions` store.
+//!
+//! - [`input`]: [`ModelInput`] (DOP `n×448` `[vehicle][feature][stat]`, factors `n×10`, mask `n×7`, labels,
+//!   ids; `From<&dlc_features::FeatureSet>`), per-column [`Standardizer`] (training statistics only; constant
+//!   columns map to 0).
+//! - [`split`]: `random` / `recording` / `vehicle` splits ([`split()`], [`split_indices`] for the validation
+//!   split carved from training data) and [`oversample_lc`] (training side only).
+//! - [`model`]: the [`Model`] trait, [`FitData`], [`EpochStats`], [`FitReport`], [`Selection`] (including the
+//!   authors' `max_test_over_steps`, always labelled), the atomic model-directory writer.
+//! - Baselines: [`logistic`] (linfa multinomial logistic regression), [`forest`] (smartcore random forest),
+//!   [`gap`] (gap acceptance, Ahmed 1996), [`mobil`] (MOBIL with IDM); [`scene`] reconstructs the neighbours'
+//!   speeds and distances they need from the factors.
+//! - [`predictions`]: the `predictions` store writer.
+//!
+//! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; [`load_baseline`] loads the four
+//! baselines, `dlc_dsa::load_model` any model.
+
+pub mod error;
+pub mod forest;
+pub mod gap;
+pub mod input;
+pub mod logistic;
+pub mod mobil;
+pub mod model;
+pub mod predictions;
+pub mod rng;
+pub mod scene;
+pub mod split;
+pub mod synthetic;
+
+use std::path::Path;
+
+pub use error::{ModelError, Result};
+pub use forest::{ForestConfig, ForestModel};
+pub use gap::{CriticalGap, GapConfig, GapModel, GapParams};
+pub use input::{
+    CLASS_NAMES, DOP_LEN, DopLayout, FLAT_LEN, ModelInput, N_CLASSES, N_FACTORS, N_FEATURES, N_NEIGHBOURS,
+    N_STATS, N_VEHICLES, Standardizer, accuracy, argmax3,
+};
+pub use logistic::{LogisticConfig, LogisticModel};
+pub use mobil::{IdmConfig, MobilConfig, MobilModel};
+pub use model::{
+    EpochStats, FitData, FitReport, MODEL_JSON, Model, Selection, model_kind, read_f32_file, read_json,
+    softmax3, write_f32_file, write_json, write_model_dir,
+};
+pub use predictions::{PREDICTIONS, PredictionSet, predictions_batch, predictions_schema, write_predictions};
+pub use rng::SplitMix64;
+pub use scene::SceneConfig;
+pub use split::{Split, SplitKind, oversample_lc, split, split_indices};
+
+/// Loads a baseline model directory by its `model.json` kind (`logistic`, `random_forest`,
+/// `gap_acceptance`, `mobil`).
+pub fn load_baseline(dir: &Path) -> Result<Box<dyn Model>> {
+    let kind = model_kind(dir)?;
+    Ok(match kind.as_str() {
+        logistic::KIND => Box::new(LogisticModel::load(dir)?),
+        forest::KIND => Box::new(ForestModel::load(dir)?),
+        gap::KIND => Box::new(GapModel::load(dir)?),
+        mobil::KIND => Box::new(MobilModel::load(dir)?),
+        other => {
+            return Err(ModelError::ModelDir {
+                path: dir.into(),
+                message: format!("unknown baseline kind `{other}`"),
+            });
+        }
+    })
+}

@@ -1,0 +1,264 @@
+//! The one interface every model implements ([`Model`]): fit on a training split (with an optional
+//! validation split for model selection), predict class probabilities, save to and load from a model
+//! directory, report the parameter count. Also the shared training records ([`EpochStats`], [`FitReport`])
+//! and the atomic model-directory writer.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::io;
+use crate::{ModelError, ModelInput, N_CLASSES, Result};
+
+/// Name of the JSON file of a model directory (kind, config, standardisation, fit report, parameters).
+pub const MODEL_JSON: &str = "model.json";
+
+/// How the reported model is chosen during training.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    /// The epoch with the best accuracy on the validation split carved from training data (default; needs a
+    /// validation split, otherwise the last epoch is kept and [`FitReport::selection`] says `last_epoch`).
+    #[default]
+    BestValidation,
+    /// The weights after the last epoch.
+    LastEpoch,
+    /// The authors' released code: test accuracy after every `eval_every_steps` optimiser steps, the weights
+    /// with the maximum kept and that maximum reported. Optimistic (selection on the test split); every output
+    /// that uses it must say so ([`Selection::label`]).
+    MaxTestOverSteps,
+}
+
+impl Selection {
+    /// The config spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Selection::BestValidation => "best_validation",
+            Selection::LastEpoch => "last_epoch",
+            Selection::MaxTestOverSteps => "max_test_over_steps",
+        }
+    }
+
+    /// The label reports print next to any figure produced under this selection.
+    pub fn label(self) -> &'static str {
+        match self {
+            Selection::BestValidation => "best validation epoch",
+            Selection::LastEpoch => "last epoch",
+            Selection::MaxTestOverSteps => {
+                "max_test_over_steps (authors' code: maximum test accuracy over training steps, selected on the test split)"
+            }
+        }
+    }
+
+    /// True when the test split took part in selection.
+    pub fn uses_test(self) -> bool {
+        matches!(self, Selection::MaxTestOverSteps)
+    }
+}
+
+/// One epoch of training (iterative models) or the single fit of a one-shot model (epoch 1).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochStats {
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// Total epochs planned.
+    pub epochs: usize,
+    /// Mean training loss over the epoch (cross-entropy; NaN when the model has none; `null` in JSON).
+    #[serde(with = "nan_as_null")]
+    pub train_loss: f64,
+    /// Accuracy on the validation split after the epoch.
+    pub valid_accuracy: Option<f64>,
+    /// Best test accuracy seen so far over steps (only under [`Selection::MaxTestOverSteps`]).
+    pub max_test_accuracy: Option<f64>,
+    /// Wall seconds of the epoch.
+    pub seconds: f64,
+}
+
+/// The data a fit sees.
+#[derive(Debug, Clone, Copy)]
+pub struct FitData<'a> {
+    /// Training cases (already oversampled if wanted).
+    pub train: &'a ModelInput,
+    /// Validation cases carved from training data (never oversampled), for model selection.
+    pub valid: Option<&'a ModelInput>,
+    /// Test cases, read only under [`Selection::MaxTestOverSteps`].
+    pub test: Option<&'a ModelInput>,
+}
+
+impl<'a> FitData<'a> {
+    /// Training data only.
+    pub fn train(train: &'a ModelInput) -> Self {
+        Self { train, valid: None, test: None }
+    }
+}
+
+/// What a fit did, saved with the model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FitReport {
+    /// Model kind.
+    pub model: String,
+    /// The selection actually applied (may fall back to `last_epoch` when no validation split was given).
+    pub selection: Selection,
+    /// Epoch whose weights were kept (1-based).
+    pub selected_epoch: usize,
+    /// Optimiser step whose weights were kept (only under `max_test_over_steps`).
+    pub selected_step: Option<usize>,
+    /// The accuracy the selection reports, and on which split (`"validation"`, `"test"`, `"train"`).
+    pub reported_accuracy: Option<(String, f64)>,
+    /// Training curves.
+    pub curves: Vec<EpochStats>,
+    /// Training cases seen per epoch.
+    pub train_cases: usize,
+    /// Wall seconds of the whole fit.
+    pub seconds: f64,
+}
+
+impl FitReport {
+    /// One line for logs and reports, always naming the selection.
+    pub fn summary(&self) -> String {
+        let acc = match &self.reported_accuracy {
+            Some((on, a)) => format!(", {on} accuracy {:.2} %", a * 100.0),
+            None => String::new(),
+        };
+        format!("{}: epoch {} [{}]{acc}", self.model, self.selected_epoch, self.selection.label())
+    }
+}
+
+/// A lane-change decision model.
+pub trait Model {
+    /// Kind name as stored in `model.json` and the predictions store (`dsa_dlc`, `logistic`, ...).
+    fn kind(&self) -> String;
+
+    /// Fits on `data.train`; standardisation statistics come from `data.train` only.
+    fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport>;
+
+    /// Class probabilities `[p_keep, p_left, p_right]` per case.
+    fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>>;
+
+    /// Predicted classes (argmax of [`Model::predict_proba`]).
+    fn predict(&self, input: &ModelInput) -> Result<Vec<u8>> {
+        Ok(self.predict_proba(input)?.iter().map(crate::argmax3).collect())
+    }
+
+    /// Writes the model directory `dir` atomically (replacing an existing one).
+    fn save(&self, dir: &Path) -> Result<()>;
+
+    /// Number of fitted parameters (weights, coefficients, tree nodes, or rule parameters).
+    fn param_count(&self) -> usize;
+
+    /// The last fit's report (None before fitting).
+    fn fit_report(&self) -> Option<&FitReport>;
+}
+
+/// The common head of every `model.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ModelHeader {
+    /// Model kind.
+    pub kind: String,
+    /// Layout version of the directory.
+    pub format_version: u32,
+}
+
+/// Current model-directory layout version.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Reads the kind from `dir/model.json`.
+pub fn model_kind(dir: &Path) -> Result<String> {
+    let h: ModelHeader = read_json(&dir.join(MODEL_JSON))?;
+    Ok(h.kind)
+}
+
+/// Reads a JSON file.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let bytes = std::fs::read(path).map_err(io("read", path))?;
+    serde_json::from_slice(&bytes).map_err(|e| ModelError::ModelDir {
+        path: path.parent().map(Path::to_path_buf).unwrap_or_default(),
+        message: format!("{}: {e}", path.display()),
+    })
+}
+
+/// Serialises `value` as pretty JSON to `path`.
+pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let bytes = serde_json::to_vec_pretty(value)
+        .map_err(|e| ModelError::ModelDir { path: path.to_path_buf(), message: format!("serialise: {e}") })?;
+    std::fs::write(path, bytes).map_err(io("write", path))
+}
+
+/// Writes a model directory atomically: `write` fills a fresh temporary sibling directory, which then
+/// replaces `dir` by rename (an existing `dir` is moved aside first and removed afterwards).
+pub fn write_model_dir(dir: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(io("create directory", &parent))?;
+    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
+    let nonce =
+        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let tmp = parent.join(format!(".{name}.tmp-{}-{nonce}", std::process::id()));
+    std::fs::create_dir_all(&tmp).map_err(io("create directory", &tmp))?;
+    if let Err(e) = write(&tmp) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    let old = parent.join(format!(".{name}.old-{}-{nonce}", std::process::id()));
+    let had_old = dir.exists();
+    if had_old {
+        std::fs::rename(dir, &old).map_err(io("move aside", dir))?;
+    }
+    if let Err(e) = std::fs::rename(&tmp, dir) {
+        if had_old {
+            let _ = std::fs::rename(&old, dir);
+        }
+        return Err(io("rename into place", &tmp)(e));
+    }
+    if had_old {
+        let _ = std::fs::remove_dir_all(&old);
+    }
+    Ok(())
+}
+
+/// Writes `values` as little-endian f32 (the weights file of the network and the forest's training rows).
+pub fn write_f32_file(path: &Path, values: &[f32]) -> Result<()> {
+    let mut bytes = Vec::with_capacity(values.len() * 4);
+    for v in values {
+        bytes.extend_from_slice(&v.to_le_bytes());
+    }
+    std::fs::write(path, bytes).map_err(io("write", path))
+}
+
+/// Reads a file written by [`write_f32_file`].
+pub fn read_f32_file(path: &Path) -> Result<Vec<f32>> {
+    let bytes = std::fs::read(path).map_err(io("read", path))?;
+    if bytes.len() % 4 != 0 {
+        return Err(ModelError::ModelDir {
+            path: path.to_path_buf(),
+            message: format!("{} bytes is not a whole number of f32 values", bytes.len()),
+        });
+    }
+    Ok(bytes.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
+}
+
+/// Softmax of three scores (numerically stable).
+pub fn softmax3(s: [f64; N_CLASSES]) -> [f32; N_CLASSES] {
+    let m = s.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if !m.is_finite() {
+        return [1.0, 0.0, 0.0];
+    }
+    let e = s.map(|x| (x - m).exp());
+    let z: f64 = e.iter().sum();
+    e.map(|x| (x / z) as f32)
+}
+
+/// Serialises non-finite floats as JSON `null` and reads `null` back as NaN.
+mod nan_as_null {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if v.is_finite() { s.serialize_some(v) } else { s.serialize_none() }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+}

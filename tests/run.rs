@@ -1,0 +1,67 @@
+//! `dlc run` end to end: one experiment file drives simulate → ingest → label; reruns skip what is unchanged
+//! and a changed section redoes only the stages after it; config errors name the key.
+
+use crate::util::{fails, ok, s};
+
+fn experiment(dir: &std::path::Path, protocol: &str) -> String {
+    format!(
+        "name = \"tiny\"\nseed = 5\n[data]\nsource = \"simulate\"\ndir = \"{}\"\n[simulate]\nrecordings = 1\nduration_s = 120\nwarmup_s = 60\n\
+         [ingest]\nstore = \"{}\"\n[labelling]\nprotocol = \"{protocol}\"\n",
+        s(&dir.join("sim")),
+        s(&dir.join("store"))
+    )
+}
+
+#[test]
+fn reruns_skip_unchanged_stages() {
+    let d = tempfile::tempdir().unwrap();
+    let exp = d.path().join("tiny.toml");
+    std::fs::write(&exp, experiment(d.path(), "paper")).unwrap();
+    let first = ok(&["run", s(&exp)]);
+    assert!(first.contains("simulated 1 recordings") && first.contains("1 ingested"), "{first}");
+    // Every case has its features: same count, 448 DOP values each.
+    let store = d.path().join("store");
+    let q = "SELECT (SELECT COUNT(*) FROM cases) AS cases, COUNT(*) AS features, MIN(array_length(dop)) AS dop_min, \
+             MAX(array_length(dop)) AS dop_max FROM features";
+    let r = &crate::util::csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]))[0];
+    assert_eq!(r[0], r[1], "{r:?}");
+    assert_eq!((r[2].as_str(), r[3].as_str()), ("448", "448"));
+    let second = ok(&["run", s(&exp)]);
+    assert!(
+        second.contains("simulate: unchanged")
+            && second.contains("0 ingested")
+            && second.contains("(0 recomputed)"),
+        "{second}"
+    );
+    // A changed labelling section relabels without re-simulating or re-ingesting.
+    std::fs::write(&exp, experiment(d.path(), "authors")).unwrap();
+    let third = ok(&["run", s(&exp)]);
+    assert!(
+        third.contains("simulate: unchanged")
+            && third.contains("0 ingested")
+            && third.contains("(1 recomputed)"),
+        "{third}"
+    );
+    assert!(ok(&["run", s(&exp), "--dry-run"]).contains("experiment tiny"));
+}
+
+#[test]
+fn config_errors_name_the_key() {
+    let d = tempfile::tempdir().unwrap();
+    let exp = d.path().join("bad.toml");
+    std::fs::write(&exp, experiment(d.path(), "paper").replace("[ingest]\n", "[ingest]\nlenent = true\n"))
+        .unwrap();
+    let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();
+    assert!(err.contains("lenent"), "{err}");
+    std::fs::write(&exp, experiment(d.path(), "fast")).unwrap();
+    let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();
+    assert!(err.contains("protocol") || err.contains("fast"), "{err}");
+    std::fs::write(
+        &exp,
+        experiment(d.path(), "paper").replace("[labelling]\n", "[labelling]\nt_react = -2\n"),
+    )
+    .unwrap();
+    let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();
+    assert!(err.contains("labelling.t_react"), "{err}");
+    assert!(!d.path().join("sim").exists(), "nothing runs before the whole config validates");
+}
