@@ -26,6 +26,15 @@ fn reruns_skip_unchanged_stages() {
     let r = &crate::util::csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]))[0];
     assert_eq!(r[0], r[1], "{r:?}");
     assert_eq!((r[2].as_str(), r[3].as_str()), ("448", "448"));
+    // Train three quick models on those features; predictions are probabilities for every test case.
+    let tcfg = d.path().join("train.toml");
+    std::fs::write(&tcfg, "[train]\nmodels = [\"dsa_dlc_no_ds\", \"gap_acceptance\", \"mobil\"]\nsplit = \"random\"\n[train.dsa]\nepochs = 1\n").unwrap();
+    let out = ok(&["train", "--store", s(&store), "--config", s(&tcfg)]);
+    assert!(out.contains("dsa_dlc_no_ds") && out.contains("best validation epoch"), "{out}");
+    let q = "SELECT model, COUNT(*) AS n, MAX(ABS(p_keep + p_left + p_right - 1.0)) AS err FROM predictions GROUP BY model ORDER BY model";
+    let rows = crate::util::csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]));
+    assert_eq!(rows.len(), 3, "{rows:?}");
+    assert!(rows.iter().all(|r| r[1] == rows[0][1] && r[2].parse::<f64>().unwrap() < 1e-4), "{rows:?}");
     let second = ok(&["run", s(&exp)]);
     assert!(
         second.contains("simulate: unchanged")

@@ -28,6 +28,15 @@ pub enum Command {
     Label(LabelArgs),
     /// Compute DOP tensors and traffic factors for every case (the `features` store).
     Features(FeaturesArgs),
+    /// Fit DSA-DLC, its ablations and the baselines on the features store; write models and `predictions`.
+    Train {
+        /// Store directory (with features).
+        #[arg(long)]
+        store: PathBuf,
+        /// Training config (TOML: a `[train]` table, or its keys at top level).
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Run SQL over every store of a store directory (DataFusion).
     Sql(SqlArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.

@@ -7,6 +7,7 @@ mod label;
 mod run;
 mod simulate;
 mod sql;
+mod train;
 
 use anyhow::Result;
 
@@ -21,6 +22,7 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Ingest(a) => ingest::run(a, cli.quiet),
         Command::Label(a) => label::run(a, cli.quiet),
         Command::Features(a) => features::run(a, cli.quiet),
+        Command::Train { store, config } => train::run(&store, config.as_deref(), cli.quiet),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),
