@@ -96,16 +96,10 @@ impl SeriesColumn {
 }
 
 /// Neighbour id columns in the order of [`TrackSeries::neighbours`] (highD's order).
-pub const NEIGHBOUR_COLUMNS: [&str; 8] = [
-    "precedingId",
-    "followingId",
-    "leftPrecedingId",
-    "leftAlongsideId",
-    "leftFollowingId",
-    "rightPrecedingId",
-    "rightAlongsideId",
-    "rightFollowingId",
-];
+pub const NEIGHBOUR_COLUMNS: [&str; 8] = {
+    let (t, n) = (crate::columns::TRACKS, crate::columns::TRACKS_NEIGHBOURS);
+    [t[n[0]], t[n[1]], t[n[2]], t[n[3]], t[n[4]], t[n[5]], t[n[6]], t[n[7]]]
+};
 
 /// One track's rows, sorted by frame. Vectors of columns that were not requested are empty.
 #[derive(Debug, Clone, Default, PartialEq)]
