@@ -1,7 +1,7 @@
 //! `dlc ingest`: highD folder → `recordings`, `tracks_meta` and `tracks` stores, one atomic commit per
 //! recording, skipping recordings whose three source files are unchanged (by content hash).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 use std::sync::atomic::AtomicBool;
@@ -375,12 +375,4 @@ fn tracks_meta_batch(recording: u32, t: &[TrackMeta]) -> Result<RecordBatch> {
         Arc::new(BooleanArray::from(t.iter().map(|m| m.class == "Truck").collect::<Vec<_>>())) as ArrayRef,
     ];
     Ok(RecordBatch::try_new(tracks_meta_schema(), cols)?)
-}
-
-/// Recording ids present in a store's `recordings` table.
-pub fn stored_recordings(store: &Store) -> BTreeSet<u32> {
-    store
-        .table(tables::RECORDINGS)
-        .map(|t| t.partitions.keys().filter_map(|k| k.parse().ok()).collect())
-        .unwrap_or_default()
 }

@@ -11,7 +11,7 @@ use dlc_highd::load::{SeriesColumn, load_recording, stored_recording_ids};
 use dlc_store::{PartitionCommit, Store, write_parquet_file};
 use rayon::prelude::*;
 
-use crate::cases::{DropReason, WindowRules, decision_row, keep_windows, lane_change_window};
+use crate::cases::{WindowRules, decision_row, keep_windows, lane_change_window};
 use crate::config::{LabelConfig, Protocol};
 use crate::error::Result;
 use crate::events::{EventKind, Timing, detect_events};
@@ -186,14 +186,17 @@ pub fn label_store(
                     && let (Some(ev), Some(ca)) = (s.partition(EVENTS, &key), s.partition(CASES, &key))
                     && ev.inputs == inputs
                     && ca.inputs == inputs
-                    && let Ok(saved) = serde_json::from_value::<SavedPartition>(ev.info.clone())
+                    && let Ok(counts) = serde_json::from_value::<RecordingCounts>(ev.info.clone())
                 {
+                    // Events are needed again only for the ground-truth comparison: read them from the store.
+                    let events = match truth_dir {
+                        Some(_) => {
+                            crate::schema::read_events(&s.partition_files(EVENTS, &key).unwrap_or_default())?
+                        }
+                        None => Vec::new(),
+                    };
                     on_recording_done(id);
-                    return Ok((
-                        id,
-                        false,
-                        RecordingLabels { events: saved.events, cases: Vec::new(), counts: saved.counts },
-                    ));
+                    return Ok((id, false, RecordingLabels { events, cases: Vec::new(), counts }));
                 }
             }
             let rec = {
@@ -209,11 +212,8 @@ pub fn label_store(
             };
             let (pe, ne) = write_parquet_file(tmp_e, events_schema(), &[events_batch(&labels.events)?], 3)?;
             let (pc, nc) = write_parquet_file(tmp_c, cases_schema(), &[cases_batch(&labels.cases)?], 3)?;
-            let info = serde_json::to_value(SavedPartition {
-                counts: labels.counts.clone(),
-                events: labels.events.clone(),
-            })
-            .unwrap_or(serde_json::Value::Null);
+            // Only the counts go into the manifest (it is rewritten on every commit); events live in the store.
+            let info = serde_json::to_value(&labels.counts).unwrap_or(serde_json::Value::Null);
             let commit = |table: &str, file, rows| PartitionCommit {
                 table: table.to_string(),
                 key: key.clone(),
@@ -271,13 +271,6 @@ pub fn label_store(
     Ok(report)
 }
 
-/// What an `events` partition keeps in its manifest info, so an unchanged recording's report needs no relabel.
-#[derive(serde::Serialize, serde::Deserialize)]
-struct SavedPartition {
-    counts: RecordingCounts,
-    events: Vec<EventRecord>,
-}
-
 /// The saved report without the raw offsets list.
 #[derive(serde::Serialize)]
 struct ReportJson<'a> {
@@ -323,7 +316,3 @@ fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {
 fn poisoned() -> crate::error::LabelError {
     crate::error::LabelError::ConfigParse("internal lock poisoned by an earlier failure".into())
 }
-
-/// Reasons, for documentation and reports.
-pub const DROP_REASONS: [DropReason; 4] =
-    [DropReason::ShortHistory, DropReason::PriorEvent, DropReason::Mandatory, DropReason::IncompleteEnd];

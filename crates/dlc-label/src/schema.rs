@@ -160,6 +160,80 @@ pub fn events_batch(rows: &[EventRecord]) -> Result<RecordBatch> {
     Ok(RecordBatch::try_new(events_schema(), cols)?)
 }
 
+/// Reads `events` rows back from partition files.
+pub fn read_events(files: &[std::path::PathBuf]) -> Result<Vec<EventRecord>> {
+    let mut out = Vec::new();
+    for f in files {
+        for b in dlc_store::read_parquet_file(f)? {
+            let bad = |name: &str| {
+                crate::error::LabelError::Arrow(arrow::error::ArrowError::SchemaError(format!(
+                    "{}: column `{name}` missing or of the wrong type",
+                    f.display()
+                )))
+            };
+            let i32c = |n: &str| {
+                b.column_by_name(n)
+                    .and_then(|c| c.as_any().downcast_ref::<Int32Array>().cloned())
+                    .ok_or_else(|| bad(n))
+            };
+            let boolc = |n: &str| {
+                b.column_by_name(n)
+                    .and_then(|c| c.as_any().downcast_ref::<BooleanArray>().cloned())
+                    .ok_or_else(|| bad(n))
+            };
+            let strc = |n: &str| {
+                b.column_by_name(n)
+                    .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
+                    .ok_or_else(|| bad(n))
+            };
+            let (rec, tr, dd, fl, tl) = (
+                i32c("recording_id")?,
+                i32c("track_id")?,
+                i32c("driving_direction")?,
+                i32c("from_lane")?,
+                i32c("to_lane")?,
+            );
+            let (sf, cf, ef, df) =
+                (i32c("start_frame")?, i32c("cross_frame")?, i32c("end_frame")?, i32c("decision_frame")?);
+            let (tf, tlf) = (i32c("track_first_frame")?, i32c("track_last_frame")?);
+            let (sc, ec, eu) = (boolc("start_clamped")?, boolc("end_clamped")?, boolc("end_unobserved")?);
+            let (dir, kind, status) = (strc("direction")?, strc("kind")?, strc("case_status")?);
+            let eid = b
+                .column_by_name("event_id")
+                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                .ok_or_else(|| bad("event_id"))?;
+            let off = b
+                .column_by_name("start_offset_s")
+                .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
+                .ok_or_else(|| bad("start_offset_s"))?;
+            for r in 0..b.num_rows() {
+                out.push(EventRecord {
+                    recording_id: rec.value(r),
+                    track_id: tr.value(r),
+                    event_id: eid.value(r),
+                    driving_direction: dd.value(r),
+                    from_lane: fl.value(r),
+                    to_lane: tl.value(r),
+                    direction: dir.value(r).to_string(),
+                    kind: kind.value(r).to_string(),
+                    start_frame: sf.value(r),
+                    cross_frame: cf.value(r),
+                    end_frame: ef.value(r),
+                    decision_frame: df.value(r),
+                    start_clamped: sc.value(r),
+                    end_clamped: ec.value(r),
+                    end_unobserved: eu.value(r),
+                    case_status: status.value(r).to_string(),
+                    start_offset_s: off.value(r),
+                    track_first_frame: tf.value(r),
+                    track_last_frame: tlf.value(r),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Cases as a batch.
 pub fn cases_batch(rows: &[CaseRecord]) -> Result<RecordBatch> {
     let cols: Vec<ArrayRef> = vec![

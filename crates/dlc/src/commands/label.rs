@@ -6,22 +6,13 @@ use dlc_label::{LabelConfig, Protocol};
 use crate::cli::{LabelArgs, ProtocolArg};
 use crate::progress;
 
-/// Reads a labelling config: the `[labelling]` table of the file, or its top-level keys.
-pub fn read_config(path: &std::path::Path) -> Result<LabelConfig> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
-    let value: toml::Table = toml::from_str(&text).with_context(|| format!("parse {}", path.display()))?;
-    let table = match value.get("labelling") {
-        Some(toml::Value::Table(t)) => t.clone(),
-        _ => value,
-    };
-    let cfg = LabelConfig::from_toml_str(&toml::to_string(&table)?)
-        .with_context(|| format!("config {}", path.display()))?;
-    Ok(cfg)
-}
-
 pub fn run(a: LabelArgs, quiet: bool) -> Result<()> {
     let mut cfg = match &a.config {
-        Some(p) => read_config(p)?,
+        Some(p) => {
+            let cfg: LabelConfig = super::read_section(p, "labelling")?;
+            cfg.validate().with_context(|| format!("config {}", p.display()))?;
+            cfg
+        }
         None => LabelConfig::default(),
     };
     if let Some(p) = a.protocol {

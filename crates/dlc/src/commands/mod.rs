@@ -30,6 +30,20 @@ pub fn run(cli: Cli) -> Result<()> {
     }
 }
 
+/// Reads the `[section]` table of a TOML file (or, when it has none, its top-level keys) as `T`; unknown keys
+/// and bad values are errors naming the file.
+pub fn read_section<T: serde::de::DeserializeOwned>(path: &std::path::Path, section: &str) -> Result<T> {
+    use anyhow::Context;
+    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
+    let value: toml::Table = toml::from_str(&text).with_context(|| format!("parse {}", path.display()))?;
+    let table = match value.get(section) {
+        Some(toml::Value::Table(t)) => t.clone(),
+        _ => value,
+    };
+    toml::from_str(&toml::to_string(&table)?)
+        .with_context(|| format!("config {}: [{section}]", path.display()))
+}
+
 fn rayon_threads(n: usize) -> Result<()> {
     dlc_highd::tracks::set_threads(n).map_err(|e| anyhow::anyhow!("--threads {n}: {e}"))
 }

@@ -245,18 +245,8 @@ pub fn print(rows: &[TrainedModel]) {
 }
 
 pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
-    let cfg = match config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("read {}", p.display()))?;
-            let value: toml::Table =
-                toml::from_str(&text).with_context(|| format!("parse {}", p.display()))?;
-            let table = match value.get("train") {
-                Some(toml::Value::Table(t)) => t.clone(),
-                _ => value,
-            };
-            toml::from_str::<TrainConfig>(&toml::to_string(&table)?)
-                .with_context(|| format!("config {}: [train]", p.display()))?
-        }
+    let cfg: TrainConfig = match config {
+        Some(p) => super::read_section(p, "train")?,
         None => TrainConfig::default(),
     };
     let rows = train(store, &cfg, quiet)?;
