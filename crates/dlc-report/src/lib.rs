@@ -1,0 +1,1 @@
+//! Evaluation metrics, impact tables and the rendered experiment report.
