@@ -71,6 +71,10 @@ pub struct DsaConfig {
     /// Under `max_test_over_steps`: evaluate the test split every this many optimiser steps (1 = after every
     /// step, as the authors' code), default 1.
     pub eval_every_steps: usize,
+    /// Also keep, from the same run, the weights the authors' `max_test_over_steps` selection would pick
+    /// (test accuracy every `eval_every_steps` steps), so reports can print both selections side by side.
+    /// The honest selection still decides the model's own weights. Default false.
+    pub also_max_test_over_steps: bool,
     /// Batch size for inference, default 1024.
     pub predict_batch: usize,
 }
@@ -86,6 +90,7 @@ impl Default for DsaConfig {
             seed: 42,
             selection: Selection::BestValidation,
             eval_every_steps: 1,
+            also_max_test_over_steps: false,
             predict_batch: 1024,
         }
     }

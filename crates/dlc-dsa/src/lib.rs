@@ -53,12 +53,14 @@ pub struct DsaModel {
     standardizer: Option<Standardizer>,
     net: Option<DsaNet>,
     report: Option<FitReport>,
+    /// The `max_test_over_steps` weights of the same run (with `also_max_test_over_steps`).
+    max_test: Option<(DsaNet, FitReport)>,
 }
 
 impl DsaModel {
     /// An unfitted model.
     pub fn new(config: DsaConfig) -> Self {
-        Self { config, standardizer: None, net: None, report: None }
+        Self { config, standardizer: None, net: None, report: None, max_test: None }
     }
 
     /// Parameter count of a fresh network of `variant` (no training needed).
@@ -80,7 +82,13 @@ impl DsaModel {
         let net = DsaNet::new(s.config.variant, s.config.seed, &device)
             .with_weights(&values, &device)
             .map_err(|e| ModelError::ModelDir { path: dir.into(), message: e.to_string() })?;
-        Ok(Self { config: s.config, standardizer: Some(s.standardizer), net: Some(net), report: s.report })
+        Ok(Self {
+            config: s.config,
+            standardizer: Some(s.standardizer),
+            net: Some(net),
+            report: s.report,
+            max_test: None,
+        })
     }
 
     /// The trained network (None before fitting).
@@ -107,12 +115,12 @@ impl Model for DsaModel {
         let st = fit_standardizer(data.train);
         let train = Prepared::new(data.train, &st);
         let valid = data.valid.map(|v| Prepared::new(v, &st));
-        let test = match self.config.selection {
-            dlc_models::Selection::MaxTestOverSteps => data.test.map(|t| Prepared::new(t, &st)),
-            _ => None,
-        };
+        let reads_test = self.config.selection == dlc_models::Selection::MaxTestOverSteps
+            || self.config.also_max_test_over_steps;
+        let test = if reads_test { data.test.map(|t| Prepared::new(t, &st)) } else { None };
         let trained = training::train(&self.config, &train, valid.as_ref(), test.as_ref(), progress)?;
         self.net = Some(trained.net.valid());
+        self.max_test = trained.max_test.map(|(n, r)| (n.valid(), r));
         self.standardizer = Some(st);
         self.report = Some(trained.report.clone());
         Ok(trained.report)
@@ -158,6 +166,22 @@ impl Model for DsaModel {
 
     fn fit_report(&self) -> Option<&FitReport> {
         self.report.as_ref()
+    }
+
+    fn max_test_companion(&self) -> Option<Box<dyn Model>> {
+        let (net, report) = self.max_test.as_ref()?;
+        let config = DsaConfig {
+            selection: dlc_models::Selection::MaxTestOverSteps,
+            also_max_test_over_steps: false,
+            ..self.config.clone()
+        };
+        Some(Box::new(DsaModel {
+            config,
+            standardizer: self.standardizer.clone(),
+            net: Some(net.clone()),
+            report: Some(report.clone()),
+            max_test: None,
+        }))
     }
 }
 

@@ -21,6 +21,9 @@ pub struct Trained {
     pub net: DsaNet,
     /// Curves and selection.
     pub report: FitReport,
+    /// With `also_max_test_over_steps`: the weights the authors' selection keeps from the same run (maximum
+    /// test accuracy over steps) and their report, so both can be reported side by side.
+    pub max_test: Option<(DsaNet, FitReport)>,
 }
 
 /// Trains a fresh network on `train`; `valid` drives `best_validation`, `test` drives `max_test_over_steps`.
@@ -58,8 +61,14 @@ pub fn train(
         s => s,
     };
 
+    // The companion tracker: the authors' selection observed in the same run (never drives `best`).
+    let shadow_test = match (cfg.also_max_test_over_steps, selection) {
+        (true, Selection::BestValidation | Selection::LastEpoch) => test,
+        _ => None,
+    };
     let mut curves = Vec::with_capacity(cfg.epochs);
     let mut best: Option<(f64, DsaNet, usize, Option<usize>)> = None;
+    let mut shadow: Option<(f64, DsaNet, usize, Option<usize>)> = None;
     let mut step = 0usize;
     for epoch in 1..=cfg.epochs {
         let t0 = Instant::now();
@@ -83,6 +92,14 @@ pub fn train(
                     best = Some((acc, net.clone(), epoch, Some(step)));
                 }
             }
+            if let Some(t) = shadow_test
+                && step.is_multiple_of(cfg.eval_every_steps)
+            {
+                let acc = accuracy(&net.valid(), t, cfg.predict_batch, &eval_device)?;
+                if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
+                    shadow = Some((acc, net.clone(), epoch, Some(step)));
+                }
+            }
         }
         let valid_accuracy = match valid {
             Some(v) => Some(accuracy(&net.valid(), v, cfg.predict_batch, &eval_device)?),
@@ -98,8 +115,9 @@ pub fn train(
             epochs: cfg.epochs,
             train_loss: loss_sum / batches.max(1) as f64,
             valid_accuracy,
-            max_test_accuracy: match (selection, &best) {
-                (Selection::MaxTestOverSteps, Some((a, ..))) => Some(*a),
+            max_test_accuracy: match (selection, &best, &shadow) {
+                (Selection::MaxTestOverSteps, Some((a, ..)), _) => Some(*a),
+                (_, _, Some((a, ..))) => Some(*a),
                 _ => None,
             },
             seconds: t0.elapsed().as_secs_f64(),
@@ -114,6 +132,20 @@ pub fn train(
         }
         (Selection::MaxTestOverSteps, Some((a, n, ep, st))) => (n, ep, st, Some(("test".to_string(), a))),
     };
+    let seconds = start.elapsed().as_secs_f64();
+    let max_test = shadow.map(|(a, n, ep, st)| {
+        let r = FitReport {
+            model: cfg.kind(),
+            selection: Selection::MaxTestOverSteps,
+            selected_epoch: ep,
+            selected_step: st,
+            reported_accuracy: Some(("test".to_string(), a)),
+            curves: curves.clone(),
+            train_cases: train.len(),
+            seconds,
+        };
+        (n, r)
+    });
     let report = FitReport {
         model: cfg.kind(),
         selection,
@@ -122,7 +154,7 @@ pub fn train(
         reported_accuracy: reported,
         curves,
         train_cases: train.len(),
-        seconds: start.elapsed().as_secs_f64(),
+        seconds,
     };
-    Ok(Trained { net, report })
+    Ok(Trained { net, report, max_test })
 }

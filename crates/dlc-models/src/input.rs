@@ -62,22 +62,29 @@ pub struct ModelInput {
     pub layout: DopLayout,
 }
 
-impl From<&dlc_features::FeatureSet> for ModelInput {
-    fn from(f: &dlc_features::FeatureSet) -> Self {
+impl From<dlc_features::FeatureSet> for ModelInput {
+    /// Takes the feature buffers over without copying them (at highD scale each copy is ~1.3 GB).
+    fn from(f: dlc_features::FeatureSet) -> Self {
         let layout = match f.protocol {
             Some(dlc_features::Protocol::Authors) => DopLayout { v_lon_feature: 2, ..DopLayout::default() },
             _ => DopLayout::default(),
         };
         Self {
-            dop: f.dop.clone(),
-            factors: f.factors.clone(),
-            mask: f.mask.clone(),
-            labels: f.label.clone(),
-            case_ids: f.case_id.clone(),
-            recording_ids: f.recording_id.clone(),
-            track_ids: f.track_id.clone(),
+            dop: f.dop,
+            factors: f.factors,
+            mask: f.mask,
+            labels: f.label,
+            case_ids: f.case_id,
+            recording_ids: f.recording_id,
+            track_ids: f.track_id,
             layout,
         }
+    }
+}
+
+impl From<&dlc_features::FeatureSet> for ModelInput {
+    fn from(f: &dlc_features::FeatureSet) -> Self {
+        Self::from(f.clone())
     }
 }
 

@@ -11,7 +11,7 @@
 //! - Baselines: [`logistic`] (linfa multinomial logistic regression), [`forest`] (smartcore random forest),
 //!   [`gap`] (gap acceptance, Ahmed 1996), [`mobil`] (MOBIL with IDM); [`scene`] reconstructs the neighbours'
 //!   speeds and distances they need from the factors.
-//! - [`predictions`]: the `predictions` store writer.
+//! - [`predictions`]: the `predictions` and `splits` stores (writers and readers).
 //!
 //! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; [`load_baseline`] loads the four
 //! baselines, `dlc_dsa::load_model` any model.
@@ -44,7 +44,10 @@ pub use model::{
     EpochStats, FitData, FitReport, MODEL_JSON, Model, Selection, model_kind, read_f32_file, read_json,
     softmax3, write_f32_file, write_json, write_model_dir,
 };
-pub use predictions::{PREDICTIONS, PredictionSet, predictions_batch, predictions_schema, write_predictions};
+pub use predictions::{
+    PREDICTIONS, PredictionSet, SPLITS, SplitSide, StoredPredictions, predictions_batch, predictions_schema,
+    read_predictions, read_splits, write_predictions, write_splits,
+};
 pub use rng::SplitMix64;
 pub use scene::SceneConfig;
 pub use split::{Split, SplitKind, oversample_lc, split, split_indices};

@@ -148,6 +148,12 @@ pub trait Model {
 
     /// The last fit's report (None before fitting).
     fn fit_report(&self) -> Option<&FitReport>;
+
+    /// The same run's weights under the authors' `max_test_over_steps` selection, when the model tracked them
+    /// (DSA-DLC with `also_max_test_over_steps`); reports print them beside the honest selection.
+    fn max_test_companion(&self) -> Option<Box<dyn Model>> {
+        None
+    }
 }
 
 /// The common head of every `model.json`.

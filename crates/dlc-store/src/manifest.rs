@@ -182,10 +182,21 @@ impl Store {
     /// Atomically publishes partitions: renames their files into place under a new generation and replaces the
     /// manifest. Replaced files of older generations are deleted afterwards.
     pub fn commit(&mut self, commits: Vec<PartitionCommit>) -> Result<()> {
+        self.commit_replacing(&[], commits)
+    }
+
+    /// Like [`Store::commit`], but the tables named in `replace` lose every partition not in `commits`, in
+    /// the same manifest write (a table is rewritten as a whole or not at all).
+    pub fn commit_replacing(&mut self, replace: &[&str], commits: Vec<PartitionCommit>) -> Result<()> {
         let generation = self.manifest.next_generation;
         let mut next = self.manifest.clone();
         next.next_generation += 1;
         let mut replaced = Vec::new();
+        for t in replace {
+            if let Some(old) = next.tables.remove(*t) {
+                replaced.extend(old.partitions.into_values().flat_map(|p| p.files));
+            }
+        }
         for c in commits {
             let dir = self.root.join(&c.table);
             fs::create_dir_all(&dir).map_err(io("create table directory", &dir))?;
@@ -328,6 +339,23 @@ mod tests {
         // Reopen: manifest round-trips.
         let s2 = Store::open_read(dir.path()).unwrap();
         assert_eq!(s2.manifest(), s.manifest());
+    }
+
+    #[test]
+    fn commit_replacing_drops_stale_partitions_in_the_same_write() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Store::open(dir.path()).unwrap();
+        let (a, b) = (commit_file(&s, "p", "a", b"a"), commit_file(&s, "p", "b", b"b"));
+        let keep = commit_file(&s, "other", "01", b"o");
+        s.commit(vec![a, b, keep]).unwrap();
+        let old_b = s.partition_files("p", "b").unwrap();
+        let a2 = commit_file(&s, "p", "a", b"a2");
+        s.commit_replacing(&["p"], vec![a2]).unwrap();
+        let keys: Vec<_> = s.table("p").unwrap().partitions.keys().cloned().collect();
+        assert_eq!(keys, ["a"]);
+        assert!(!old_b[0].exists(), "stale partition's file deleted");
+        assert!(s.partition("other", "01").is_some(), "other tables untouched");
+        assert_eq!(Store::open_read(dir.path()).unwrap().manifest(), s.manifest());
     }
 
     #[test]

@@ -130,7 +130,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
     cfg.validate()?;
     let fs =
         dlc_features::load_features_dir(store, None).context("load features (run `dlc features` first)")?;
-    let input = ModelInput::from(&fs);
+    let input = ModelInput::from(fs);
     input.validate()?;
     let outer = split(&input, cfg.split, cfg.test_fraction, cfg.seed)?;
     let inner = split_indices(&input, &outer.train, cfg.split, cfg.valid_fraction, cfg.seed.wrapping_add(1))?;
