@@ -7,6 +7,7 @@
 //! - [`figures`]: PNG and SVG figures drawn with plotters.
 
 pub mod error;
+pub mod impact;
 pub mod metrics;
 pub mod nan_null;
 
@@ -14,3 +15,4 @@ pub use error::{ReportError, Result};
 pub use metrics::{
     BootstrapCi, CLASS_NAMES, Confusion, McNemar, Metrics, N_CLASSES, SplitMix64, bootstrap, mcnemar,
 };
+pub use impact::{FollowerObs, GroupImpact, ImpactCase, ImpactGroup, ImpactTable, SafetyImpact};
