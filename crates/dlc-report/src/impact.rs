@@ -177,7 +177,12 @@ mod tests {
         ImpactCase {
             case_id: id,
             group,
-            follower: f.map(|(v_start, v_end, ttc_start, ttc_end)| FollowerObs { v_start, v_end, ttc_start, ttc_end }),
+            follower: f.map(|(v_start, v_end, ttc_start, ttc_end)| FollowerObs {
+                v_start,
+                v_end,
+                ttc_start,
+                ttc_end,
+            }),
         }
     }
 
@@ -228,8 +233,8 @@ mod tests {
             case(6, Tn, None),
             // FP: one rated at exactly −1 % (not below −1 %), one with v_start = 0 (not rated, still classified),
             // one with a NaN TTC (rated, not classified)
-            case(7, Fp, Some((25.0, 24.75, 3.0, 3.0))),   // none (equal TTCs)
-            case(8, Fp, Some((0.0, 1.0, 3.0, 6.0))),      // positive
+            case(7, Fp, Some((25.0, 24.75, 3.0, 3.0))), // none (equal TTCs)
+            case(8, Fp, Some((0.0, 1.0, 3.0, 6.0))),    // positive
             case(9, Fp, Some((10.0, 9.0, f64::NAN, 1.0))), // −10 %, not classified
         ];
         let t = ImpactTable::compute(&cases);

@@ -38,7 +38,8 @@ fn check_labels(truth: &[u8], pred: &[u8], pred_name: &'static str) -> Result<()
         });
     }
     for (what, labels) in [("truth", truth), (pred_name, pred)] {
-        if let Some((index, &value)) = labels.iter().enumerate().find(|&(_, &v)| usize::from(v) >= N_CLASSES) {
+        if let Some((index, &value)) = labels.iter().enumerate().find(|&(_, &v)| usize::from(v) >= N_CLASSES)
+        {
             return Err(ReportError::InvalidClass { what, index, value });
         }
     }
@@ -314,7 +315,8 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
         for _ in 0..n {
             flat[usize::from(cells[rng.below(n) as usize])] += 1;
         }
-        let c = Confusion { counts: std::array::from_fn(|t| std::array::from_fn(|p| flat[t * N_CLASSES + p])) };
+        let c =
+            Confusion { counts: std::array::from_fn(|t| std::array::from_fn(|p| flat[t * N_CLASSES + p])) };
         let s = ClassScores::of(&c);
         accuracy.push(c.accuracy());
         macro_f1.push(s.macro_f1);
@@ -559,10 +561,13 @@ mod tests {
 
     fn noisy_predictions(rng: &mut SplitMix64, n: usize, error_rate_per_mille: u64) -> (Vec<u8>, Vec<u8>) {
         let truth = random_labels(rng, n, 3);
-        let pred = truth
-            .iter()
-            .map(|&t| if rng.below(1000) < error_rate_per_mille { (t + 1 + rng.below(2) as u8) % 3 } else { t })
-            .collect();
+        let pred =
+            truth
+                .iter()
+                .map(|&t| {
+                    if rng.below(1000) < error_rate_per_mille { (t + 1 + rng.below(2) as u8) % 3 } else { t }
+                })
+                .collect();
         (truth, pred)
     }
 
