@@ -9,6 +9,7 @@
 
 pub mod data;
 pub mod error;
+pub mod figures;
 pub mod impact;
 pub mod metrics;
 pub mod nan_null;
@@ -19,6 +20,10 @@ pub use data::{
     ReportData, TruthSummary,
 };
 pub use error::{ReportError, Result};
+pub use figures::{
+    FigureFiles, TrajectoryExample, confusion_heatmap, speed_change_histogram, training_curves,
+    trajectory_example,
+};
 pub use impact::{FollowerObs, GroupImpact, ImpactCase, ImpactGroup, ImpactTable, SafetyImpact};
 pub use metrics::{
     BootstrapCi, CLASS_NAMES, Confusion, McNemar, Metrics, N_CLASSES, SplitMix64, bootstrap, mcnemar,
