@@ -129,6 +129,26 @@ where
     Ok(())
 }
 
+/// Two drawing areas of one figure.
+type Panels<DB> = (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>);
+
+/// A white figure with a title, split into two panels (`(1, 2)` side by side, `(2, 1)` stacked).
+fn two_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    layout: (usize, usize),
+) -> std::result::Result<Panels<DB>, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    let mut panels = root.titled(title, (FONT, 24))?.split_evenly(layout).into_iter();
+    match (panels.next(), panels.next()) {
+        (Some(a), Some(b)) => Ok((a, b)),
+        _ => Err("plotters did not split the figure into two panels".into()),
+    }
+}
+
 /// Linear white-to-blue colour scale on `[0, 1]`.
 fn blues(v: f64) -> RGBColor {
     let v = v.clamp(0.0, 1.0);
@@ -311,21 +331,16 @@ impl Drawing for TrainingCurves<'_> {
     where
         DB::ErrorType: 'static,
     {
-        root.fill(&WHITE)?;
-        let area = root.titled(CURVES_TITLE, (FONT, 24))?;
-        let panels = area.split_evenly((1, 2));
-        let [loss, accuracy] = panels.as_slice() else {
-            return Err("plotters did not split the figure into two panels".into());
-        };
+        let (loss, accuracy) = two_panels(root, CURVES_TITLE, (1, 2))?;
         self.panel(
-            loss,
+            &loss,
             "Training loss",
             "loss",
             &[("", |c| c.train_loss)],
             SeriesLabelPosition::UpperRight,
         )?;
         self.panel(
-            accuracy,
+            &accuracy,
             "Accuracy",
             "accuracy",
             &[("validation", |c| c.valid_accuracy), ("max test", |c| c.max_test_accuracy)],
@@ -415,14 +430,9 @@ impl Drawing for Trajectory<'_> {
         if ex.t.is_empty() {
             return draw_no_data(root, &ex.title);
         }
-        root.fill(&WHITE)?;
-        let area = root.titled(&ex.title, (FONT, 24))?;
-        let panels = area.split_evenly((2, 1));
-        let [top, bottom] = panels.as_slice() else {
-            return Err("plotters did not split the figure into two panels".into());
-        };
-        self.panel(top, "lateral position (m)", &ex.lateral, BLUE)?;
-        self.panel(bottom, "lateral velocity (m/s)", &ex.v_lat, RGBColor(200, 80, 0))?;
+        let (top, bottom) = two_panels(root, &ex.title, (2, 1))?;
+        self.panel(&top, "lateral position (m)", &ex.lateral, BLUE)?;
+        self.panel(&bottom, "lateral velocity (m/s)", &ex.v_lat, RGBColor(200, 80, 0))?;
         Ok(())
     }
 }
