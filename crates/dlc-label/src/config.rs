@@ -18,6 +18,16 @@ pub enum Protocol {
     Authors,
 }
 
+impl Protocol {
+    /// Name as written in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Protocol::Paper => "paper",
+            Protocol::Authors => "authors",
+        }
+    }
+}
+
 /// Lane-keep windows per track.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]

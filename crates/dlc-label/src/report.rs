@@ -71,6 +71,39 @@ pub fn quantiles(values: &[f64]) -> Quantiles {
     }
 }
 
+/// `labelling.json` as saved in the store: the report without the raw offsets list and timings.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct LabellingFile {
+    /// Protocol name.
+    pub protocol: String,
+    /// Recordings labelled.
+    pub recordings: Vec<u32>,
+    /// Events by kind and direction.
+    pub events: BTreeMap<String, u64>,
+    /// Cases by label.
+    pub cases: BTreeMap<String, u64>,
+    /// Drops by reason.
+    pub drops: BTreeMap<String, u64>,
+    /// t_start − t_cross over DLC events.
+    pub start_offset_s: Quantiles,
+    /// Ground-truth comparison, when asked for.
+    pub truth: Option<TruthComparison>,
+}
+
+impl From<&LabellingReport> for LabellingFile {
+    fn from(r: &LabellingReport) -> Self {
+        LabellingFile {
+            protocol: r.protocol.clone(),
+            recordings: r.recordings.clone(),
+            events: r.totals.events.clone(),
+            cases: r.totals.cases.clone(),
+            drops: r.totals.drops.clone(),
+            start_offset_s: r.start_offset_s,
+            truth: r.truth.clone(),
+        }
+    }
+}
+
 /// The whole report.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct LabellingReport {

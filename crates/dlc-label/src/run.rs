@@ -266,35 +266,9 @@ pub fn label_store(
         seconds: started.elapsed().as_secs_f64(),
     };
     let s = store.lock().map_err(|_| poisoned())?;
-    let json = serde_json::to_vec_pretty(&ReportJson::from(&report)).unwrap_or_default();
+    let json = serde_json::to_vec_pretty(&crate::report::LabellingFile::from(&report)).unwrap_or_default();
     dlc_store::write_atomic(&s.root().join("labelling.json"), &json)?;
     Ok(report)
-}
-
-/// The saved report without the raw offsets list.
-#[derive(serde::Serialize)]
-struct ReportJson<'a> {
-    protocol: &'a str,
-    recordings: &'a [u32],
-    events: &'a BTreeMap<String, u64>,
-    cases: &'a BTreeMap<String, u64>,
-    drops: &'a BTreeMap<String, u64>,
-    start_offset_s: &'a crate::report::Quantiles,
-    truth: &'a Option<crate::truth::TruthComparison>,
-}
-
-impl<'a> From<&'a LabellingReport> for ReportJson<'a> {
-    fn from(r: &'a LabellingReport) -> Self {
-        ReportJson {
-            protocol: &r.protocol,
-            recordings: &r.recordings,
-            events: &r.totals.events,
-            cases: &r.totals.cases,
-            drops: &r.totals.drops,
-            start_offset_s: &r.start_offset_s,
-            truth: &r.truth,
-        }
-    }
 }
 
 fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {

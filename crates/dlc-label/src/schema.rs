@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int32Array, Int64Array, StringArray};
+use arrow::array::{Array, ArrayRef, BooleanArray, Float64Array, Int32Array, Int64Array, StringArray};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use arrow::record_batch::RecordBatch;
 use serde::{Deserialize, Serialize};
@@ -249,4 +249,49 @@ pub fn cases_batch(rows: &[CaseRecord]) -> Result<RecordBatch> {
         ints(rows, |r| r.lane_id),
     ];
     Ok(RecordBatch::try_new(cases_schema(), cols)?)
+}
+
+/// Reads `cases` rows back from partition files.
+pub fn read_cases(files: &[std::path::PathBuf]) -> Result<Vec<CaseRecord>> {
+    let mut out = Vec::new();
+    for f in files {
+        for b in dlc_store::read_parquet_file(f)? {
+            let bad = |name: &str| {
+                crate::error::LabelError::Arrow(arrow::error::ArrowError::SchemaError(format!(
+                    "{}: column `{name}` missing or of the wrong type",
+                    f.display()
+                )))
+            };
+            let i32c = |n: &str| {
+                b.column_by_name(n)
+                    .and_then(|c| c.as_any().downcast_ref::<Int32Array>().cloned())
+                    .ok_or_else(|| bad(n))
+            };
+            let i64c = |n: &str| {
+                b.column_by_name(n)
+                    .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
+                    .ok_or_else(|| bad(n))
+            };
+            let (id, rec, tr, label) =
+                (i64c("case_id")?, i32c("recording_id")?, i32c("track_id")?, i32c("label")?);
+            let (ws, we, df) =
+                (i32c("window_start_frame")?, i32c("window_end_frame")?, i32c("decision_frame")?);
+            let (ev, dd, lane) = (i64c("event_id")?, i32c("driving_direction")?, i32c("lane_id")?);
+            for r in 0..b.num_rows() {
+                out.push(CaseRecord {
+                    case_id: id.value(r),
+                    recording_id: rec.value(r),
+                    track_id: tr.value(r),
+                    label: label.value(r),
+                    window_start_frame: ws.value(r),
+                    window_end_frame: we.value(r),
+                    decision_frame: df.value(r),
+                    event_id: if ev.is_null(r) { None } else { Some(ev.value(r)) },
+                    driving_direction: dd.value(r),
+                    lane_id: lane.value(r),
+                });
+            }
+        }
+    }
+    Ok(out)
 }

@@ -29,9 +29,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow::array::{
-    Array, ArrayRef, Float32Array, Int32Array, Int64Array, RecordBatch, StringArray,
-};
+use arrow::array::{Array, ArrayRef, Float32Array, Int32Array, Int64Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use dlc_store::{PartitionCommit, Store, write_parquet_file};
 
@@ -98,11 +96,13 @@ pub fn predictions_batch(p: &PredictionSet<'_>) -> Result<RecordBatch> {
 
 /// Writes `sets` into the `predictions` table of the store at `store_dir` (created if missing), one partition
 /// per set, all in one atomic commit; returns the rows written. `info` is merged into each partition's
-/// manifest info.
+/// manifest info. With `replace_all` the table is rewritten as a whole (a training run's predictions); else
+/// only the partitions of `sets` are replaced.
 pub fn write_predictions(
     store_dir: &Path,
     sets: &[PredictionSet<'_>],
     info: &serde_json::Value,
+    replace_all: bool,
 ) -> Result<u64> {
     let mut store = Store::open(store_dir)?;
     let mut commits = Vec::with_capacity(sets.len());
@@ -132,7 +132,7 @@ pub fn write_predictions(
             info: part_info,
         });
     }
-    store.commit_replacing(&[PREDICTIONS], commits)?;
+    store.commit_replacing(if replace_all { &[PREDICTIONS] } else { &[] }, commits)?;
     Ok(total)
 }
 
@@ -175,7 +175,9 @@ pub fn read_predictions(store_dir: &Path) -> Result<Vec<StoredPredictions>> {
         let text = |k: &str| part.info.get(k).and_then(|v| v.as_str()).map(str::to_string);
         let (Some(model), Some(split), Some(selection)) = (text("model"), text("split"), text("selection"))
         else {
-            return Err(ModelError::Input(format!("predictions partition {key}: info lacks model/split/selection")));
+            return Err(ModelError::Input(format!(
+                "predictions partition {key}: info lacks model/split/selection"
+            )));
         };
         let mut p = StoredPredictions {
             model,
@@ -255,7 +257,11 @@ pub fn write_splits(
     info: serde_json::Value,
 ) -> Result<()> {
     if case_ids.len() != sides.len() {
-        return Err(ModelError::Input(format!("{} case ids for {} split sides", case_ids.len(), sides.len())));
+        return Err(ModelError::Input(format!(
+            "{} case ids for {} split sides",
+            case_ids.len(),
+            sides.len()
+        )));
     }
     let schema = Arc::new(Schema::new(vec![
         Field::new("case_id", DataType::Int64, false),
@@ -323,8 +329,10 @@ mod tests {
             case_ids: &[5, 9],
             probs: &probs,
         };
-        write_predictions(dir.path(), &[set("a"), set("b")], &serde_json::json!({"run": 1})).unwrap();
-        write_predictions(dir.path(), &[set("a")], &serde_json::json!({})).unwrap();
+        write_predictions(dir.path(), &[set("a"), set("b")], &serde_json::json!({"run": 1}), true).unwrap();
+        write_predictions(dir.path(), &[set("b")], &serde_json::json!({}), false).unwrap();
+        assert_eq!(read_predictions(dir.path()).unwrap().len(), 2, "partial write keeps the others");
+        write_predictions(dir.path(), &[set("a")], &serde_json::json!({}), true).unwrap();
         let back = read_predictions(dir.path()).unwrap();
         assert_eq!(back.len(), 1, "model b's partition is gone after a rewrite without it");
         assert_eq!((back[0].model.as_str(), back[0].selection.as_str()), ("a", "best_validation"));

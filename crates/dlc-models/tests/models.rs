@@ -140,13 +140,13 @@ fn predictions_store_round_trip() {
         case_ids: &[10, 11],
         probs: &probs,
     };
-    let rows = write_predictions(dir.path(), &[set], &serde_json::json!({"run": "t"})).unwrap();
+    let rows = write_predictions(dir.path(), &[set], &serde_json::json!({"run": "t"}), true).unwrap();
     assert_eq!(rows, 2);
     let store = dlc_store::Store::open_read(dir.path()).unwrap();
-    let part = store.partition(PREDICTIONS, "mobil-test").unwrap();
+    let part = store.partition(PREDICTIONS, "mobil-test-max_test_over_steps").unwrap();
     assert_eq!(part.info["selection"], "max_test_over_steps");
     assert_eq!(part.info["run"], "t");
-    let files = store.partition_files(PREDICTIONS, "mobil-test").unwrap();
+    let files = store.partition_files(PREDICTIONS, "mobil-test-max_test_over_steps").unwrap();
     let batches = dlc_store::read_parquet_file(&files[0]).unwrap();
     assert_eq!(batches[0].schema(), predictions_schema());
     let pred = batches[0].column_by_name("predicted").unwrap();

@@ -41,6 +41,9 @@ pub enum ReportError {
         /// What the plotting backend reported.
         message: String,
     },
+    /// A store, model folder or labelling report could not be read (the message names it).
+    #[error("{0}")]
+    Source(String),
     /// A file-system operation failed.
     #[error("{action} {}: {source}", path.display())]
     Io {

@@ -1,12 +1,17 @@
 //! Evaluation metrics, impact tables and the rendered experiment report.
 //!
-//! Pure functions on plain data: the other dlc crates convert their types into the ones defined here.
+//! Everything but [`collect`] is pure functions on plain data; [`collect`] reads the stores of an experiment
+//! (predictions, cases, events, tracks, labelling report, model folders) into that data and writes the
+//! report directory.
 //! - [`metrics`]: confusion matrix, precision / recall / F1, bootstrap intervals, McNemar's test;
 //! - [`impact`]: the paper's lane-change impact analysis (speed change rate and TTC safety of the follower);
 //! - [`data`]: the plain data a report is rendered from;
 //! - [`render`]: the report as Markdown and as LaTeX tables;
-//! - [`figures`]: PNG and SVG figures drawn with plotters.
+//! - [`figures`]: PNG and SVG figures drawn with plotters;
+//! - [`collect`]: gathers the data from the stores and writes `report.md`, `tables.tex`, `metrics.json`
+//!   and the figures.
 
+pub mod collect;
 pub mod data;
 pub mod error;
 pub mod figures;
@@ -15,6 +20,7 @@ pub mod metrics;
 pub mod nan_null;
 pub mod render;
 
+pub use collect::{BuiltReport, ReportOptions, build_report, metrics_json, write_report};
 pub use data::{
     Curve, Figure, ImpactSection, LabellingSummary, MAX_TEST_OVER_STEPS, McNemarRow, ModelResult, Quantiles,
     ReportData, TruthSummary,

@@ -37,6 +37,23 @@ pub enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// Predict with saved model directories on a split (or all cases) of a features store; writes `predictions`.
+    Evaluate {
+        /// Store directory (with features; and a `splits` table unless `--cases all`).
+        #[arg(long)]
+        store: PathBuf,
+        /// Folder of model directories (default `<store>/models`).
+        #[arg(long)]
+        models: Option<PathBuf>,
+        /// Which cases to predict.
+        #[arg(long, value_enum, default_value = "test")]
+        cases: crate::commands::EvalCases,
+        /// Only these models (names as in `dlc train`; repeatable).
+        #[arg(long = "model")]
+        only: Vec<String>,
+    },
+    /// Write the report of a trained store: report.md, tables.tex, figures, metrics.json.
+    Report(ReportArgs),
     /// Run SQL over every store of a store directory (DataFusion).
     Sql(SqlArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.
@@ -51,6 +68,35 @@ pub enum Command {
     },
     /// Benchmarks against the named peers.
     Bench(BenchArgs),
+}
+
+/// `dlc report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// Store directory (with cases, events, tracks and test predictions).
+    #[arg(long)]
+    pub store: PathBuf,
+    /// Folder of model directories (default `<store>/models`).
+    #[arg(long)]
+    pub models: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Experiment name printed in the header (default: the output folder's name).
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Reference model of the McNemar tests and the impact analysis.
+    #[arg(long, default_value = "dsa_dlc")]
+    pub reference: String,
+    /// Bootstrap resamples (0 = no intervals).
+    #[arg(long, default_value_t = 1000)]
+    pub resamples: usize,
+    /// Seed of the bootstrap.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Skip the figures.
+    #[arg(long)]
+    pub no_figures: bool,
 }
 
 /// `dlc ingest`.

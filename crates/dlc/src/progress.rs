@@ -1,6 +1,6 @@
 //! Progress bars (indicatif), all switched off by `--quiet` or when stderr is not a terminal.
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 /// A byte-count progress bar.
 pub fn bytes(total: u64, quiet: bool, msg: &str) -> ProgressBar {
@@ -28,4 +28,65 @@ pub fn count(total: u64, quiet: bool, msg: &str) -> ProgressBar {
 
 fn target(quiet: bool) -> ProgressDrawTarget {
     if quiet { ProgressDrawTarget::hidden() } else { ProgressDrawTarget::stderr() }
+}
+
+/// One progress display over the stages of `dlc run`: an overall "stage k/n" bar with each stage's own bar
+/// beneath it; messages print above the bars.
+pub struct Stages {
+    multi: MultiProgress,
+    overall: ProgressBar,
+    quiet: bool,
+}
+
+impl Stages {
+    /// A display for `n` stages (hidden with `quiet`).
+    pub fn new(n: u64, quiet: bool) -> Self {
+        let multi = MultiProgress::with_draw_target(target(quiet));
+        let overall = multi.add(ProgressBar::new(n));
+        overall.set_style(
+            ProgressStyle::with_template("stage {pos}/{len} {msg} [{elapsed_precise}]")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        Self { multi, overall, quiet }
+    }
+
+    /// Moves on to the stage `name`.
+    pub fn next(&self, name: &str) {
+        if self.overall.message().is_empty() {
+            self.overall.set_position(0);
+        } else {
+            self.overall.inc(1);
+        }
+        self.overall.set_message(name.to_string());
+    }
+
+    /// A count bar for the current stage.
+    pub fn count(&self, total: u64, msg: &str) -> ProgressBar {
+        self.multi.add(count(total, self.quiet, msg))
+    }
+
+    /// A byte bar for the current stage.
+    pub fn bytes(&self, total: u64, msg: &str) -> ProgressBar {
+        self.multi.add(bytes(total, self.quiet, msg))
+    }
+
+    /// Prints a line above the bars (stdout when quiet, so output stays the same).
+    pub fn println(&self, line: impl AsRef<str>) {
+        if self.quiet || self.multi.is_hidden() {
+            println!("{}", line.as_ref());
+        } else {
+            let _ = self.multi.println(line.as_ref());
+        }
+    }
+
+    /// Runs `f` with the bars hidden (for work that prints or draws its own bars).
+    pub fn suspend<T>(&self, f: impl FnOnce() -> T) -> T {
+        self.multi.suspend(f)
+    }
+
+    /// Removes the bars.
+    pub fn finish(&self) {
+        self.overall.finish_and_clear();
+        let _ = self.multi.clear();
+    }
 }

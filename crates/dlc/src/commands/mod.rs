@@ -4,6 +4,8 @@ mod bench;
 mod features;
 mod ingest;
 mod label;
+mod manifest;
+mod report;
 mod run;
 mod simulate;
 mod sql;
@@ -12,6 +14,8 @@ mod train;
 use anyhow::Result;
 
 use crate::cli::{Cli, Command};
+
+pub use train::EvalCases;
 
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
@@ -23,6 +27,10 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Label(a) => label::run(a, cli.quiet),
         Command::Features(a) => features::run(a, cli.quiet),
         Command::Train { store, config } => train::run(&store, config.as_deref(), cli.quiet),
+        Command::Evaluate { store, models, cases, only } => {
+            train::run_evaluate(&store, models.as_deref(), cases, &only, cli.quiet)
+        }
+        Command::Report(a) => report::run(a),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
         Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),

@@ -1,5 +1,6 @@
 //! `dlc train`: fits the configured models on the features store with a held-out test split (SPEC §8), saves
-//! each model directory, writes the `predictions` store and prints test accuracy per model.
+//! each model directory, writes the `splits` and `predictions` stores and prints test accuracy per model.
+//! `dlc evaluate`: loads saved model directories and predicts a split (or every case) of a features store.
 
 use std::path::{Path, PathBuf};
 
@@ -7,8 +8,8 @@ use anyhow::{Context, Result, bail};
 use dlc_dsa::{DsaConfig, DsaModel, Variant};
 use dlc_models::{
     FitData, ForestConfig, ForestModel, GapConfig, GapModel, LogisticConfig, LogisticModel, MobilConfig,
-    MobilModel, Model, ModelInput, PredictionSet, SplitKind, oversample_lc, split, split_indices,
-    write_predictions,
+    MobilModel, Model, ModelInput, PredictionSet, Selection, SplitKind, SplitSide, argmax3, oversample_lc,
+    read_splits, split, split_indices, write_predictions, write_splits,
 };
 use serde::{Deserialize, Serialize};
 
@@ -108,24 +109,33 @@ impl TrainConfig {
     }
 }
 
-/// One model's outcome.
+/// One model's outcome on the test split.
 #[derive(Debug, Clone, Serialize)]
 pub struct TrainedModel {
     /// Model name.
     pub model: String,
+    /// Selection (config spelling).
+    pub selection: String,
+    /// Selection rule as reports must print it.
+    pub selection_label: String,
     /// Parameters.
     pub params: usize,
-    /// Selection rule as reports must print it.
-    pub selection: String,
     /// Test accuracy.
     pub test_accuracy: f64,
     /// Recall of keep, left, right on the test split.
     pub test_recall: [f64; 3],
-    /// Seconds to fit.
+    /// Seconds to fit (0 for a `max_test_over_steps` companion: same run).
     pub seconds: f64,
 }
 
-/// Fits every configured model on the store's features; returns one row per model.
+/// Directory name of a model's `max_test_over_steps` companion next to the model itself.
+pub fn companion_dir_name(model: &str) -> String {
+    format!("{model}.{}", Selection::MaxTestOverSteps.name())
+}
+
+/// Fits every configured model on the store's features: writes the `splits` table, each model directory
+/// (plus `<name>.max_test_over_steps` companions), the test-split `predictions`, and returns one row per
+/// model (companions included).
 pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<TrainedModel>> {
     cfg.validate()?;
     let fs =
@@ -134,9 +144,28 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
     input.validate()?;
     let outer = split(&input, cfg.split, cfg.test_fraction, cfg.seed)?;
     let inner = split_indices(&input, &outer.train, cfg.split, cfg.valid_fraction, cfg.seed.wrapping_add(1))?;
+    let mut sides = vec![SplitSide::Train; input.len()];
+    for &i in &inner.test {
+        sides[i] = SplitSide::Validation;
+    }
+    for &i in &outer.test {
+        sides[i] = SplitSide::Test;
+    }
+    let split_info = serde_json::json!({
+        "kind": cfg.split.name(),
+        "test_fraction": cfg.test_fraction,
+        "valid_fraction": cfg.valid_fraction,
+        "seed": cfg.seed,
+        "oversample_lc": cfg.oversample_lc,
+        "train": inner.train.len(),
+        "validation": inner.test.len(),
+        "test": outer.test.len(),
+    });
+    write_splits(store, &input.case_ids, &sides, split_info.clone())?;
     let train_idx = oversample_lc(&input, &inner.train, cfg.oversample_lc);
     let (train_in, valid_in, test_in) =
         (input.select(&train_idx), input.select(&inner.test), input.select(&outer.test));
+    drop(input);
     if test_in.is_empty() || train_in.is_empty() {
         bail!(
             "the {} split left an empty side ({} train, {} test cases): add recordings or change train.split",
@@ -145,15 +174,17 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
             test_in.len()
         );
     }
-    println!(
-        "split {}: {} train cases ({} after ×{} lane-change oversampling), {} validation, {} test",
-        cfg.split.name(),
-        inner.train.len(),
-        train_in.len(),
-        cfg.oversample_lc,
-        valid_in.len(),
-        test_in.len()
-    );
+    if !quiet {
+        eprintln!(
+            "split {}: {} train cases ({} after ×{} lane-change oversampling), {} validation, {} test",
+            cfg.split.name(),
+            inner.train.len(),
+            train_in.len(),
+            cfg.oversample_lc,
+            valid_in.len(),
+            test_in.len()
+        );
+    }
     let model_root = cfg.model_dir.clone().unwrap_or_else(|| store.join("models"));
     let mut rows = Vec::new();
     let mut all_probs = Vec::new();
@@ -172,55 +203,61 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
             })
             .with_context(|| format!("fit {name}"))?;
         pb.finish_and_clear();
-        let probs = model.predict_proba(&test_in)?;
-        model.save(&model_root.join(name)).with_context(|| format!("save {name}"))?;
-        let pred: Vec<u8> = probs.iter().map(argmax).collect();
-        let correct = pred.iter().zip(&test_in.labels).filter(|(p, l)| p == l).count();
-        let mut recall = [f64::NAN; 3];
-        for (c, r) in recall.iter_mut().enumerate() {
-            let n = test_in.labels.iter().filter(|&&l| l as usize == c).count();
-            let hit = test_in
-                .labels
-                .iter()
-                .zip(&pred)
-                .filter(|&(&l, &p)| l as usize == c && p as usize == c)
-                .count();
-            if n > 0 {
-                *r = hit as f64 / n as f64;
-            }
+        let mut fitted: Vec<(String, Box<dyn Model>, f64)> = Vec::new();
+        let companion = model.max_test_companion();
+        fitted.push((name.clone(), model, report.seconds));
+        if let Some(c) = companion {
+            fitted.push((companion_dir_name(name), c, 0.0));
         }
-        rows.push(TrainedModel {
-            model: name.clone(),
-            params: model.param_count(),
-            selection: report.selection.label().to_string(),
-            test_accuracy: correct as f64 / pred.len() as f64,
-            test_recall: recall,
-            seconds: report.seconds,
-        });
-        all_probs.push((name.clone(), report.selection, probs));
+        for (dir_name, model, seconds) in fitted {
+            let selection = model.fit_report().map(|r| r.selection).unwrap_or(Selection::LastEpoch);
+            let probs = model.predict_proba(&test_in)?;
+            model.save(&model_root.join(&dir_name)).with_context(|| format!("save {dir_name}"))?;
+            let (acc, recall) = score(&probs, &test_in.labels);
+            rows.push(TrainedModel {
+                model: name.clone(),
+                selection: selection.name().to_string(),
+                selection_label: selection.label().to_string(),
+                params: model.param_count(),
+                test_accuracy: acc,
+                test_recall: recall,
+                seconds,
+            });
+            all_probs.push((name.clone(), selection, probs));
+        }
     }
     let sets: Vec<PredictionSet<'_>> = all_probs
         .iter()
         .map(|(name, selection, probs)| PredictionSet {
             model: name,
-            split: "test",
+            split: SplitSide::Test.name(),
             selection: *selection,
             case_ids: &test_in.case_ids,
             probs,
         })
         .collect();
-    write_predictions(store, &sets, &serde_json::to_value(cfg).unwrap_or_default())?;
+    write_predictions(store, &sets, &serde_json::json!({ "split_kind": cfg.split.name() }), true)?;
+    let summary = serde_json::json!({ "config": cfg, "split": split_info, "models": rows });
+    let mut bytes = serde_json::to_vec_pretty(&summary)?;
+    bytes.push(b'\n');
+    std::fs::create_dir_all(&model_root).with_context(|| format!("create {}", model_root.display()))?;
+    dlc_store::write_atomic(&model_root.join(dlc_report::collect::TRAIN_SUMMARY), &bytes)?;
     Ok(rows)
 }
 
-fn argmax(p: &[f32; 3]) -> u8 {
-    let mut best = 0;
-    for k in 1..3 {
-        if p[k] > p[best] {
-            best = k;
+/// Accuracy and per-class recall (NaN for a class without cases).
+fn score(probs: &[[f32; 3]], labels: &[u8]) -> (f64, [f64; 3]) {
+    let pred: Vec<u8> = probs.iter().map(argmax3).collect();
+    let correct = pred.iter().zip(labels).filter(|(p, l)| p == l).count();
+    let mut recall = [f64::NAN; 3];
+    for (c, r) in recall.iter_mut().enumerate() {
+        let n = labels.iter().filter(|&&l| l as usize == c).count();
+        let hit = labels.iter().zip(&pred).filter(|&(&l, &p)| l as usize == c && p as usize == c).count();
+        if n > 0 {
+            *r = hit as f64 / n as f64;
         }
     }
-    best as u8
+    (correct as f64 / pred.len().max(1) as f64, recall)
 }
 
 /// Prints the per-model table.
@@ -239,11 +276,128 @@ pub fn print(rows: &[TrainedModel]) {
             r.test_recall[1],
             r.test_recall[2],
             r.seconds,
-            r.selection
+            r.selection_label
         );
     }
 }
 
+/// Which cases `dlc evaluate` predicts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum EvalCases {
+    /// The test side of the store's `splits` table.
+    Test,
+    /// The validation side.
+    Validation,
+    /// The training side (before oversampling).
+    Train,
+    /// Every case of the features store (e.g. models trained on another data set).
+    All,
+}
+
+/// Loads every model directory under `models` (or only `only`), predicts the chosen cases of the store's
+/// features, writes them to the `predictions` table (replacing those partitions) and returns one row per model.
+pub fn evaluate(
+    store: &Path,
+    models: &Path,
+    cases: EvalCases,
+    only: &[String],
+    quiet: bool,
+) -> Result<Vec<TrainedModel>> {
+    let fs =
+        dlc_features::load_features_dir(store, None).context("load features (run `dlc features` first)")?;
+    let input = ModelInput::from(fs);
+    input.validate()?;
+    let (split_name, idx): (&str, Vec<usize>) = match cases {
+        EvalCases::All => ("all", (0..input.len()).collect()),
+        side => {
+            let side = match side {
+                EvalCases::Test => SplitSide::Test,
+                EvalCases::Validation => SplitSide::Validation,
+                _ => SplitSide::Train,
+            };
+            let (map, _) = read_splits(store)?;
+            let idx: Vec<usize> = input
+                .case_ids
+                .iter()
+                .enumerate()
+                .filter(|(_, id)| map.get(id) == Some(&side))
+                .map(|(i, _)| i)
+                .collect();
+            (side.name(), idx)
+        }
+    };
+    let sub = input.select(&idx);
+    drop(input);
+    if sub.is_empty() {
+        bail!("no {split_name} cases in {} (train first, or use --cases all)", store.display());
+    }
+    let mut dirs: Vec<_> = std::fs::read_dir(models)
+        .with_context(|| format!("read model directory {}", models.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join(dlc_models::MODEL_JSON).is_file())
+        .collect();
+    dirs.sort();
+    let base = |p: &Path| {
+        let n = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        n.strip_suffix(&format!(".{}", Selection::MaxTestOverSteps.name())).map(str::to_string).unwrap_or(n)
+    };
+    if !only.is_empty() {
+        dirs.retain(|d| only.contains(&base(d)));
+    }
+    if dirs.is_empty() {
+        bail!("no model directories (with {}) under {}", dlc_models::MODEL_JSON, models.display());
+    }
+    let pb = progress::count(dirs.len() as u64, quiet, "evaluate");
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    for d in &dirs {
+        let model = dlc_dsa::load_model(d).with_context(|| format!("load {}", d.display()))?;
+        let selection = model.fit_report().map(|r| r.selection).unwrap_or(Selection::LastEpoch);
+        let probs = model.predict_proba(&sub).with_context(|| format!("predict with {}", d.display()))?;
+        let (acc, recall) = score(&probs, &sub.labels);
+        rows.push(TrainedModel {
+            model: base(d),
+            selection: selection.name().to_string(),
+            selection_label: selection.label().to_string(),
+            params: model.param_count(),
+            test_accuracy: acc,
+            test_recall: recall,
+            seconds: model.fit_report().map(|r| r.seconds).unwrap_or(0.0),
+        });
+        all.push((base(d), selection, probs));
+        pb.inc(1);
+    }
+    pb.finish_and_clear();
+    let sets: Vec<PredictionSet<'_>> = all
+        .iter()
+        .map(|(name, selection, probs)| PredictionSet {
+            model: name,
+            split: split_name,
+            selection: *selection,
+            case_ids: &sub.case_ids,
+            probs,
+        })
+        .collect();
+    let info = serde_json::json!({ "evaluated_from": models.display().to_string() });
+    write_predictions(store, &sets, &info, false)?;
+    Ok(rows)
+}
+
+/// `dlc evaluate`.
+pub fn run_evaluate(
+    store: &Path,
+    models: Option<&Path>,
+    cases: EvalCases,
+    only: &[String],
+    quiet: bool,
+) -> Result<()> {
+    let default = store.join("models");
+    let rows = evaluate(store, models.unwrap_or(&default), cases, only, quiet)?;
+    print(&rows);
+    Ok(())
+}
+
+/// `dlc train`.
 pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
     let cfg: TrainConfig = match config {
         Some(p) => super::read_section(p, "train")?,

@@ -1,0 +1,672 @@
+//! Gathers a report from the stores of one experiment and writes the report directory: test predictions
+//! joined with the labelled cases, metrics with bootstrap intervals, McNemar tests against the reference
+//! model, the impact analysis of SPEC §10 (follower in the target lane, read from the tracks), the labelling
+//! report, figures, `report.md`, `tables.tex` and `metrics.json`.
+//!
+//! `metrics.json` holds only numbers computed from the stores (no timings, no paths), so the same config and
+//! seed give the same file bit for bit; timings belong in the runner's `manifest.json`.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use dlc_highd::load::{LoadedRecording, SeriesColumn, load_recording};
+use dlc_label::schema::{CaseRecord, EventRecord, read_cases, read_events};
+use dlc_models::{FitReport, Selection, StoredPredictions, read_predictions};
+use dlc_store::Store;
+use serde::Serialize;
+
+use crate::data::{
+    Curve, Figure, ImpactSection, LabellingSummary, McNemarRow, ModelResult, Quantiles, ReportData,
+    TruthSummary,
+};
+use crate::error::{ReportError, Result};
+use crate::figures::{
+    TrajectoryExample, confusion_heatmap, speed_change_histogram, training_curves, trajectory_example,
+};
+use crate::impact::{FollowerObs, ImpactCase, ImpactGroup, ImpactTable};
+use crate::metrics::{BootstrapCi, Metrics, bootstrap, mcnemar};
+
+/// File name of the training summary `dlc train` writes into the model folder.
+pub const TRAIN_SUMMARY: &str = "train.json";
+
+/// What the report needs beyond the stores.
+#[derive(Debug, Clone)]
+pub struct ReportOptions {
+    /// Experiment name (header).
+    pub experiment: String,
+    /// Where the data came from (header), e.g. `simulated (dlc-sim, 3 recordings)`.
+    pub data_source: String,
+    /// Labelling/features protocol (`paper` or `authors`).
+    pub protocol: String,
+    /// Reference model of the McNemar tests and the impact analysis.
+    pub reference: String,
+    /// Bootstrap resamples (0 = no intervals).
+    pub bootstrap_resamples: usize,
+    /// Seed of the bootstrap.
+    pub seed: u64,
+    /// Draw the figures (PNG + SVG).
+    pub figures: bool,
+}
+
+/// The report's data and its `metrics.json` value.
+#[derive(Debug, Clone)]
+pub struct BuiltReport {
+    /// What the renderers print.
+    pub data: ReportData,
+    /// The deterministic metrics file.
+    pub metrics: serde_json::Value,
+}
+
+/// A readable name for each model of `dlc train`.
+pub fn display_name(model: &str) -> String {
+    match model {
+        "dsa_dlc" => "DSA-DLC (DS of the ego and surrounding vehicles)".into(),
+        "dsa_dlc_no_ego_ds" => "DSA-DLC without DS of the ego vehicle".into(),
+        "dsa_dlc_no_surround_ds" => "DSA-DLC without DS of surrounding vehicles".into(),
+        "dsa_dlc_no_ds" => "DSA-DLC without any DS".into(),
+        "logistic" => "Logistic regression (linfa)".into(),
+        "random_forest" => "Random forest (smartcore)".into(),
+        "gap_acceptance" => "Gap acceptance (Ahmed 1996)".into(),
+        "mobil" => "MOBIL (IDM)".into(),
+        other => other.into(),
+    }
+}
+
+/// Position of a model in report order (unknown names last).
+fn model_rank(model: &str) -> usize {
+    const ORDER: [&str; 8] = [
+        "dsa_dlc",
+        "dsa_dlc_no_ego_ds",
+        "dsa_dlc_no_surround_ds",
+        "dsa_dlc_no_ds",
+        "logistic",
+        "random_forest",
+        "gap_acceptance",
+        "mobil",
+    ];
+    ORDER.iter().position(|m| *m == model).unwrap_or(ORDER.len())
+}
+
+/// Per-model facts `dlc train` records in `<models>/train.json`.
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+struct TrainRow {
+    model: String,
+    selection: String,
+    params: usize,
+    seconds: f64,
+}
+
+#[derive(Debug, Clone, Default, serde::Deserialize)]
+struct TrainSummary {
+    #[serde(default)]
+    models: Vec<TrainRow>,
+    #[serde(default)]
+    split: serde_json::Value,
+}
+
+fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {
+    ReportError::Source(format!("{context}: {e}"))
+}
+
+fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let bytes = std::fs::read(path).map_err(|source| ReportError::Io {
+        action: "reading",
+        path: path.to_path_buf(),
+        source,
+    })?;
+    serde_json::from_slice(&bytes).map_err(|e| err(path.display(), e))
+}
+
+/// The training curves of a saved model (`report.curves` of its `model.json`), empty when absent.
+fn model_curves(dir: &Path) -> Vec<Curve> {
+    let path = dir.join(dlc_models::MODEL_JSON);
+    let Ok(v) = read_json_file::<serde_json::Value>(&path) else { return Vec::new() };
+    let Some(r) = v.get("report").and_then(|r| serde_json::from_value::<FitReport>(r.clone()).ok()) else {
+        return Vec::new();
+    };
+    r.curves
+        .iter()
+        .map(|e| Curve {
+            epoch: e.epoch,
+            train_loss: e.train_loss.is_finite().then_some(e.train_loss),
+            valid_accuracy: e.valid_accuracy,
+            max_test_accuracy: e.max_test_accuracy,
+        })
+        .collect()
+}
+
+fn selection_of(name: &str) -> Option<Selection> {
+    [Selection::BestValidation, Selection::LastEpoch, Selection::MaxTestOverSteps]
+        .into_iter()
+        .find(|s| s.name() == name)
+}
+
+/// Cases of the store by id.
+fn cases_by_id(store: &Store) -> Result<BTreeMap<i64, CaseRecord>> {
+    let files = store.table_files(dlc_label::schema::CASES).map_err(|e| err("cases", e))?;
+    let cases = read_cases(&files).map_err(|e| err("cases", e))?;
+    Ok(cases.into_iter().map(|c| (c.case_id, c)).collect())
+}
+
+/// Builds the report data from the store at `store_dir` and the model folder `models_dir`.
+pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -> Result<BuiltReport> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let preds: Vec<StoredPredictions> = read_predictions(store_dir)
+        .map_err(|e| err("predictions", e))?
+        .into_iter()
+        .filter(|p| p.split == "test")
+        .collect();
+    if preds.is_empty() {
+        return Err(ReportError::Empty(format!(
+            "{}: no test-split predictions (run `dlc train` first)",
+            store_dir.display()
+        )));
+    }
+    let cases = cases_by_id(&store)?;
+    let summary: TrainSummary = read_json_file(&models_dir.join(TRAIN_SUMMARY)).unwrap_or_default();
+    let truth_of = |p: &StoredPredictions| -> Result<Vec<u8>> {
+        p.case_ids
+            .iter()
+            .map(|id| {
+                cases.get(id).map(|c| c.label.clamp(0, 2) as u8).ok_or_else(|| {
+                    ReportError::Source(format!(
+                        "predictions of {} name case {id}, which is not in the `cases` store (relabelled \
+                         after training? re-run `dlc train`)",
+                        p.model
+                    ))
+                })
+            })
+            .collect()
+    };
+
+    // Report order: the paper's models, then the baselines; honest selection before `max_test_over_steps`.
+    let mut preds = preds;
+    preds.sort_by_key(|p| {
+        (model_rank(&p.model), p.model.clone(), p.selection == Selection::MaxTestOverSteps.name())
+    });
+    let mut models = Vec::new();
+    let mut per_model_truth = Vec::new();
+    for p in &preds {
+        let truth = truth_of(p)?;
+        let metrics = Metrics::from_labels(&truth, &p.predicted)?;
+        let ci: Option<BootstrapCi> = if opts.bootstrap_resamples > 0 {
+            Some(bootstrap(&truth, &p.predicted, opts.bootstrap_resamples, opts.seed)?)
+        } else {
+            None
+        };
+        let selection = selection_of(&p.selection).unwrap_or_default();
+        let row = summary.models.iter().find(|r| r.model == p.model && r.selection == p.selection);
+        let dir = if selection == Selection::MaxTestOverSteps {
+            models_dir.join(format!("{}.{}", p.model, p.selection))
+        } else {
+            models_dir.join(&p.model)
+        };
+        models.push(ModelResult {
+            name: p.model.clone(),
+            display: display_name(&p.model),
+            selection: p.selection.clone(),
+            selection_label: selection.label().to_string(),
+            uses_test: selection.uses_test(),
+            params: row.map(|r| r.params).unwrap_or(0),
+            fit_seconds: row.map(|r| r.seconds).unwrap_or(f64::NAN),
+            metrics,
+            ci,
+            curves: model_curves(&dir),
+        });
+        per_model_truth.push(truth);
+    }
+
+    // McNemar: the reference (its honest selection) against every other model, on common cases.
+    let reference_idx = models
+        .iter()
+        .position(|m| m.name == opts.reference && !m.uses_test)
+        .or_else(|| models.iter().position(|m| m.name == opts.reference));
+    let mut mcnemar_rows = Vec::new();
+    if let Some(r) = reference_idx {
+        let ref_pred: BTreeMap<i64, u8> =
+            preds[r].case_ids.iter().copied().zip(preds[r].predicted.iter().copied()).collect();
+        for (i, p) in preds.iter().enumerate() {
+            if i == r {
+                continue;
+            }
+            let (mut truth, mut a, mut b) = (Vec::new(), Vec::new(), Vec::new());
+            for ((id, &pb), &t) in p.case_ids.iter().zip(&p.predicted).zip(&per_model_truth[i]) {
+                if let Some(&pa) = ref_pred.get(id) {
+                    truth.push(t);
+                    a.push(pa);
+                    b.push(pb);
+                }
+            }
+            mcnemar_rows.push(McNemarRow {
+                reference: preds[r].model.clone(),
+                other: p.model.clone(),
+                other_selection: p.selection.clone(),
+                result: mcnemar(&truth, &a, &b)?,
+            });
+        }
+    }
+
+    // Impact analysis of the reference model's test lane changes.
+    let impact = match reference_idx {
+        Some(r) => Some(ImpactSection {
+            model: models[r].name.clone(),
+            selection_label: models[r].selection_label.clone(),
+            table: ImpactTable::compute(&impact_cases(&store, &cases, &preds[r])?),
+        }),
+        None => None,
+    };
+
+    let (labelling, truth) = labelling_summary(store_dir)?;
+    let split = summary.split.get("kind").and_then(|v| v.as_str()).unwrap_or("unknown").to_string();
+    let split_detail = match (&summary.split.get("train"), &summary.split.get("validation")) {
+        (Some(t), Some(v)) => format!(
+            "test fraction {}, validation fraction {} of training; {} train, {} validation, {} test cases; seed {}",
+            summary.split["test_fraction"],
+            summary.split["valid_fraction"],
+            t,
+            v,
+            summary.split["test"],
+            summary.split["seed"]
+        ),
+        _ => String::new(),
+    };
+    let oversample_lc = summary.split.get("oversample_lc").and_then(|v| v.as_u64()).unwrap_or(0) as usize;
+
+    let data = ReportData {
+        experiment: opts.experiment.clone(),
+        data_source: opts.data_source.clone(),
+        protocol: opts.protocol.clone(),
+        split,
+        split_detail,
+        oversample_lc,
+        seed: opts.seed,
+        models,
+        reference: opts.reference.clone(),
+        mcnemar: mcnemar_rows,
+        impact,
+        labelling,
+        truth,
+        figures: Vec::new(),
+    };
+    let metrics = metrics_json(&data);
+    Ok(BuiltReport { data, metrics })
+}
+
+#[derive(Serialize)]
+struct MetricsFile<'a> {
+    experiment: &'a str,
+    protocol: &'a str,
+    split: &'a str,
+    split_detail: &'a str,
+    seed: u64,
+    models: Vec<MetricsModel<'a>>,
+    mcnemar: &'a [McNemarRow],
+    impact: &'a Option<ImpactSection>,
+    labelling: &'a LabellingSummary,
+    truth: &'a Option<TruthSummary>,
+}
+
+#[derive(Serialize)]
+struct MetricsModel<'a> {
+    name: &'a str,
+    selection: &'a str,
+    selection_label: &'a str,
+    uses_test: bool,
+    params: usize,
+    metrics: &'a Metrics,
+    ci: &'a Option<BootstrapCi>,
+}
+
+/// The `metrics.json` value of a report (numbers only, no timings).
+pub fn metrics_json(d: &ReportData) -> serde_json::Value {
+    let f = MetricsFile {
+        experiment: &d.experiment,
+        protocol: &d.protocol,
+        split: &d.split,
+        split_detail: &d.split_detail,
+        seed: d.seed,
+        models: d
+            .models
+            .iter()
+            .map(|m| MetricsModel {
+                name: &m.name,
+                selection: &m.selection,
+                selection_label: &m.selection_label,
+                uses_test: m.uses_test,
+                params: m.params,
+                metrics: &m.metrics,
+                ci: &m.ci,
+            })
+            .collect(),
+        mcnemar: &d.mcnemar,
+        impact: &d.impact,
+        labelling: &d.labelling,
+        truth: &d.truth,
+    };
+    serde_json::to_value(f).unwrap_or(serde_json::Value::Null)
+}
+
+fn labelling_summary(store_dir: &Path) -> Result<(LabellingSummary, Option<TruthSummary>)> {
+    let path = store_dir.join("labelling.json");
+    let r: dlc_label::report::LabellingFile = read_json_file(&path)?;
+    let q = |q: &dlc_label::report::Quantiles| {
+        (q.n > 0).then_some(Quantiles { n: q.n as u64, median: q.median, p5: q.p5, p95: q.p95 })
+    };
+    let labelling = LabellingSummary {
+        protocol: r.protocol.clone(),
+        recordings: r.recordings.len(),
+        events: r.events.clone(),
+        cases: r.cases.clone(),
+        drops: r.drops.clone(),
+        start_offset: q(&r.start_offset_s),
+    };
+    let truth = r.truth.as_ref().map(|t| TruthSummary {
+        truth_events: t.truth as u64,
+        matched: t.matched as u64,
+        recall: t.recall,
+        precision: t.precision,
+        kind_accuracy: t.kind_agreement,
+        direction_accuracy: t.direction_agreement,
+        start_error: q(&t.start_error_s),
+    });
+    Ok((labelling, truth))
+}
+
+/// A vehicle at one frame, in the road frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleAt {
+    /// Track id.
+    pub id: i32,
+    /// highD laneId.
+    pub lane: i32,
+    /// Front position along travel, m.
+    pub s: f64,
+    /// Longitudinal speed, m/s.
+    pub v: f64,
+    /// Length, m.
+    pub length: f64,
+}
+
+/// The nearest vehicle in `lane` whose front is behind `s` (excluding `exclude`).
+pub fn follower_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
+    scene
+        .iter()
+        .filter(|v| v.lane == lane && v.id != exclude && v.s < s)
+        .max_by(|a, b| a.s.total_cmp(&b.s))
+        .copied()
+}
+
+/// The nearest vehicle in `lane` whose front is ahead of `s` (excluding `exclude`).
+pub fn leader_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
+    scene
+        .iter()
+        .filter(|v| v.lane == lane && v.id != exclude && v.s > s)
+        .min_by(|a, b| a.s.total_cmp(&b.s))
+        .copied()
+}
+
+/// TTC of `follower` to `leader` (SPEC §10): bumper gap over closing speed; positive = closing, negative =
+/// opening, 0 = no leader; equal speeds give the most negative finite value (never colliding).
+pub fn ttc(follower: &VehicleAt, leader: Option<&VehicleAt>) -> f64 {
+    let Some(l) = leader else { return 0.0 };
+    let gap = l.s - l.length - follower.s;
+    let closing = follower.v - l.v;
+    if closing == 0.0 { f64::MIN } else { gap / closing }
+}
+
+/// The follower observation of one lane change: the follower in `to_lane` behind the ego at `start`, its
+/// speed and TTC to its leader at `start`, and at `end` its speed and TTC to the ego. None when there is no
+/// follower at `start` or it is gone at `end`.
+pub fn observe_follower(
+    at_start: &[VehicleAt],
+    at_end: &[VehicleAt],
+    ego: i32,
+    to_lane: i32,
+) -> Option<FollowerObs> {
+    let ego_start = at_start.iter().find(|v| v.id == ego)?;
+    let f = follower_in_lane(at_start, to_lane, ego_start.s, ego)?;
+    let leader = leader_in_lane(at_start, to_lane, f.s, f.id);
+    let f_end = at_end.iter().find(|v| v.id == f.id)?;
+    let ego_end = at_end.iter().find(|v| v.id == ego)?;
+    Some(FollowerObs {
+        v_start: f.v,
+        v_end: f_end.v,
+        ttc_start: ttc(&f, leader.as_ref()),
+        ttc_end: ttc(f_end, Some(ego_end)),
+    })
+}
+
+/// Every vehicle of a loaded recording present at `frame`.
+fn scene_at(rec: &LoadedRecording, frame: i32) -> Vec<VehicleAt> {
+    rec.tracks
+        .iter()
+        .filter_map(|t| {
+            let i = t.row_of(frame)?;
+            Some(VehicleAt { id: t.id, lane: t.lane[i], s: t.s[i], v: t.v_lon[i], length: t.length })
+        })
+        .collect()
+}
+
+fn events_by_id(store: &Store) -> Result<BTreeMap<i64, EventRecord>> {
+    let files = store.table_files(dlc_label::schema::EVENTS).map_err(|e| err("events", e))?;
+    let events = read_events(&files).map_err(|e| err("events", e))?;
+    Ok(events.into_iter().map(|e| (e.event_id, e)).collect())
+}
+
+/// The impact cases of one model's test predictions: lane-change cases, TN when a change was predicted, FP
+/// when keep was predicted, with the follower observed in the tracks.
+fn impact_cases(
+    store: &Store,
+    cases: &BTreeMap<i64, CaseRecord>,
+    p: &StoredPredictions,
+) -> Result<Vec<ImpactCase>> {
+    let events = events_by_id(store)?;
+    let mut by_recording: BTreeMap<u32, Vec<(i64, ImpactGroup, EventRecord)>> = BTreeMap::new();
+    for (&id, &pred) in p.case_ids.iter().zip(&p.predicted) {
+        let Some(c) = cases.get(&id) else { continue };
+        let (true, Some(ev)) = (c.label != 0, c.event_id.and_then(|e| events.get(&e))) else { continue };
+        let group = if pred == 0 { ImpactGroup::Fp } else { ImpactGroup::Tn };
+        by_recording.entry(c.recording_id.max(0) as u32).or_default().push((id, group, ev.clone()));
+    }
+    let mut out = Vec::new();
+    for (rec_id, list) in by_recording {
+        let rec = load_recording(store, rec_id, &[SeriesColumn::S, SeriesColumn::VLon])
+            .map_err(|e| err(format!("recording {rec_id}"), e))?;
+        for (case_id, group, ev) in list {
+            let follower = observe_follower(
+                &scene_at(&rec, ev.start_frame),
+                &scene_at(&rec, ev.end_frame),
+                ev.track_id,
+                ev.to_lane,
+            );
+            out.push(ImpactCase { case_id, group, follower });
+        }
+    }
+    out.sort_by_key(|c| c.case_id);
+    Ok(out)
+}
+
+/// Draws the report's figures into `<dir>/figures/` and returns them (paths relative to `dir`).
+pub fn draw_figures(dir: &Path, store_dir: &Path, data: &ReportData) -> Result<Vec<Figure>> {
+    let fig_dir = dir.join("figures");
+    let mut figures = Vec::new();
+    let mut seen = BTreeSet::new();
+    for m in &data.models {
+        let stem = format!("confusion-{}-{}", m.name, m.selection);
+        if !seen.insert(stem.clone()) {
+            continue;
+        }
+        let title = format!("{} [{}]", m.display, m.selection);
+        confusion_heatmap(&fig_dir.join(&stem), &title, &m.metrics.confusion_matrix())?;
+        figures.push(Figure {
+            caption: format!("Row-normalised confusion matrix (test split): {title}"),
+            path: format!("figures/{stem}"),
+        });
+    }
+    let curves: Vec<(String, Vec<Curve>)> = data
+        .models
+        .iter()
+        .filter(|m| m.curves.len() > 1 && !m.uses_test)
+        .map(|m| (m.name.clone(), m.curves.clone()))
+        .collect();
+    if !curves.is_empty() {
+        training_curves(&fig_dir.join("training-curves"), &curves)?;
+        figures.push(Figure {
+            caption:
+                "Training loss and validation accuracy per epoch (dashed: max test accuracy over steps, \
+                      the authors' selection)"
+                    .into(),
+            path: "figures/training-curves".into(),
+        });
+    }
+    if let Some(imp) = &data.impact {
+        speed_change_histogram(&fig_dir.join("speed-change-rate"), &imp.table.tn.rates, &imp.table.fp.rates)?;
+        figures.push(Figure {
+            caption: format!(
+                "Speed change rate of the follower in the target lane, TN vs FP cases of {}",
+                imp.model
+            ),
+            path: "figures/speed-change-rate".into(),
+        });
+    }
+    for (k, ex) in trajectory_examples(store_dir)?.into_iter().enumerate() {
+        let stem = format!("trajectory-{}", k + 1);
+        trajectory_example(&fig_dir.join(&stem), &ex)?;
+        figures.push(Figure { caption: ex.title.clone(), path: format!("figures/{stem}") });
+    }
+    Ok(figures)
+}
+
+/// One example lane change per direction (the first DLC events of the first recording that has both), with
+/// t_decision, t_start, t_cross and t_end marked.
+fn trajectory_examples(store_dir: &Path) -> Result<Vec<TrajectoryExample>> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let events = events_by_id(&store)?;
+    let mut picked: Vec<&EventRecord> = Vec::new();
+    for dir in ["left", "right"] {
+        if let Some(e) = events
+            .values()
+            .find(|e| e.direction == dir && e.kind.eq_ignore_ascii_case("dlc") && e.case_status == "case")
+        {
+            picked.push(e);
+        }
+    }
+    let mut out = Vec::new();
+    for e in picked {
+        let rec =
+            load_recording(&store, e.recording_id.max(0) as u32, &[SeriesColumn::L, SeriesColumn::VLat])
+                .map_err(|x| err(format!("recording {}", e.recording_id), x))?;
+        let Some(t) = rec.track(e.track_id) else { continue };
+        let margin = rec.frame_rate.round() as i32;
+        let (from, to) = (e.decision_frame.min(e.start_frame) - margin, e.end_frame + margin);
+        let rows: Vec<usize> = (0..t.len()).filter(|&i| t.frame[i] >= from && t.frame[i] <= to).collect();
+        if rows.len() < 2 {
+            continue;
+        }
+        let time = |f: i32| (f - 1) as f64 / rec.frame_rate;
+        out.push(TrajectoryExample {
+            title: format!(
+                "Lane change {} of vehicle {} (recording {}), lane {} → {}",
+                e.direction, e.track_id, e.recording_id, e.from_lane, e.to_lane
+            ),
+            t: rows.iter().map(|&i| time(t.frame[i])).collect(),
+            lateral: rows.iter().map(|&i| t.l[i]).collect(),
+            v_lat: rows.iter().map(|&i| t.v_lat[i]).collect(),
+            marks: vec![
+                ("t_decision".into(), time(e.decision_frame)),
+                ("t_start".into(), time(e.start_frame)),
+                ("t_cross".into(), time(e.cross_frame)),
+                ("t_end".into(), time(e.end_frame)),
+            ],
+        });
+    }
+    Ok(out)
+}
+
+/// Writes `report.md`, `tables.tex`, `metrics.json`, the figures and the `extra` files (e.g. the runner's
+/// `manifest.json`) into `dir` atomically (a temporary sibling directory renamed into place); returns the
+/// report data with its figure list.
+pub fn write_report(
+    dir: &Path,
+    store_dir: &Path,
+    built: &BuiltReport,
+    figures: bool,
+    extra: &[(&str, Vec<u8>)],
+) -> Result<ReportData> {
+    let mut data = built.data.clone();
+    let mut result: Option<ReportData> = None;
+    dlc_models::write_model_dir(dir, |tmp| {
+        let inner = (|| -> Result<ReportData> {
+            if figures {
+                data.figures = draw_figures(tmp, store_dir, &data)?;
+            }
+            let write = |name: &str, text: &[u8]| {
+                let path: PathBuf = tmp.join(name);
+                std::fs::write(&path, text).map_err(|source| ReportError::Io {
+                    action: "writing",
+                    path,
+                    source,
+                })
+            };
+            write("report.md", crate::render::markdown(&data).as_bytes())?;
+            write("tables.tex", crate::render::latex(&data).as_bytes())?;
+            let mut json = serde_json::to_vec_pretty(&built.metrics).map_err(|e| err("metrics.json", e))?;
+            json.push(b'\n');
+            write("metrics.json", &json)?;
+            for (name, bytes) in extra {
+                write(name, bytes)?;
+            }
+            Ok(data.clone())
+        })();
+        match inner {
+            Ok(d) => {
+                result = Some(d);
+                Ok(())
+            }
+            Err(e) => Err(dlc_models::ModelError::Input(e.to_string())),
+        }
+    })
+    .map_err(|e| err(dir.display(), e))?;
+    result.ok_or_else(|| ReportError::Source("report not written".into()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn v(id: i32, lane: i32, s: f64, speed: f64) -> VehicleAt {
+        VehicleAt { id, lane, s, v: speed, length: 5.0 }
+    }
+
+    #[test]
+    fn follower_is_the_nearest_vehicle_behind_in_the_target_lane() {
+        // Ego 1 in lane 3 at s = 100 changing to lane 4; in lane 4: 2 at 80 (nearest behind), 3 at 50 (further
+        // behind), 4 at 130 (ahead: the follower's leader); 5 in lane 3 behind the ego is not a candidate.
+        let start = [
+            v(1, 3, 100.0, 30.0),
+            v(2, 4, 80.0, 32.0),
+            v(3, 4, 50.0, 33.0),
+            v(4, 4, 130.0, 28.0),
+            v(5, 3, 90.0, 30.0),
+        ];
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
+        let obs = observe_follower(&start, &end, 1, 4).unwrap();
+        assert_eq!((obs.v_start, obs.v_end), (32.0, 30.0));
+        // Start: gap to 4 = 130 − 5 − 80 = 45 m, closing 32 − 28 = 4 m/s → 11.25 s.
+        assert!((obs.ttc_start - 11.25).abs() < 1e-12);
+        // End: leader is the ego: gap 160 − 5 − 140 = 15 m, closing 30 − 31 = −1 → −15 s (opening).
+        assert!((obs.ttc_end + 15.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_follower_or_follower_gone_gives_none_and_no_leader_gives_zero_ttc() {
+        let start = [v(1, 3, 100.0, 30.0), v(4, 4, 130.0, 28.0)];
+        assert!(observe_follower(&start, &start, 1, 4).is_none(), "only a leader in the target lane");
+        let start = [v(1, 3, 100.0, 30.0), v(2, 4, 80.0, 32.0)];
+        let end = [v(1, 4, 160.0, 31.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "follower left the window");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
+        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().ttc_start, 0.0);
+        assert_eq!(ttc(&v(2, 4, 80.0, 30.0), Some(&v(4, 4, 130.0, 30.0))), f64::MIN);
+    }
+}
