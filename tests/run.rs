@@ -1,14 +1,19 @@
-//! `dlc run` end to end: one experiment file drives simulate → ingest → label; reruns skip what is unchanged
-//! and a changed section redoes only the stages after it; config errors name the key.
+//! `dlc run` end to end: one experiment file drives simulate → ingest → label → features → train → report;
+//! reruns skip what is unchanged and a changed section redoes only the stages after it; config errors name
+//! the key.
 
 use crate::util::{fails, ok, s};
 
-fn experiment(dir: &std::path::Path, protocol: &str) -> String {
+/// A tiny experiment: one 2-minute simulated recording, two quick models, no figures.
+pub fn experiment(dir: &std::path::Path, protocol: &str) -> String {
     format!(
         "name = \"tiny\"\nseed = 5\n[data]\nsource = \"simulate\"\ndir = \"{}\"\n[simulate]\nrecordings = 1\nduration_s = 120\nwarmup_s = 60\n\
-         [ingest]\nstore = \"{}\"\n[labelling]\nprotocol = \"{protocol}\"\n",
+         [ingest]\nstore = \"{}\"\n[labelling]\nprotocol = \"{protocol}\"\n\
+         [train]\nmodels = [\"dsa_dlc_no_ds\", \"gap_acceptance\"]\nsplit = \"random\"\n[train.dsa]\nepochs = 1\n\
+         [report]\ndir = \"{}\"\nbootstrap_resamples = 20\nfigures = false\nreference = \"dsa_dlc_no_ds\"\n",
         s(&dir.join("sim")),
-        s(&dir.join("store"))
+        s(&dir.join("store")),
+        s(&dir.join("report"))
     )
 }
 
@@ -39,9 +44,16 @@ fn reruns_skip_unchanged_stages() {
     assert!(
         second.contains("simulate: unchanged")
             && second.contains("0 ingested")
-            && second.contains("(0 recomputed)"),
-        "{second}"
+            && second.contains("(0 recomputed)")
+            && !second.contains("train: unchanged"),
+        "`dlc train` by hand replaced the run's models, so the run retrains: {second}"
     );
+    let again = ok(&["run", s(&exp)]);
+    assert!(again.contains("train: unchanged"), "{again}");
+    // A changed [train] section retrains without relabelling.
+    std::fs::write(&exp, experiment(d.path(), "paper").replace("epochs = 1", "epochs = 2")).unwrap();
+    let retrain = ok(&["run", s(&exp)]);
+    assert!(retrain.contains("(0 recomputed)") && !retrain.contains("train: unchanged"), "{retrain}");
     // A changed labelling section relabels without re-simulating or re-ingesting.
     std::fs::write(&exp, experiment(d.path(), "authors")).unwrap();
     let third = ok(&["run", s(&exp)]);
@@ -72,5 +84,17 @@ fn config_errors_name_the_key() {
     .unwrap();
     let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();
     assert!(err.contains("labelling.t_react"), "{err}");
+    let base = experiment(d.path(), "paper");
+    for (from, to, key) in [
+        ("[train.dsa]\n", "[train.dsa]\nepoch = 3\n", "epoch"),
+        ("split = \"random\"\n", "split = \"random\"\ntest_fraction = 1.5\n", "train.test_fraction"),
+        ("\"gap_acceptance\"]", "\"gap_acceptence\"]", "gap_acceptence"),
+        ("reference = \"dsa_dlc_no_ds\"", "reference = \"mobil\"", "report.reference"),
+        ("figures = false", "figures = 2", "figures"),
+    ] {
+        std::fs::write(&exp, base.replace(from, to)).unwrap();
+        let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();
+        assert!(err.contains(key), "error should name {key}: {err}");
+    }
     assert!(!d.path().join("sim").exists(), "nothing runs before the whole config validates");
 }

@@ -5,6 +5,7 @@
 
 mod ingest;
 mod label;
+mod report;
 mod run;
 mod simulate;
 mod sql;

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::commands::train::{TrainConfig, TrainedModel, train};
+use crate::commands::train::{TrainConfig, TrainedModel, train, train_is_current};
 use crate::progress;
 
 /// Where the recordings come from.
@@ -160,47 +160,6 @@ fn simulation_unchanged(dir: &Path, cfg: &dlc_sim::SimConfig) -> bool {
     serde_json::to_value(cfg).is_ok_and(|now| v["config"] == now)
 }
 
-/// Key of the train stage: the train config, the seed and the generations of the stores it reads.
-fn train_key(store: &Path, cfg: &TrainConfig) -> Result<String> {
-    let s = dlc_store::Store::open_read(store)?;
-    let gens = |t: &str| -> Vec<(String, u64)> {
-        s.table(t)
-            .map(|t| t.partitions.iter().map(|(k, p)| (k.clone(), p.generation)).collect())
-            .unwrap_or_default()
-    };
-    let key = serde_json::json!({
-        "train": cfg,
-        "features": gens(dlc_features::tables::FEATURES),
-        "cases": gens(dlc_label::schema::CASES),
-        "version": env!("CARGO_PKG_VERSION"),
-    });
-    Ok(dlc_highd::hash::hash_bytes(&serde_json::to_vec(&key)?))
-}
-
-fn stages_file(store: &Path) -> PathBuf {
-    store.join("stages.json")
-}
-
-fn stage_key(store: &Path, stage: &str) -> Option<String> {
-    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(stages_file(store)).ok()?).ok()?;
-    v.get(stage)?.as_str().map(str::to_string)
-}
-
-fn set_stage_key(store: &Path, stage: &str, key: Option<&str>) -> Result<()> {
-    let mut v: serde_json::Value = std::fs::read(stages_file(store))
-        .ok()
-        .and_then(|b| serde_json::from_slice(&b).ok())
-        .unwrap_or_else(|| serde_json::json!({}));
-    if let Some(obj) = v.as_object_mut() {
-        match key {
-            Some(k) => obj.insert(stage.into(), k.into()),
-            None => obj.remove(stage),
-        };
-    }
-    dlc_store::write_atomic(&stages_file(store), &serde_json::to_vec_pretty(&v)?)?;
-    Ok(())
-}
-
 /// Wall seconds per stage, for the manifest.
 #[derive(Debug, Default, Serialize)]
 struct Timings(Vec<(String, f64)>);
@@ -309,17 +268,12 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
     stages.println(features.to_string().trim_end());
 
     stages.next("train");
-    let key = train_key(&store_dir, &train_cfg)?;
     let models_dir = train_cfg.model_dir.clone().unwrap_or_else(|| store_dir.join("models"));
-    if stage_key(&store_dir, "train").as_deref() == Some(key.as_str()) {
+    if train_is_current(&store_dir, &train_cfg)? {
         stages.println("train: unchanged (same [train] config, seed and features)");
     } else {
-        let rows: Vec<TrainedModel> = timings.time("train", || {
-            set_stage_key(&store_dir, "train", None)?;
-            let rows = stages.suspend(|| train(&store_dir, &train_cfg, quiet))?;
-            set_stage_key(&store_dir, "train", Some(&key))?;
-            Ok(rows)
-        })?;
+        let rows: Vec<TrainedModel> =
+            timings.time("train", || stages.suspend(|| train(&store_dir, &train_cfg, quiet)))?;
         stages.suspend(|| super::train::print(&rows));
     }
 

@@ -128,6 +128,53 @@ pub struct TrainedModel {
     pub seconds: f64,
 }
 
+/// Key of the train stage: the train config, the seed and the generations of the stores it reads.
+fn train_key(store: &Path, cfg: &TrainConfig) -> Result<String> {
+    let s = dlc_store::Store::open_read(store)?;
+    let gens = |t: &str| -> Vec<(String, u64)> {
+        s.table(t)
+            .map(|t| t.partitions.iter().map(|(k, p)| (k.clone(), p.generation)).collect())
+            .unwrap_or_default()
+    };
+    let key = serde_json::json!({
+        "train": cfg,
+        "features": gens(dlc_features::tables::FEATURES),
+        "cases": gens(dlc_label::schema::CASES),
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    Ok(dlc_highd::hash::hash_bytes(&serde_json::to_vec(&key)?))
+}
+
+fn stages_file(store: &Path) -> PathBuf {
+    store.join("stages.json")
+}
+
+fn stage_key(store: &Path, stage: &str) -> Option<String> {
+    let v: serde_json::Value = serde_json::from_slice(&std::fs::read(stages_file(store)).ok()?).ok()?;
+    v.get(stage)?.as_str().map(str::to_string)
+}
+
+fn set_stage_key(store: &Path, stage: &str, key: Option<&str>) -> Result<()> {
+    let mut v: serde_json::Value = std::fs::read(stages_file(store))
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .unwrap_or_else(|| serde_json::json!({}));
+    if let Some(obj) = v.as_object_mut() {
+        match key {
+            Some(k) => obj.insert(stage.into(), k.into()),
+            None => obj.remove(stage),
+        };
+    }
+    dlc_store::write_atomic(&stages_file(store), &serde_json::to_vec_pretty(&v)?)?;
+    Ok(())
+}
+
+/// True when the store's models and predictions come from a completed `train` with exactly this config on
+/// the current features (the key `train` records in `<store>/stages.json` when it finishes).
+pub fn train_is_current(store: &Path, cfg: &TrainConfig) -> Result<bool> {
+    Ok(stage_key(store, "train").as_deref() == Some(train_key(store, cfg)?.as_str()))
+}
+
 /// Directory name of a model's `max_test_over_steps` companion next to the model itself.
 pub fn companion_dir_name(model: &str) -> String {
     format!("{model}.{}", Selection::MaxTestOverSteps.name())
@@ -138,6 +185,8 @@ pub fn companion_dir_name(model: &str) -> String {
 /// model (companions included).
 pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<TrainedModel>> {
     cfg.validate()?;
+    // Cleared first: a run killed mid-way must not look finished.
+    set_stage_key(store, "train", None)?;
     let fs =
         dlc_features::load_features_dir(store, None).context("load features (run `dlc features` first)")?;
     let input = ModelInput::from(fs);
@@ -242,6 +291,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
     bytes.push(b'\n');
     std::fs::create_dir_all(&model_root).with_context(|| format!("create {}", model_root.display()))?;
     dlc_store::write_atomic(&model_root.join(dlc_report::collect::TRAIN_SUMMARY), &bytes)?;
+    set_stage_key(store, "train", Some(&train_key(store, cfg)?))?;
     Ok(rows)
 }
 

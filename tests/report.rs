@@ -1,0 +1,126 @@
+//! The report of `dlc run` against the stores it came from: every confusion count and accuracy in
+//! `metrics.json` and `report.md` is recomputed here from `predictions` ⋈ `cases` over SQL; the same config
+//! and seed give the same stores and the same `metrics.json`, bit for bit.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::run::experiment;
+use crate::util::{csv_rows, ok, s};
+
+/// The tiny experiment with figures on and the authors' selection tracked beside the honest one.
+fn write_experiment(dir: &Path) -> std::path::PathBuf {
+    let text = experiment(dir, "paper")
+        .replace("figures = false", "figures = true")
+        .replace("duration_s = 120", "duration_s = 300")
+        .replace("split = \"random\"\n", "split = \"random\"\ntest_fraction = 0.3\n")
+        .replace("epochs = 1\n", "epochs = 2\nalso_max_test_over_steps = true\neval_every_steps = 20\n");
+    let exp = dir.join("tiny.toml");
+    std::fs::write(&exp, text).unwrap();
+    exp
+}
+
+/// (model, selection) → confusion counts [real][predicted], from the stores.
+fn confusion_from_sql(store: &Path) -> BTreeMap<(String, String), [[u64; 3]; 3]> {
+    let q = "SELECT p.model, p.selection, c.label, p.predicted, COUNT(*) AS n FROM predictions p \
+             JOIN cases c ON p.case_id = c.case_id WHERE p.split = 'test' \
+             GROUP BY p.model, p.selection, c.label, p.predicted";
+    let mut out: BTreeMap<(String, String), [[u64; 3]; 3]> = BTreeMap::new();
+    for r in csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", q])) {
+        let (real, pred): (usize, usize) = (r[2].parse().unwrap(), r[3].parse().unwrap());
+        out.entry((r[0].clone(), r[1].clone())).or_default()[real][pred] = r[4].parse().unwrap();
+    }
+    out
+}
+
+#[test]
+fn report_numbers_are_the_predictions_recomputed() {
+    let d = tempfile::tempdir().unwrap();
+    let exp = write_experiment(d.path());
+    ok(&["run", s(&exp)]);
+    let report = d.path().join("report");
+    let metrics: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("metrics.json")).unwrap()).unwrap();
+    let from_sql = confusion_from_sql(&d.path().join("store"));
+    let models = metrics["models"].as_array().unwrap();
+    let lc_in_test: u64 = from_sql.values().next().unwrap()[1..].iter().flatten().sum();
+    assert!(lc_in_test >= 3, "the test split needs lane changes for the impact check ({lc_in_test})");
+    assert_eq!(models.len(), 3, "two models plus the max_test_over_steps twin: {models:?}");
+    assert_eq!(from_sql.len(), 3);
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    for m in models {
+        let key = (m["name"].as_str().unwrap().to_string(), m["selection"].as_str().unwrap().to_string());
+        let counts = from_sql[&key];
+        let json: [[u64; 3]; 3] = serde_json::from_value(m["metrics"]["confusion"].clone()).unwrap();
+        assert_eq!(json, counts, "{key:?}");
+        let n: u64 = counts.iter().flatten().sum();
+        let correct: u64 = (0..3).map(|k| counts[k][k]).sum();
+        let acc = correct as f64 / n as f64;
+        assert!((m["metrics"]["accuracy"].as_f64().unwrap() - acc).abs() < 1e-12, "{key:?}");
+        assert!(md.contains(&format!("{:.2}%", acc * 100.0)), "report.md lacks {key:?}'s accuracy {acc}");
+        // The keep row of the confusion table, row-normalised.
+        let keep_row = counts[0].iter().sum::<u64>() as f64;
+        let keep_keep = format!("{:.2}%", counts[0][0] as f64 / keep_row * 100.0);
+        assert!(md.contains(&keep_keep), "{key:?}: {keep_keep}");
+        let ci = &m["ci"]["accuracy"];
+        let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+        assert!(lo <= acc && acc <= hi, "{key:?}: {acc} outside [{lo}, {hi}]");
+    }
+    // The authors' selection is flagged wherever it appears and compared with the honest one.
+    assert!(md.contains("max_test_over_steps") && md.contains('†'), "{md}");
+    assert!(md.contains("Honest selection vs max_test_over_steps"));
+    let tex = std::fs::read_to_string(report.join("tables.tex")).unwrap();
+    assert!(
+        tex.contains("\\toprule")
+            && tex.contains("\\bottomrule")
+            && tex.contains("max\\_test\\_over\\_steps"),
+        "{tex}"
+    );
+    // Impact: every TN/FP case is a test lane-change case of the reference model.
+    let q = "SELECT SUM(CASE WHEN p.predicted = 0 THEN 1 ELSE 0 END), SUM(CASE WHEN p.predicted <> 0 THEN 1 ELSE 0 END) \
+             FROM predictions p JOIN cases c ON p.case_id = c.case_id \
+             WHERE p.model = 'dsa_dlc_no_ds' AND p.selection = 'best_validation' AND c.label <> 0";
+    let r = &csv_rows(&ok(&["sql", "--store", s(&d.path().join("store")), "--format", "csv", q]))[0];
+    assert_eq!(metrics["impact"]["table"]["fp"]["cases"].to_string(), r[0]);
+    assert_eq!(metrics["impact"]["table"]["tn"]["cases"].to_string(), r[1]);
+    // Figures in both formats; the manifest names what produced the report.
+    for stem in ["confusion-dsa_dlc_no_ds-best_validation", "training-curves", "trajectory-1"] {
+        for ext in ["png", "svg"] {
+            assert!(report.join("figures").join(format!("{stem}.{ext}")).is_file(), "{stem}.{ext}");
+        }
+    }
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["seed"], 5);
+    assert_eq!(manifest["config"]["train"]["dsa"]["epochs"], 2);
+    assert!(manifest["versions"]["burn"].is_string() && manifest["git_commit"].is_string());
+    assert!(manifest["inputs"]["recording 01"]["tracks"].as_str().unwrap().starts_with("xxh3-128:"));
+    assert!(manifest["config_hash"].as_str().unwrap().starts_with("xxh3-128:"));
+}
+
+#[test]
+fn same_config_and_seed_give_the_same_stores_and_metrics() {
+    let runs: Vec<(tempfile::TempDir, Vec<u8>, String)> = (0..2)
+        .map(|_| {
+            let d = tempfile::tempdir().unwrap();
+            let exp = write_experiment(d.path());
+            ok(&["run", s(&exp)]);
+            let metrics = std::fs::read(d.path().join("report/metrics.json")).unwrap();
+            let store = d.path().join("store");
+            let dump = [
+                "SELECT * FROM cases ORDER BY case_id",
+                "SELECT case_id, array_to_string(dop, ' '), array_to_string(factors, ' '), array_to_string(mask, ' ') FROM features ORDER BY case_id",
+                "SELECT * FROM predictions ORDER BY model, selection, case_id",
+                "SELECT * FROM splits ORDER BY case_id",
+            ]
+            .iter()
+            .map(|q| ok(&["sql", "--store", s(&store), "--format", "csv", q]))
+            .collect::<Vec<_>>()
+            .join("\n");
+            (d, metrics, dump)
+        })
+        .collect();
+    assert!(runs[0].2.lines().count() > 100, "the dumps hold the stores");
+    assert!(runs[0].2 == runs[1].2, "stores differ between two runs with the same seed");
+    assert!(runs[0].1 == runs[1].1, "metrics.json differs between two runs with the same seed");
+}
