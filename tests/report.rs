@@ -96,6 +96,24 @@ fn report_numbers_are_the_predictions_recomputed() {
     assert!(manifest["versions"]["burn"].is_string() && manifest["git_commit"].is_string());
     assert!(manifest["inputs"]["recording 01"]["tracks"].as_str().unwrap().starts_with("xxh3-128:"));
     assert!(manifest["config_hash"].as_str().unwrap().starts_with("xxh3-128:"));
+    // `dlc evaluate` reloads the saved model directories and reproduces the training run's predictions.
+    let store = d.path().join("store");
+    let dump = || {
+        let q = "SELECT model, selection, case_id, p_keep, p_left, p_right, predicted FROM predictions \
+                 WHERE split = 'test' ORDER BY model, selection, case_id";
+        ok(&["sql", "--store", s(&store), "--format", "csv", q])
+    };
+    let before = dump();
+    let out = ok(&["evaluate", "--store", s(&store), "--cases", "test"]);
+    assert!(out.contains("dsa_dlc_no_ds") && out.contains("max_test_over_steps"), "{out}");
+    assert_eq!(before, dump(), "reloaded models predict what the trained ones did");
+    let all = ok(&["evaluate", "--store", s(&store), "--cases", "all", "--model", "gap_acceptance"]);
+    assert!(all.contains("gap_acceptance") && !all.contains("dsa_dlc_no_ds"), "{all}");
+    let q = "SELECT COUNT(*) FROM predictions WHERE split = 'all' AND model = 'gap_acceptance'";
+    let n = &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]))[0][0];
+    let cases =
+        &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", "SELECT COUNT(*) FROM cases"]))[0][0];
+    assert_eq!(n, cases);
 }
 
 #[test]

@@ -98,3 +98,18 @@ fn config_errors_name_the_key() {
     }
     assert!(!d.path().join("sim").exists(), "nothing runs before the whole config validates");
 }
+
+#[test]
+fn every_shipped_experiment_validates() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../experiments");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let out = ok(&["run", s(&p), "--dry-run"]);
+            assert!(out.contains("6. report"), "{}: {out}", p.display());
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "quickstart, paper, authors, honest, simulated-full: found {n}");
+}
