@@ -15,6 +15,11 @@ pub fn run(a: SqlArgs) -> Result<()> {
         Format::Json => OutputFormat::Json,
     };
     let text = format_batches(&batches, format)?;
-    println!("{}", text.trim_end());
-    Ok(())
+    // A closed pipe (`dlc sql … | head`) ends the output quietly instead of panicking in `println!`.
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{}", text.trim_end()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
 }
