@@ -139,6 +139,38 @@ fn max_test_over_steps_is_labelled() {
 }
 
 #[test]
+fn max_test_companion_leaves_the_honest_model_untouched() {
+    let data = lane_change_problem(240, 4, 12);
+    let s = split(&data, SplitKind::Recording, 0.25, 1).unwrap();
+    let (train, test) = (data.select(&s.train), data.select(&s.test));
+    let v = split(&train, SplitKind::Recording, 0.34, 2).unwrap();
+    let (tr, va) = (train.select(&v.train), train.select(&v.test));
+    let fit = |also: bool| {
+        let mut c = cfg(Variant::NoDs, 3, 5);
+        c.also_max_test_over_steps = also;
+        c.eval_every_steps = 3;
+        let mut m = DsaModel::new(c);
+        let r = m.fit(FitData { train: &tr, valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
+        (m, r)
+    };
+    let (plain, plain_report) = fit(false);
+    let (tracked, tracked_report) = fit(true);
+    assert!(plain.max_test_companion().is_none());
+    // The honest selection is the same with or without the companion (the test split chose nothing).
+    assert_eq!(plain.predict_proba(&test).unwrap(), tracked.predict_proba(&test).unwrap());
+    assert_eq!(plain_report.selected_epoch, tracked_report.selected_epoch);
+    assert_eq!(tracked_report.selection, Selection::BestValidation);
+    let c = tracked.max_test_companion().unwrap();
+    let cr = c.fit_report().unwrap();
+    assert_eq!(cr.selection, Selection::MaxTestOverSteps);
+    assert!(cr.selected_step.is_some_and(|st| st % 3 == 0));
+    let (on, best) = cr.reported_accuracy.clone().unwrap();
+    assert_eq!(on, "test");
+    // Its reported accuracy is the test accuracy of the weights it kept.
+    assert!((accuracy(&c.predict_proba(&test).unwrap(), &test.labels) - best).abs() < 1e-9);
+}
+
+#[test]
 fn bad_config_and_input_are_errors() {
     let data = lane_change_problem(16, 1, 1);
     assert!(DsaModel::new(cfg(Variant::Full, 0, 1)).fit(FitData::train(&data), &|_| {}).is_err());
