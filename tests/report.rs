@@ -114,6 +114,15 @@ fn report_numbers_are_the_predictions_recomputed() {
     let cases =
         &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", "SELECT COUNT(*) FROM cases"]))[0][0];
     assert_eq!(n, cases);
+    // `dlc report` rebuilds the same metrics from the stores; after relabelling it refuses stale predictions.
+    let again = d.path().join("again");
+    ok(&["report", "--store", s(&store), "--out", s(&again), "--reference", "dsa_dlc_no_ds", "--no-figures"]);
+    assert!(again.join("report.md").is_file());
+    ok(&["label", "--store", s(&store), "--protocol", "authors"]);
+    let err = crate::util::fails(&["report", "--store", s(&store), "--out", s(&again), "--no-figures"]);
+    let err = String::from_utf8_lossy(&err.stderr);
+    assert!(err.contains("re-run `dlc train`"), "{err}");
+    assert!(again.join("report.md").is_file(), "a failed report leaves the previous one in place");
 }
 
 #[test]

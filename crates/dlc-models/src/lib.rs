@@ -45,8 +45,9 @@ pub use model::{
     softmax3, write_f32_file, write_json, write_model_dir,
 };
 pub use predictions::{
-    PREDICTIONS, PredictionSet, SPLITS, SplitSide, StoredPredictions, predictions_batch, predictions_schema,
-    read_predictions, read_splits, write_predictions, write_splits,
+    PREDICTIONS, PredictionSet, SPLITS, SplitSide, StoredPredictions, prediction_commits, predictions_batch,
+    predictions_schema, read_predictions, read_splits, write_predictions, write_splits,
+    write_training_outputs,
 };
 pub use rng::SplitMix64;
 pub use scene::SceneConfig;

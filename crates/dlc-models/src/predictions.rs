@@ -105,13 +105,23 @@ pub fn write_predictions(
     replace_all: bool,
 ) -> Result<u64> {
     let mut store = Store::open(store_dir)?;
+    let commits = prediction_commits(&store, sets, info)?;
+    let total = commits.iter().map(|c| c.rows).sum();
+    store.commit_replacing(if replace_all { &[PREDICTIONS] } else { &[] }, commits)?;
+    Ok(total)
+}
+
+/// The partition commits of `sets` (files written under the store's tmp folder, not yet published).
+pub fn prediction_commits(
+    store: &Store,
+    sets: &[PredictionSet<'_>],
+    info: &serde_json::Value,
+) -> Result<Vec<PartitionCommit>> {
     let mut commits = Vec::with_capacity(sets.len());
-    let mut total = 0;
     for p in sets {
         let batch = predictions_batch(p)?;
         let (file, rows) =
             write_parquet_file(store.tmp_path(PREDICTIONS), predictions_schema(), &[batch], 3)?;
-        total += rows;
         let mut part_info = serde_json::json!({
             "model": p.model,
             "split": p.split,
@@ -132,8 +142,24 @@ pub fn write_predictions(
             info: part_info,
         });
     }
-    store.commit_replacing(if replace_all { &[PREDICTIONS] } else { &[] }, commits)?;
-    Ok(total)
+    Ok(commits)
+}
+
+/// Publishes a training run's `splits` and test `predictions` in one commit, replacing both tables whole, so
+/// a killed run never leaves the splits of one run beside the predictions of another.
+pub fn write_training_outputs(
+    store_dir: &Path,
+    case_ids: &[i64],
+    sides: &[SplitSide],
+    split_info: serde_json::Value,
+    sets: &[PredictionSet<'_>],
+    info: &serde_json::Value,
+) -> Result<()> {
+    let mut store = Store::open(store_dir)?;
+    let mut commits = vec![splits_commit(&store, case_ids, sides, split_info)?];
+    commits.extend(prediction_commits(&store, sets, info)?);
+    store.commit_replacing(&[SPLITS, PREDICTIONS], commits)?;
+    Ok(())
 }
 
 /// One partition of the `predictions` store, read back.
@@ -256,6 +282,18 @@ pub fn write_splits(
     sides: &[SplitSide],
     info: serde_json::Value,
 ) -> Result<()> {
+    let mut store = Store::open(store_dir)?;
+    let c = splits_commit(&store, case_ids, sides, info)?;
+    store.commit_replacing(&[SPLITS], vec![c])?;
+    Ok(())
+}
+
+fn splits_commit(
+    store: &Store,
+    case_ids: &[i64],
+    sides: &[SplitSide],
+    info: serde_json::Value,
+) -> Result<PartitionCommit> {
     if case_ids.len() != sides.len() {
         return Err(ModelError::Input(format!(
             "{} case ids for {} split sides",
@@ -272,20 +310,15 @@ pub fn write_splits(
         Arc::new(StringArray::from_iter_values(sides.iter().map(|s| s.name()))),
     ];
     let batch = RecordBatch::try_new(schema.clone(), cols)?;
-    let mut store = Store::open(store_dir)?;
     let (file, rows) = write_parquet_file(store.tmp_path(SPLITS), schema, &[batch], 3)?;
-    store.commit_replacing(
-        &[SPLITS],
-        vec![PartitionCommit {
-            table: SPLITS.into(),
-            key: "all".into(),
-            tmp_files: vec![file],
-            rows,
-            inputs: BTreeMap::new(),
-            info,
-        }],
-    )?;
-    Ok(())
+    Ok(PartitionCommit {
+        table: SPLITS.into(),
+        key: "all".into(),
+        tmp_files: vec![file],
+        rows,
+        inputs: BTreeMap::new(),
+        info,
+    })
 }
 
 /// Reads the `splits` table: case id → side, and the partition info.

@@ -101,7 +101,28 @@ struct TrainSummary {
     #[serde(default)]
     models: Vec<TrainRow>,
     #[serde(default)]
-    split: serde_json::Value,
+    config: serde_json::Value,
+}
+
+/// The generations of the `features` and `cases` partitions of a store: recorded with the predictions at
+/// training time and compared by the report, so predictions are never joined with relabelled cases.
+pub fn input_generations(store_dir: &Path) -> Result<serde_json::Value> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let gens = |t: &str| -> BTreeMap<String, u64> {
+        store
+            .table(t)
+            .map(|t| t.partitions.iter().map(|(k, p)| (k.clone(), p.generation)).collect())
+            .unwrap_or_default()
+    };
+    Ok(serde_json::json!({
+        "features": gens(dlc_features_table()),
+        "cases": gens(dlc_label::schema::CASES),
+    }))
+}
+
+/// Table name of the features store (kept here to avoid a dependency on the features crate).
+fn dlc_features_table() -> &'static str {
+    "features"
 }
 
 fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {
@@ -162,22 +183,39 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             store_dir.display()
         )));
     }
+    let current = input_generations(store_dir)?;
+    for p in &preds {
+        if p.info.get("inputs") != Some(&current) {
+            return Err(ReportError::Source(format!(
+                "{}: the test predictions of {} were made on features/cases that have changed since \
+                 (relabelled or recomputed): re-run `dlc train`",
+                store_dir.display(),
+                p.model
+            )));
+        }
+    }
     let cases = cases_by_id(&store)?;
-    let summary: TrainSummary = read_json_file(&models_dir.join(TRAIN_SUMMARY)).unwrap_or_default();
+    let summary: TrainSummary = read_json_file(&models_dir.join(TRAIN_SUMMARY))?;
+    let split_info = store.partition(dlc_models::SPLITS, "all").map(|p| p.info.clone()).ok_or_else(|| {
+        ReportError::Source(format!("{}: no `splits` table (run `dlc train`)", store_dir.display()))
+    })?;
     let truth_of = |p: &StoredPredictions| -> Result<Vec<u8>> {
         p.case_ids
             .iter()
-            .map(|id| {
-                cases.get(id).map(|c| c.label.clamp(0, 2) as u8).ok_or_else(|| {
-                    ReportError::Source(format!(
-                        "predictions of {} name case {id}, which is not in the `cases` store (relabelled \
-                         after training? re-run `dlc train`)",
-                        p.model
-                    ))
-                })
+            .map(|id| match cases.get(id) {
+                Some(c) if (0..3).contains(&c.label) => Ok(c.label as u8),
+                Some(c) => {
+                    Err(ReportError::Source(format!("case {id} has label {}, not 0, 1 or 2", c.label)))
+                }
+                None => Err(ReportError::Source(format!(
+                    "predictions of {} name case {id}, which is not in the `cases` store (relabelled \
+                     after training? re-run `dlc train`)",
+                    p.model
+                ))),
             })
             .collect()
     };
+    let eval_every = summary.config.pointer("/dsa/eval_every_steps").and_then(|v| v.as_u64());
 
     // Report order: the paper's models, then the baselines; honest selection before `max_test_over_steps`.
     let mut preds = preds;
@@ -205,7 +243,12 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             name: p.model.clone(),
             display: display_name(&p.model),
             selection: p.selection.clone(),
-            selection_label: selection.label().to_string(),
+            selection_label: match (selection, eval_every) {
+                (Selection::MaxTestOverSteps, Some(n)) => {
+                    format!("{}, test accuracy every {n} steps", selection.label())
+                }
+                _ => selection.label().to_string(),
+            },
             uses_test: selection.uses_test(),
             params: row.map(|r| r.params).unwrap_or(0),
             fit_seconds: row.map(|r| r.seconds).unwrap_or(f64::NAN),
@@ -257,20 +300,13 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
     };
 
     let (labelling, truth) = labelling_summary(store_dir)?;
-    let split = summary.split.get("kind").and_then(|v| v.as_str()).unwrap_or("unknown").to_string();
-    let split_detail = match (&summary.split.get("train"), &summary.split.get("validation")) {
-        (Some(t), Some(v)) => format!(
-            "test fraction {}, validation fraction {} of training; {} train, {} validation, {} test cases; seed {}",
-            summary.split["test_fraction"],
-            summary.split["valid_fraction"],
-            t,
-            v,
-            summary.split["test"],
-            summary.split["seed"]
-        ),
-        _ => String::new(),
-    };
-    let oversample_lc = summary.split.get("oversample_lc").and_then(|v| v.as_u64()).unwrap_or(0) as usize;
+    let si = &split_info;
+    let split = si.get("kind").and_then(|v| v.as_str()).unwrap_or("unknown").to_string();
+    let split_detail = format!(
+        "test fraction {}, validation fraction {} of training; {} train, {} validation, {} test cases; seed {}",
+        si["test_fraction"], si["valid_fraction"], si["train"], si["validation"], si["test"], si["seed"]
+    );
+    let oversample_lc = si.get("oversample_lc").and_then(|v| v.as_u64()).unwrap_or(0) as usize;
 
     let data = ReportData {
         experiment: opts.experiment.clone(),
@@ -387,7 +423,8 @@ pub struct VehicleAt {
     pub length: f64,
 }
 
-/// The nearest vehicle in `lane` whose front is behind `s` (excluding `exclude`).
+/// The nearest vehicle in `lane` whose front is behind `s` (excluding `exclude`); pass the ego's rear as
+/// `s` so that vehicles alongside it do not count as its follower.
 pub fn follower_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
     scene
         .iter()
@@ -414,9 +451,10 @@ pub fn ttc(follower: &VehicleAt, leader: Option<&VehicleAt>) -> f64 {
     if closing == 0.0 { f64::MIN } else { gap / closing }
 }
 
-/// The follower observation of one lane change: the follower in `to_lane` behind the ego at `start`, its
-/// speed and TTC to its leader at `start`, and at `end` its speed and TTC to the ego. None when there is no
-/// follower at `start` or it is gone at `end`.
+/// The follower observation of one lane change: the follower in `to_lane` wholly behind the ego at `start`
+/// (front behind the ego's rear; a vehicle alongside is not a follower), its speed and TTC to its leader at
+/// `start`, and at `end` its speed and TTC to the ego. None when there is no follower at `start`, or at `end`
+/// it has left the window, left `to_lane` or is no longer behind the ego.
 pub fn observe_follower(
     at_start: &[VehicleAt],
     at_end: &[VehicleAt],
@@ -424,10 +462,13 @@ pub fn observe_follower(
     to_lane: i32,
 ) -> Option<FollowerObs> {
     let ego_start = at_start.iter().find(|v| v.id == ego)?;
-    let f = follower_in_lane(at_start, to_lane, ego_start.s, ego)?;
+    let f = follower_in_lane(at_start, to_lane, ego_start.s - ego_start.length, ego)?;
     let leader = leader_in_lane(at_start, to_lane, f.s, f.id);
     let f_end = at_end.iter().find(|v| v.id == f.id)?;
     let ego_end = at_end.iter().find(|v| v.id == ego)?;
+    if f_end.lane != to_lane || f_end.s > ego_end.s - ego_end.length {
+        return None;
+    }
     Some(FollowerObs {
         v_start: f.v,
         v_end: f_end.v,
@@ -463,8 +504,13 @@ fn impact_cases(
     let events = events_by_id(store)?;
     let mut by_recording: BTreeMap<u32, Vec<(i64, ImpactGroup, EventRecord)>> = BTreeMap::new();
     for (&id, &pred) in p.case_ids.iter().zip(&p.predicted) {
-        let Some(c) = cases.get(&id) else { continue };
-        let (true, Some(ev)) = (c.label != 0, c.event_id.and_then(|e| events.get(&e))) else { continue };
+        let Some(c) = cases.get(&id).filter(|c| c.label != 0) else { continue };
+        let ev = c.event_id.and_then(|e| events.get(&e)).ok_or_else(|| {
+            ReportError::Source(format!(
+                "lane-change case {id} names event {:?}, which is not in the `events` store",
+                c.event_id
+            ))
+        })?;
         let group = if pred == 0 { ImpactGroup::Fp } else { ImpactGroup::Tn };
         by_recording.entry(c.recording_id.max(0) as u32).or_default().push((id, group, ev.clone()));
     }
@@ -523,8 +569,8 @@ pub fn draw_figures(dir: &Path, store_dir: &Path, data: &ReportData) -> Result<V
         speed_change_histogram(&fig_dir.join("speed-change-rate"), &imp.table.tn.rates, &imp.table.fp.rates)?;
         figures.push(Figure {
             caption: format!(
-                "Speed change rate of the follower in the target lane, TN vs FP cases of {}",
-                imp.model
+                "Speed change rate of the follower in the target lane, TN vs FP cases of {} [{}]",
+                imp.model, imp.selection_label
             ),
             path: "figures/speed-change-rate".into(),
         });
@@ -668,5 +714,17 @@ mod tests {
         let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
         assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().ttc_start, 0.0);
         assert_eq!(ttc(&v(2, 4, 80.0, 30.0), Some(&v(4, 4, 130.0, 30.0))), f64::MIN);
+    }
+
+    #[test]
+    fn a_vehicle_alongside_is_not_the_follower_and_a_follower_that_overtook_is_dropped() {
+        // Vehicle 6's front (97 m) is behind the ego's front (100 m) but ahead of its rear (95 m): alongside.
+        let start = [v(1, 3, 100.0, 30.0), v(6, 4, 97.0, 30.0), v(2, 4, 80.0, 32.0)];
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0), v(6, 4, 150.0, 30.0)];
+        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().v_start, 32.0, "vehicle 2, not 6");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 170.0, 30.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower passed the ego");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 5, 140.0, 30.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower changed lane");
     }
 }

@@ -188,6 +188,15 @@ impl Store {
     /// Like [`Store::commit`], but the tables named in `replace` lose every partition not in `commits`, in
     /// the same manifest write (a table is rewritten as a whole or not at all).
     pub fn commit_replacing(&mut self, replace: &[&str], commits: Vec<PartitionCommit>) -> Result<()> {
+        let mut keys = std::collections::BTreeSet::new();
+        for c in &commits {
+            if !keys.insert((c.table.as_str(), c.key.as_str())) {
+                return Err(StoreError::Manifest {
+                    path: self.root.join(MANIFEST_FILE),
+                    message: format!("one commit writes partition `{}` of `{}` twice", c.key, c.table),
+                });
+            }
+        }
         let generation = self.manifest.next_generation;
         let mut next = self.manifest.clone();
         next.next_generation += 1;
@@ -356,6 +365,16 @@ mod tests {
         assert!(!old_b[0].exists(), "stale partition's file deleted");
         assert!(s.partition("other", "01").is_some(), "other tables untouched");
         assert_eq!(Store::open_read(dir.path()).unwrap().manifest(), s.manifest());
+    }
+
+    #[test]
+    fn a_commit_naming_a_partition_twice_is_refused_and_changes_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Store::open(dir.path()).unwrap();
+        let (a, b) = (commit_file(&s, "p", "a", b"1"), commit_file(&s, "p", "a", b"2"));
+        let err = s.commit(vec![a, b]).unwrap_err().to_string();
+        assert!(err.contains("twice"), "{err}");
+        assert!(s.table("p").is_none());
     }
 
     #[test]

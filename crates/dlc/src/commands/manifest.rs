@@ -1,4 +1,5 @@
-//! The report's `manifest.json`: what produced it — the experiment config (as parsed and as a file hash),
+//! The report's `manifest.json`: what produced it — the experiment config (as run, seeds applied, and the
+//! file's hash),
 //! the seed, the content hashes of every input recording, the store generations, the versions of dlc and
 //! of the crates that compute (read from the Cargo.lock the binary was built with), the git commit, the
 //! threads and the wall time of each stage.
@@ -92,7 +93,7 @@ pub fn manifest(
         "seed": exp.seed,
         "config_file": config_path.display().to_string(),
         "config_hash": dlc_highd::hash::hash_bytes(&config_bytes),
-        "config": exp,
+        "config": exp.effective(),
         "inputs": inputs,
         "store": store_dir.display().to_string(),
         "store_generations": generations,

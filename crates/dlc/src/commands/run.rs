@@ -139,11 +139,17 @@ impl Experiment {
 
     /// The `[train]` section with the experiment seed applied.
     pub fn train_config(&self) -> TrainConfig {
-        let mut t = self.train.clone();
-        t.seed = self.seed;
-        t.dsa.seed = self.seed;
-        t.random_forest.seed = self.seed;
-        t
+        self.train.clone().seeded(self.seed)
+    }
+
+    /// The config as run: the experiment seed applied everywhere it overrides a section's own seed.
+    pub fn effective(&self) -> Experiment {
+        let mut e = self.clone();
+        e.train = self.train_config();
+        if let Some(sim) = e.simulate.as_mut() {
+            sim.seed = self.seed;
+        }
+        e
     }
 
     /// The report folder.

@@ -9,7 +9,7 @@ use dlc_dsa::{DsaConfig, DsaModel, Variant};
 use dlc_models::{
     FitData, ForestConfig, ForestModel, GapConfig, GapModel, LogisticConfig, LogisticModel, MobilConfig,
     MobilModel, Model, ModelInput, PredictionSet, Selection, SplitKind, SplitSide, argmax3, oversample_lc,
-    read_splits, split, split_indices, write_predictions, write_splits,
+    read_splits, split, split_indices, write_predictions, write_training_outputs,
 };
 use serde::{Deserialize, Serialize};
 
@@ -79,7 +79,10 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Rejects unknown model names and out-of-range fractions, naming the key.
     pub fn validate(&self) -> Result<()> {
-        for m in &self.models {
+        for (i, m) in self.models.iter().enumerate() {
+            if self.models[..i].contains(m) {
+                bail!("train.models: \"{m}\" is listed twice");
+            }
             if !ALL_MODELS.contains(&m.as_str()) {
                 bail!("train.models: unknown model \"{m}\" (known: {})", ALL_MODELS.join(", "));
             }
@@ -90,6 +93,14 @@ impl TrainConfig {
             }
         }
         Ok(())
+    }
+
+    /// This config with an experiment's `seed` applied to the split, the network and the forest.
+    pub fn seeded(mut self, seed: u64) -> Self {
+        self.seed = seed;
+        self.dsa.seed = seed;
+        self.random_forest.seed = seed;
+        self
     }
 
     fn build(&self, name: &str) -> Box<dyn Model> {
@@ -175,6 +186,18 @@ pub fn train_is_current(store: &Path, cfg: &TrainConfig) -> Result<bool> {
     Ok(stage_key(store, "train").as_deref() == Some(train_key(store, cfg)?.as_str()))
 }
 
+/// The model folders under `root` (those holding a `model.json`; hidden temporary folders skipped), sorted.
+fn model_dirs(root: &Path) -> Result<Vec<PathBuf>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root)
+        .with_context(|| format!("read model directory {}", root.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .filter(|p| p.join(dlc_models::MODEL_JSON).is_file())
+        .collect();
+    dirs.sort();
+    Ok(dirs)
+}
+
 /// Directory name of a model's `max_test_over_steps` companion next to the model itself.
 pub fn companion_dir_name(model: &str) -> String {
     format!("{model}.{}", Selection::MaxTestOverSteps.name())
@@ -210,7 +233,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
         "validation": inner.test.len(),
         "test": outer.test.len(),
     });
-    write_splits(store, &input.case_ids, &sides, split_info.clone())?;
+    let all_case_ids = input.case_ids.clone();
     let train_idx = oversample_lc(&input, &inner.train, cfg.oversample_lc);
     let (train_in, valid_in, test_in) =
         (input.select(&train_idx), input.select(&inner.test), input.select(&outer.test));
@@ -237,6 +260,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
     let model_root = cfg.model_dir.clone().unwrap_or_else(|| store.join("models"));
     let mut rows = Vec::new();
     let mut all_probs = Vec::new();
+    let mut produced: Vec<String> = Vec::new();
     for name in &cfg.models {
         let mut model = cfg.build(name);
         let pb = progress::count(cfg.dsa.epochs as u64, quiet || !name.starts_with("dsa"), name);
@@ -253,12 +277,14 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
             .with_context(|| format!("fit {name}"))?;
         pb.finish_and_clear();
         let mut fitted: Vec<(String, Box<dyn Model>, f64)> = Vec::new();
+        // (`produced` collects every model folder this run writes; others are pruned below.)
         let companion = model.max_test_companion();
         fitted.push((name.clone(), model, report.seconds));
         if let Some(c) = companion {
             fitted.push((companion_dir_name(name), c, 0.0));
         }
         for (dir_name, model, seconds) in fitted {
+            produced.push(dir_name.clone());
             let selection = model.fit_report().map(|r| r.selection).unwrap_or(Selection::LastEpoch);
             let probs = model.predict_proba(&test_in)?;
             model.save(&model_root.join(&dir_name)).with_context(|| format!("save {dir_name}"))?;
@@ -285,12 +311,24 @@ pub fn train(store: &Path, cfg: &TrainConfig, quiet: bool) -> Result<Vec<Trained
             probs,
         })
         .collect();
-    write_predictions(store, &sets, &serde_json::json!({ "split_kind": cfg.split.name() }), true)?;
+    // Model folders first (with train.json, stale folders of models no longer configured removed), then the
+    // splits and predictions in one store commit, then the stage key: a kill leaves the key cleared.
     let summary = serde_json::json!({ "config": cfg, "split": split_info, "models": rows });
     let mut bytes = serde_json::to_vec_pretty(&summary)?;
     bytes.push(b'\n');
     std::fs::create_dir_all(&model_root).with_context(|| format!("create {}", model_root.display()))?;
     dlc_store::write_atomic(&model_root.join(dlc_report::collect::TRAIN_SUMMARY), &bytes)?;
+    for dir in model_dirs(&model_root)? {
+        let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        if !produced.contains(&name) {
+            std::fs::remove_dir_all(&dir).with_context(|| format!("remove stale model {}", dir.display()))?;
+        }
+    }
+    let info = serde_json::json!({
+        "split_kind": cfg.split.name(),
+        "inputs": dlc_report::collect::input_generations(store)?,
+    });
+    write_training_outputs(store, &all_case_ids, &sides, split_info, &sets, &info)?;
     set_stage_key(store, "train", Some(&train_key(store, cfg)?))?;
     Ok(rows)
 }
@@ -314,7 +352,7 @@ fn score(probs: &[[f32; 3]], labels: &[u8]) -> (f64, [f64; 3]) {
 pub fn print(rows: &[TrainedModel]) {
     println!(
         "{:<24} {:>8} {:>9} {:>8} {:>8} {:>8} {:>8}  selection",
-        "model", "params", "test acc", "keep", "left", "right", "fit s"
+        "model", "params", "accuracy", "keep", "left", "right", "fit s"
     );
     for r in rows {
         println!(
@@ -381,12 +419,7 @@ pub fn evaluate(
     if sub.is_empty() {
         bail!("no {split_name} cases in {} (train first, or use --cases all)", store.display());
     }
-    let mut dirs: Vec<_> = std::fs::read_dir(models)
-        .with_context(|| format!("read model directory {}", models.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.join(dlc_models::MODEL_JSON).is_file())
-        .collect();
-    dirs.sort();
+    let mut dirs = model_dirs(models)?;
     let base = |p: &Path| {
         let n = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
         n.strip_suffix(&format!(".{}", Selection::MaxTestOverSteps.name())).map(str::to_string).unwrap_or(n)
@@ -428,7 +461,14 @@ pub fn evaluate(
             probs,
         })
         .collect();
-    let info = serde_json::json!({ "evaluated_from": models.display().to_string() });
+    let info = serde_json::json!({
+        "evaluated_from": models.display().to_string(),
+        "inputs": dlc_report::collect::input_generations(store)?,
+    });
+    // Test predictions from other model folders no longer come from the recorded training run.
+    if split_name == SplitSide::Test.name() && models != store.join("models") {
+        set_stage_key(store, "train", None)?;
+    }
     write_predictions(store, &sets, &info, false)?;
     Ok(rows)
 }
@@ -450,7 +490,18 @@ pub fn run_evaluate(
 /// `dlc train`.
 pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
     let cfg: TrainConfig = match config {
-        Some(p) => super::read_section(p, "train")?,
+        Some(p) => {
+            let mut cfg: TrainConfig = super::read_section(p, "train")?;
+            // An experiment file's top-level seed applies as in `dlc run`.
+            let text = std::fs::read_to_string(p)?;
+            if let Some(seed) = toml::from_str::<toml::Table>(&text)?.get("seed").and_then(|v| v.as_integer())
+            {
+                let seed =
+                    u64::try_from(seed).map_err(|_| anyhow::anyhow!("{}: seed must be ≥ 0", p.display()))?;
+                cfg = cfg.seeded(seed);
+            }
+            cfg
+        }
         None => TrainConfig::default(),
     };
     let rows = train(store, &cfg, quiet)?;
