@@ -542,10 +542,14 @@ pub fn draw_figures(dir: &Path, store_dir: &Path, data: &ReportData) -> Result<V
         if !seen.insert(stem.clone()) {
             continue;
         }
-        let title = format!("{} [{}]", m.display, m.selection);
+        // The short name fits the figure's width; the caption carries the long one.
+        let title = format!("{} [{}]", m.name, m.selection);
         confusion_heatmap(&fig_dir.join(&stem), &title, &m.metrics.confusion_matrix())?;
         figures.push(Figure {
-            caption: format!("Row-normalised confusion matrix (test split): {title}"),
+            caption: format!(
+                "Row-normalised confusion matrix (test split): {} [{}]",
+                m.display, m.selection_label
+            ),
             path: format!("figures/{stem}"),
         });
     }
