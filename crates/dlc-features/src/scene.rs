@@ -193,6 +193,25 @@ pub fn case_features(
     t_h: TimeHeadway,
     scratch: &mut Scratch,
 ) -> std::result::Result<CaseFeatures, String> {
+    let mut dop = [0f32; DOP_LEN];
+    let (factors, mask, neighbour_ids) = case_features_into(rec, w, protocol, t_h, scratch, &mut dop)?;
+    Ok(CaseFeatures { dop, factors, mask, neighbour_ids })
+}
+
+/// The factors, mask and neighbour ids of a case returned by [`case_features_into`].
+pub(crate) type CaseRest = ([f32; N_FACTORS], [bool; N_NEIGHBOURS], [i32; N_NEIGHBOURS]);
+
+/// [`case_features`] writing the DOP tensor into `dop` (`DOP_LEN` values, **zeroed by the caller**: absent
+/// vehicles' blocks are left as they are), so the store can fill its output columns in place.
+pub(crate) fn case_features_into(
+    rec: &LoadedRecording,
+    w: &CaseWindow,
+    protocol: Protocol,
+    t_h: TimeHeadway,
+    scratch: &mut Scratch,
+    dop: &mut [f32],
+) -> std::result::Result<CaseRest, String> {
+    debug_assert_eq!(dop.len(), DOP_LEN);
     let ego = rec.track(w.track_id).ok_or_else(|| format!("track {} is not in the recording", w.track_id))?;
     if w.end_frame < w.start_frame {
         return Err(format!("window ends ({}) before it starts ({})", w.end_frame, w.start_frame));
@@ -254,7 +273,6 @@ pub fn case_features(
             }
         };
     }
-    let mut dop = [0f32; DOP_LEN];
     for (k, slot) in slots.iter().enumerate() {
         if let Some(s) = slot {
             fill_dop(
@@ -280,7 +298,7 @@ pub fn case_features(
     for (m, s) in mask.iter_mut().zip(&slots[1..]) {
         *m = s.is_some();
     }
-    Ok(CaseFeatures { dop, factors, mask, neighbour_ids })
+    Ok((factors, mask, neighbour_ids))
 }
 
 /// The ten traffic factors (SPEC §6) from speeds `v` and distances `d` in [`VEHICLES`] order (0 for absent
@@ -320,23 +338,35 @@ fn fill_dop(out: &mut [f32], slot: &Slot<'_>, protocol: Protocol, scratch: &mut 
     // Direction 1 is flipped by the authors (x → 450 − x, y → 50 − y, velocities and accelerations negated).
     let sign = if t.driving_direction == 1 { -1.0 } else { 1.0 };
     for f in 0..N_FEATURES {
+        // Series used as stored are described from the track's slice; the others go through `series`.
+        let direct: Option<&[f64]> = match (protocol, f) {
+            (Protocol::Paper, 2) => Some(&t.v_lat[r.clone()]),
+            (Protocol::Paper, 3) => Some(&t.v_lon[r.clone()]),
+            (Protocol::Paper, 4) => Some(&t.a_lat[r.clone()]),
+            (Protocol::Paper, 5) => Some(&t.a_lon[r.clone()]),
+            (_, 6) => Some(&t.dhw[r.clone()]),
+            (_, 7) => Some(&t.thw[r.clone()]),
+            _ => None,
+        };
+        if let Some(x) = direct {
+            let st = describe(x, order, &mut scratch.sorted);
+            for (o, v) in out[f * N_STATS..(f + 1) * N_STATS].iter_mut().zip(st) {
+                *o = v as f32;
+            }
+            continue;
+        }
         let s = &mut scratch.series;
         s.clear();
         match (protocol, f) {
             (Protocol::Paper, 0) => s.extend(t.l[r.clone()].iter().map(|v| v - t.l[a])),
             (Protocol::Paper, 1) => s.extend(t.s[r.clone()].iter().map(|v| v - t.s[a])),
-            (Protocol::Paper, 2) => s.extend_from_slice(&t.v_lat[r.clone()]),
-            (Protocol::Paper, 3) => s.extend_from_slice(&t.v_lon[r.clone()]),
-            (Protocol::Paper, 4) => s.extend_from_slice(&t.a_lat[r.clone()]),
-            (Protocol::Paper, 5) => s.extend_from_slice(&t.a_lon[r.clone()]),
             (Protocol::Authors, 0) => s.extend(t.x[r.clone()].iter().map(|v| sign * (v - t.x[a]))),
             (Protocol::Authors, 1) => s.extend(t.y[r.clone()].iter().map(|v| sign * (v - t.y[a]))),
             (Protocol::Authors, 2) => s.extend(t.x_velocity[r.clone()].iter().map(|v| sign * v)),
             (Protocol::Authors, 3) => s.extend(t.y_velocity[r.clone()].iter().map(|v| sign * v)),
             (Protocol::Authors, 4) => s.extend(t.x_acceleration[r.clone()].iter().map(|v| sign * v)),
             (Protocol::Authors, 5) => s.extend(t.y_acceleration[r.clone()].iter().map(|v| sign * v)),
-            (_, 6) => s.extend_from_slice(&t.dhw[r.clone()]),
-            _ => s.extend_from_slice(&t.thw[r.clone()]),
+            _ => unreachable!("feature {f} is described from the track's slice"),
         }
         let st = describe(&scratch.series, order, &mut scratch.sorted);
         for (o, v) in out[f * N_STATS..(f + 1) * N_STATS].iter_mut().zip(st) {

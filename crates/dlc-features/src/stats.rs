@@ -62,7 +62,11 @@ pub fn std_pop(x: &[f64]) -> f64 {
     if x.is_empty() {
         return 0.0;
     }
-    let m = mean(x);
+    std_about(x, mean(x))
+}
+
+/// Second pass of [`std_pop`] given `m = mean(x)` (`x` non-empty).
+fn std_about(x: &[f64], m: f64) -> f64 {
     (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64).sqrt()
 }
 
@@ -115,7 +119,7 @@ pub fn describe(x: &[f64], order: &[Stat; N_STATS], scratch: &mut Vec<f64>) -> [
     for (o, stat) in out.iter_mut().zip(order) {
         *o = match stat {
             Stat::Mean => m,
-            Stat::Std => std_pop(x),
+            Stat::Std => std_about(x, m),
             Stat::Median => median_sorted(s),
             Stat::P25 => percentile_sorted(s, 25.0),
             Stat::P75 => percentile_sorted(s, 75.0),

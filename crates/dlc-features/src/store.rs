@@ -20,8 +20,7 @@ use serde::Serialize;
 use crate::config::{FeaturesConfig, Protocol, TimeHeadway};
 use crate::error::{FeaturesError, Result};
 use crate::scene::{
-    CaseFeatures, CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_NEIGHBOURS, Scratch, VEHICLES,
-    case_features,
+    CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_NEIGHBOURS, Scratch, VEHICLES, case_features_into,
 };
 
 /// Table names this stage reads and writes.
@@ -359,38 +358,54 @@ fn compute_one(
     let rec = load_recording(snapshot, recording, cfg.protocol.series_columns())?;
     let load_seconds = started.elapsed().as_secs_f64();
     let t_h = cfg.effective_t_h();
-    let chunks: Vec<Result<Vec<CaseFeatures>>> = cases
+    // The output columns, allocated once (zeroed: absent vehicles stay zero) and filled in place by chunks of
+    // cases; the arrays of the batch take these Vecs without copying.
+    let mut cols = Columns::zeroed(cases.len());
+    let chunks: Vec<Result<()>> = cases
         .par_chunks(CHUNK)
-        .map(|chunk| {
+        .zip(cols.dop.par_chunks_mut(CHUNK * DOP_LEN))
+        .zip(cols.factors.par_chunks_mut(CHUNK * N_FACTORS))
+        .zip(cols.mask.par_chunks_mut(CHUNK * N_NEIGHBOURS))
+        .zip(cols.ids.par_chunks_mut(CHUNK * N_NEIGHBOURS))
+        .map(|((((chunk, dop), factors), mask), ids)| {
             if abort.load(Ordering::Relaxed) {
                 return Err(FeaturesError::Cancelled);
             }
             let mut scratch = Scratch::default();
-            let out = chunk
-                .iter()
-                .map(|c| {
-                    let w = CaseWindow { track_id: c.track_id, start_frame: c.start, end_frame: c.end };
-                    case_features(&rec, &w, cfg.protocol, t_h, &mut scratch).map_err(|message| {
-                        FeaturesError::Case { recording, case_id: c.case_id, track_id: c.track_id, message }
-                    })
-                })
-                .collect::<Result<Vec<_>>>()?;
+            for (i, c) in chunk.iter().enumerate() {
+                let w = CaseWindow { track_id: c.track_id, start_frame: c.start, end_frame: c.end };
+                let (f, m, n) = case_features_into(
+                    &rec,
+                    &w,
+                    cfg.protocol,
+                    t_h,
+                    &mut scratch,
+                    &mut dop[i * DOP_LEN..(i + 1) * DOP_LEN],
+                )
+                .map_err(|message| FeaturesError::Case {
+                    recording,
+                    case_id: c.case_id,
+                    track_id: c.track_id,
+                    message,
+                })?;
+                factors[i * N_FACTORS..(i + 1) * N_FACTORS].copy_from_slice(&f);
+                mask[i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS].copy_from_slice(&m);
+                ids[i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS].copy_from_slice(&n);
+            }
             on_case_done(chunk.len() as u64);
-            Ok(out)
+            Ok(())
         })
         .collect();
-    let mut features = Vec::with_capacity(cases.len());
-    for c in chunks {
-        features.extend(c?);
-    }
+    // The first failing chunk in case order, as before.
+    chunks.into_iter().collect::<Result<Vec<()>>>()?;
     let write_started = Instant::now();
-    let batch = features_batch(recording, &cases, &features)?;
     let mut present = [0u64; N_NEIGHBOURS];
-    for f in &features {
-        for (p, m) in present.iter_mut().zip(f.mask) {
+    for m in cols.mask.chunks_exact(N_NEIGHBOURS) {
+        for (p, &m) in present.iter_mut().zip(m) {
             *p += u64::from(m);
         }
     }
+    let batch = features_batch(recording, &cases, cols)?;
     let tmp = dlc_store::tmp_file(snapshot.root(), "features");
     // Page statistics of 448 float columns-in-a-list cost more than the encoding and serve no query.
     let props = writer_properties(cfg.zstd_level)
@@ -438,14 +453,29 @@ fn fixed_list(item: DataType, n: usize, values: ArrayRef) -> Result<ArrayRef> {
     Ok(Arc::new(FixedSizeListArray::try_new(field, n as i32, values, None)?))
 }
 
-fn features_batch(recording: u32, cases: &[CaseRow], f: &[CaseFeatures]) -> Result<RecordBatch> {
+/// The per-case output columns of one recording, row-major (`n × DOP_LEN`, `n × N_FACTORS`, …).
+struct Columns {
+    dop: Vec<f32>,
+    factors: Vec<f32>,
+    mask: Vec<bool>,
+    ids: Vec<i32>,
+}
+
+impl Columns {
+    fn zeroed(n: usize) -> Columns {
+        Columns {
+            dop: vec![0.0; n * DOP_LEN],
+            factors: vec![0.0; n * N_FACTORS],
+            mask: vec![false; n * N_NEIGHBOURS],
+            ids: vec![0; n * N_NEIGHBOURS],
+        }
+    }
+}
+
+fn features_batch(recording: u32, cases: &[CaseRow], f: Columns) -> Result<RecordBatch> {
     let i32s = |g: &dyn Fn(&CaseRow) -> i32| -> ArrayRef {
         Arc::new(Int32Array::from(cases.iter().map(g).collect::<Vec<_>>()))
     };
-    let dop: Vec<f32> = f.iter().flat_map(|c| c.dop).collect();
-    let factors: Vec<f32> = f.iter().flat_map(|c| c.factors).collect();
-    let mask: Vec<bool> = f.iter().flat_map(|c| c.mask).collect();
-    let ids: Vec<i32> = f.iter().flat_map(|c| c.neighbour_ids).collect();
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from(cases.iter().map(|c| c.case_id).collect::<Vec<_>>())),
         i32s(&|_| recording as i32),
@@ -453,10 +483,11 @@ fn features_batch(recording: u32, cases: &[CaseRow], f: &[CaseFeatures]) -> Resu
         i32s(&|c| c.label),
         i32s(&|c| c.start),
         i32s(&|c| c.end),
-        fixed_list(DataType::Float32, DOP_LEN, Arc::new(Float32Array::from(dop)))?,
-        fixed_list(DataType::Float32, N_FACTORS, Arc::new(Float32Array::from(factors)))?,
-        fixed_list(DataType::Boolean, N_NEIGHBOURS, Arc::new(BooleanArray::from(mask)))?,
-        fixed_list(DataType::Int32, N_NEIGHBOURS, Arc::new(Int32Array::from(ids)))?,
+        // `From<Vec<_>>` takes the buffers over (no copy).
+        fixed_list(DataType::Float32, DOP_LEN, Arc::new(Float32Array::from(f.dop)))?,
+        fixed_list(DataType::Float32, N_FACTORS, Arc::new(Float32Array::from(f.factors)))?,
+        fixed_list(DataType::Boolean, N_NEIGHBOURS, Arc::new(BooleanArray::from(f.mask)))?,
+        fixed_list(DataType::Int32, N_NEIGHBOURS, Arc::new(Int32Array::from(f.ids)))?,
     ];
     Ok(RecordBatch::try_new(features_schema(), cols)?)
 }
