@@ -104,17 +104,20 @@ pub fn describe(x: &[f64], order: &[Stat; N_STATS], scratch: &mut Vec<f64>) -> [
     if x.is_empty() {
         return out;
     }
-    scratch.clear();
-    scratch.extend_from_slice(x);
-    // Series that are already ordered (relative position, constant headways, absent leaders) skip the sort.
-    if !x.windows(2).all(|w| w[0] <= w[1]) {
+    // Series that are already ordered (relative position, constant headways, absent leaders) skip the sort;
+    // an ascending one is read in place, without the copy.
+    let s: &[f64] = if x.windows(2).all(|w| w[0] <= w[1]) {
+        x
+    } else {
+        scratch.clear();
         if x.windows(2).all(|w| w[0] >= w[1]) {
-            scratch.reverse();
+            scratch.extend(x.iter().rev());
         } else {
+            scratch.extend_from_slice(x);
             scratch.sort_unstable_by(f64::total_cmp);
         }
-    }
-    let s = scratch.as_slice();
+        scratch.as_slice()
+    };
     let m = mean(x);
     for (o, stat) in out.iter_mut().zip(order) {
         *o = match stat {
