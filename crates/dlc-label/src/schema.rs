@@ -160,32 +160,24 @@ pub fn events_batch(rows: &[EventRecord]) -> Result<RecordBatch> {
     Ok(RecordBatch::try_new(events_schema(), cols)?)
 }
 
+/// Column `name` of `b` as arrow type `T`, or an error naming the file and the column.
+fn typed<'a, T: 'static>(b: &'a RecordBatch, name: &str, file: &std::path::Path) -> Result<&'a T> {
+    b.column_by_name(name).and_then(|c| c.as_any().downcast_ref::<T>()).ok_or_else(|| {
+        crate::error::LabelError::Arrow(arrow::error::ArrowError::SchemaError(format!(
+            "{}: column `{name}` missing or of the wrong type",
+            file.display()
+        )))
+    })
+}
+
 /// Reads `events` rows back from partition files.
 pub fn read_events(files: &[std::path::PathBuf]) -> Result<Vec<EventRecord>> {
     let mut out = Vec::new();
     for f in files {
         for b in dlc_store::read_parquet_file(f)? {
-            let bad = |name: &str| {
-                crate::error::LabelError::Arrow(arrow::error::ArrowError::SchemaError(format!(
-                    "{}: column `{name}` missing or of the wrong type",
-                    f.display()
-                )))
-            };
-            let i32c = |n: &str| {
-                b.column_by_name(n)
-                    .and_then(|c| c.as_any().downcast_ref::<Int32Array>().cloned())
-                    .ok_or_else(|| bad(n))
-            };
-            let boolc = |n: &str| {
-                b.column_by_name(n)
-                    .and_then(|c| c.as_any().downcast_ref::<BooleanArray>().cloned())
-                    .ok_or_else(|| bad(n))
-            };
-            let strc = |n: &str| {
-                b.column_by_name(n)
-                    .and_then(|c| c.as_any().downcast_ref::<StringArray>().cloned())
-                    .ok_or_else(|| bad(n))
-            };
+            let i32c = |n: &str| typed::<Int32Array>(&b, n, f);
+            let boolc = |n: &str| typed::<BooleanArray>(&b, n, f);
+            let strc = |n: &str| typed::<StringArray>(&b, n, f);
             let (rec, tr, dd, fl, tl) = (
                 i32c("recording_id")?,
                 i32c("track_id")?,
@@ -198,14 +190,8 @@ pub fn read_events(files: &[std::path::PathBuf]) -> Result<Vec<EventRecord>> {
             let (tf, tlf) = (i32c("track_first_frame")?, i32c("track_last_frame")?);
             let (sc, ec, eu) = (boolc("start_clamped")?, boolc("end_clamped")?, boolc("end_unobserved")?);
             let (dir, kind, status) = (strc("direction")?, strc("kind")?, strc("case_status")?);
-            let eid = b
-                .column_by_name("event_id")
-                .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
-                .ok_or_else(|| bad("event_id"))?;
-            let off = b
-                .column_by_name("start_offset_s")
-                .and_then(|c| c.as_any().downcast_ref::<Float64Array>().cloned())
-                .ok_or_else(|| bad("start_offset_s"))?;
+            let eid = typed::<Int64Array>(&b, "event_id", f)?;
+            let off = typed::<Float64Array>(&b, "start_offset_s", f)?;
             for r in 0..b.num_rows() {
                 out.push(EventRecord {
                     recording_id: rec.value(r),
@@ -256,22 +242,8 @@ pub fn read_cases(files: &[std::path::PathBuf]) -> Result<Vec<CaseRecord>> {
     let mut out = Vec::new();
     for f in files {
         for b in dlc_store::read_parquet_file(f)? {
-            let bad = |name: &str| {
-                crate::error::LabelError::Arrow(arrow::error::ArrowError::SchemaError(format!(
-                    "{}: column `{name}` missing or of the wrong type",
-                    f.display()
-                )))
-            };
-            let i32c = |n: &str| {
-                b.column_by_name(n)
-                    .and_then(|c| c.as_any().downcast_ref::<Int32Array>().cloned())
-                    .ok_or_else(|| bad(n))
-            };
-            let i64c = |n: &str| {
-                b.column_by_name(n)
-                    .and_then(|c| c.as_any().downcast_ref::<Int64Array>().cloned())
-                    .ok_or_else(|| bad(n))
-            };
+            let i32c = |n: &str| typed::<Int32Array>(&b, n, f);
+            let i64c = |n: &str| typed::<Int64Array>(&b, n, f);
             let (id, rec, tr, label) =
                 (i64c("case_id")?, i32c("recording_id")?, i32c("track_id")?, i32c("label")?);
             let (ws, we, df) =

@@ -53,6 +53,19 @@ pub use rng::SplitMix64;
 pub use scene::SceneConfig;
 pub use split::{Split, SplitKind, oversample_lc, split, split_indices};
 
+/// Every model name of a training run, in report order: DSA-DLC and its three ablations (crate `dlc-dsa`),
+/// then the four baselines.
+pub const MODEL_NAMES: [&str; 8] = [
+    "dsa_dlc",
+    "dsa_dlc_no_ego_ds",
+    "dsa_dlc_no_surround_ds",
+    "dsa_dlc_no_ds",
+    logistic::KIND,
+    forest::KIND,
+    gap::KIND,
+    mobil::KIND,
+];
+
 /// Loads a baseline model directory by its `model.json` kind (`logistic`, `random_forest`,
 /// `gap_acceptance`, `mobil`).
 pub fn load_baseline(dir: &Path) -> Result<Box<dyn Model>> {

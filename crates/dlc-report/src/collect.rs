@@ -74,17 +74,8 @@ pub fn display_name(model: &str) -> String {
 
 /// Position of a model in report order (unknown names last).
 fn model_rank(model: &str) -> usize {
-    const ORDER: [&str; 8] = [
-        "dsa_dlc",
-        "dsa_dlc_no_ego_ds",
-        "dsa_dlc_no_surround_ds",
-        "dsa_dlc_no_ds",
-        "logistic",
-        "random_forest",
-        "gap_acceptance",
-        "mobil",
-    ];
-    ORDER.iter().position(|m| *m == model).unwrap_or(ORDER.len())
+    let order = dlc_models::MODEL_NAMES;
+    order.iter().position(|m| *m == model).unwrap_or(order.len())
 }
 
 /// Per-model facts `dlc train` records in `<models>/train.json`.

@@ -211,7 +211,7 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
     let mut timings = Timings::default();
     let t_all = std::time::Instant::now();
 
-    stages.next("simulate");
+    stages.next(if exp.data.source == Source::Simulate { "simulate" } else { "data" });
     if let (Source::Simulate, Some(sim)) = (exp.data.source, &exp.simulate) {
         let cfg = dlc_sim::SimConfig { seed: exp.seed, ..sim.clone() };
         if simulation_unchanged(&exp.data.dir, &cfg) {

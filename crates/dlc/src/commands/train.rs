@@ -16,16 +16,7 @@ use serde::{Deserialize, Serialize};
 use crate::progress;
 
 /// Every model `dlc train` knows, in report order.
-pub const ALL_MODELS: [&str; 8] = [
-    "dsa_dlc",
-    "dsa_dlc_no_ego_ds",
-    "dsa_dlc_no_surround_ds",
-    "dsa_dlc_no_ds",
-    "logistic",
-    "random_forest",
-    "gap_acceptance",
-    "mobil",
-];
+pub use dlc_models::MODEL_NAMES as ALL_MODELS;
 
 /// `[train]`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
