@@ -147,12 +147,7 @@ impl ForestModel {
     /// Loads a model directory (refits the seeded trees on the saved standardised training rows).
     pub fn load(dir: &Path) -> Result<Self> {
         let s: Saved = read_json(&dir.join(MODEL_JSON))?;
-        if s.kind != KIND {
-            return Err(ModelError::ModelDir {
-                path: dir.into(),
-                message: format!("kind {} is not {KIND}", s.kind),
-            });
-        }
+        crate::model::check_kind(dir, &s.kind, KIND)?;
         let train_x = read_f32_file(&dir.join(TRAIN_X))?;
         if train_x.len() != s.labels.len() * FLAT_LEN {
             return Err(ModelError::ModelDir {

@@ -218,12 +218,7 @@ impl GapModel {
     /// Loads a model directory.
     pub fn load(dir: &Path) -> Result<Self> {
         let s: Saved = read_json(&dir.join(MODEL_JSON))?;
-        if s.kind != KIND {
-            return Err(ModelError::ModelDir {
-                path: dir.into(),
-                message: format!("kind {} is not {KIND}", s.kind),
-            });
-        }
+        crate::model::check_kind(dir, &s.kind, KIND)?;
         Ok(Self { config: s.config, params: s.params, fitted: true, report: s.report })
     }
 }

@@ -93,12 +93,7 @@ impl LogisticModel {
     /// Loads a model directory written by [`Model::save`].
     pub fn load(dir: &Path) -> Result<Self> {
         let s: Saved = read_json(&dir.join(MODEL_JSON))?;
-        if s.kind != KIND {
-            return Err(ModelError::ModelDir {
-                path: dir.into(),
-                message: format!("kind {} is not {KIND}", s.kind),
-            });
-        }
+        crate::model::check_kind(dir, &s.kind, KIND)?;
         Ok(Self { config: s.config, fitted: Some(s.fitted), report: s.report })
     }
 }

@@ -195,12 +195,7 @@ impl MobilModel {
     /// Loads a model directory.
     pub fn load(dir: &Path) -> Result<Self> {
         let s: Saved = read_json(&dir.join(MODEL_JSON))?;
-        if s.kind != KIND {
-            return Err(ModelError::ModelDir {
-                path: dir.into(),
-                message: format!("kind {} is not {KIND}", s.kind),
-            });
-        }
+        crate::model::check_kind(dir, &s.kind, KIND)?;
         Ok(Self { config: s.config, report: s.report })
     }
 }

@@ -174,6 +174,15 @@ pub fn model_kind(dir: &Path) -> Result<String> {
     Ok(h.kind)
 }
 
+/// The error for a model directory whose `model.json` names another kind than the loader's.
+pub fn check_kind(dir: &Path, found: &str, expected: &str) -> Result<()> {
+    if found == expected {
+        Ok(())
+    } else {
+        Err(ModelError::ModelDir { path: dir.into(), message: format!("kind {found} is not {expected}") })
+    }
+}
+
 /// Reads a JSON file.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let bytes = std::fs::read(path).map_err(io("read", path))?;

@@ -106,14 +106,9 @@ pub fn input_generations(store_dir: &Path) -> Result<serde_json::Value> {
             .unwrap_or_default()
     };
     Ok(serde_json::json!({
-        "features": gens(dlc_features_table()),
+        "features": gens(dlc_features::tables::FEATURES),
         "cases": gens(dlc_label::schema::CASES),
     }))
-}
-
-/// Table name of the features store (kept here to avoid a dependency on the features crate).
-fn dlc_features_table() -> &'static str {
-    "features"
 }
 
 fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {

@@ -132,16 +132,9 @@ pub struct TrainedModel {
 
 /// Key of the train stage: the train config, the seed and the generations of the stores it reads.
 fn train_key(store: &Path, cfg: &TrainConfig) -> Result<String> {
-    let s = dlc_store::Store::open_read(store)?;
-    let gens = |t: &str| -> Vec<(String, u64)> {
-        s.table(t)
-            .map(|t| t.partitions.iter().map(|(k, p)| (k.clone(), p.generation)).collect())
-            .unwrap_or_default()
-    };
     let key = serde_json::json!({
         "train": cfg,
-        "features": gens(dlc_features::tables::FEATURES),
-        "cases": gens(dlc_label::schema::CASES),
+        "inputs": dlc_report::collect::input_generations(store)?,
         "version": env!("CARGO_PKG_VERSION"),
     });
     Ok(dlc_highd::hash::hash_bytes(&serde_json::to_vec(&key)?))
