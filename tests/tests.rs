@@ -9,4 +9,5 @@ mod report;
 mod run;
 mod simulate;
 mod sql;
+mod train;
 mod util;

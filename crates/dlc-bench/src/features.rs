@@ -130,9 +130,9 @@ pub fn run(store_dir: &Path, work: &Path) -> Result<FeaturesBenchResult> {
     // The recording with the most cases goes to the peer.
     let peer_key = cases_table.partitions.iter().max_by_key(|(_, p)| p.rows).map(|(k, _)| k.clone());
 
-    let cfg = FeaturesConfig { force: true, ..Default::default() };
+    let cfg = FeaturesConfig::default();
     let started = Instant::now();
-    let report = compute_features(store_dir, &cfg, &|_| {}).map_err(err("compute_features"))?;
+    let report = compute_features(store_dir, &cfg, true, &|_| {}).map_err(err("compute_features"))?;
     let seconds = started.elapsed().as_secs_f64();
     let cases = report.computed_cases();
     let compute_seconds =

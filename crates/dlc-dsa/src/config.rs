@@ -1,6 +1,7 @@
-//! Config of the DSA-DLC network and its training (`[models.dsa]`), validated before training.
+//! Config of the DSA-DLC network and its training (`[train.dsa]`), checked ([`Check`]) before training.
 
-use dlc_models::{ModelError, Result, Selection};
+use dlc_core::check::{Check, ConfigIssue, Issues};
+use dlc_models::Selection;
 use serde::{Deserialize, Serialize};
 
 /// Which parts of the network exist (SPEC §7 ablations).
@@ -96,34 +97,20 @@ impl Default for DsaConfig {
     }
 }
 
-impl DsaConfig {
-    /// Rejects zero sizes and non-finite or non-positive rates.
-    pub fn check(&self) -> Result<()> {
-        let bad = |key: &str, message: &str| ModelError::Config {
-            key: format!("models.dsa.{key}"),
-            message: message.into(),
-        };
-        if self.epochs == 0 {
-            return Err(bad("epochs", "must be ≥ 1"));
-        }
-        if self.batch_size == 0 {
-            return Err(bad("batch_size", "must be ≥ 1"));
-        }
-        if self.predict_batch == 0 {
-            return Err(bad("predict_batch", "must be ≥ 1"));
-        }
-        if self.eval_every_steps == 0 {
-            return Err(bad("eval_every_steps", "must be ≥ 1"));
-        }
-        if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
-            return Err(bad("learning_rate", "must be a finite number > 0"));
-        }
-        if !(self.adam_epsilon.is_finite() && self.adam_epsilon > 0.0) {
-            return Err(bad("adam_epsilon", "must be a finite number > 0"));
-        }
-        Ok(())
+impl Check for DsaConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.at_least_one("epochs", self.epochs);
+        i.at_least_one("batch_size", self.batch_size);
+        i.at_least_one("predict_batch", self.predict_batch);
+        i.at_least_one("eval_every_steps", self.eval_every_steps);
+        i.positive("learning_rate", self.learning_rate);
+        i.positive("adam_epsilon", f64::from(self.adam_epsilon));
+        i.into_vec()
     }
+}
 
+impl DsaConfig {
     /// The model's kind name: `dsa_dlc` or `dsa_dlc_<variant>`.
     pub fn kind(&self) -> String {
         match self.variant {

@@ -48,7 +48,7 @@ impl Prepared {
             factors: Vec::with_capacity(n * N_FACTORS),
             surround: Vec::with_capacity(n * SURROUND_LEN),
             ego: Vec::with_capacity(n * EGO_LEN),
-            labels: input.labels.clone(),
+            labels: input.label.clone(),
         };
         for row in cols.chunks_exact(STD_WIDTH) {
             p.factors.extend_from_slice(&row[..N_FACTORS]);

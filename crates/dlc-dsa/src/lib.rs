@@ -107,7 +107,7 @@ impl Model for DsaModel {
     }
 
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
-        self.config.check()?;
+        dlc_models::config_ok(&self.config, "dsa")?;
         data.train.validate()?;
         for d in [data.valid, data.test].into_iter().flatten() {
             d.validate()?;
@@ -183,10 +183,4 @@ impl Model for DsaModel {
             max_test: None,
         }))
     }
-}
-
-/// Loads any model directory: DSA-DLC variants here, baselines through [`dlc_models::load_baseline`].
-pub fn load_model(dir: &Path) -> Result<Box<dyn Model>> {
-    let kind = dlc_models::model_kind(dir)?;
-    if kind.starts_with(KIND) { Ok(Box::new(DsaModel::load(dir)?)) } else { dlc_models::load_baseline(dir) }
 }

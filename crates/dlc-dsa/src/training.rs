@@ -34,7 +34,7 @@ pub fn train(
     test: Option<&Prepared>,
     progress: &dyn Fn(EpochStats),
 ) -> Result<Trained> {
-    cfg.check()?;
+    dlc_models::config_ok(cfg, "dsa")?;
     if train.is_empty() {
         return Err(ModelError::Input("dsa_dlc: no training cases".into()));
     }
@@ -54,7 +54,7 @@ pub fn train(
         Selection::BestValidation if valid.is_none() => Selection::LastEpoch,
         Selection::MaxTestOverSteps if test.is_none() => {
             return Err(ModelError::Config {
-                key: "models.dsa.selection".into(),
+                key: "dsa.selection".into(),
                 message: "max_test_over_steps needs the test split".into(),
             });
         }

@@ -4,7 +4,7 @@
 
 use std::cell::RefCell;
 
-use dlc_dsa::{DsaConfig, DsaModel, Variant, load_model};
+use dlc_dsa::{DsaConfig, DsaModel, Variant};
 use dlc_models::synthetic::lane_change_problem;
 use dlc_models::*;
 
@@ -58,7 +58,7 @@ fn learns_a_separable_problem_and_reports_curves() {
     let probs = m.predict_proba(&test).unwrap();
     assert_eq!(probs.len(), test.len());
     assert!(probs.iter().all(|p| (p.iter().sum::<f32>() - 1.0).abs() < 1e-4));
-    let acc = accuracy(&probs, &test.labels);
+    let acc = accuracy(&probs, &test.label);
     assert!(acc > 0.95, "test accuracy {acc}");
 }
 
@@ -84,7 +84,7 @@ fn saved_model_reloads_to_identical_predictions() {
         m.fit(FitData::train(&data), &|_| {}).unwrap();
         let path = dir.path().join(v.name());
         m.save(&path).unwrap();
-        let back = load_model(&path).unwrap();
+        let back = DsaModel::load(&path).unwrap();
         assert_eq!(back.kind(), m.kind());
         assert_eq!(back.param_count(), m.param_count());
         assert_eq!(back.predict_proba(&data).unwrap(), m.predict_proba(&data).unwrap(), "{v:?}");
@@ -167,7 +167,7 @@ fn max_test_companion_leaves_the_honest_model_untouched() {
     let (on, best) = cr.reported_accuracy.clone().unwrap();
     assert_eq!(on, "test");
     // Its reported accuracy is the test accuracy of the weights it kept.
-    assert!((accuracy(&c.predict_proba(&test).unwrap(), &test.labels) - best).abs() < 1e-9);
+    assert!((accuracy(&c.predict_proba(&test).unwrap(), &test.label) - best).abs() < 1e-9);
 }
 
 #[test]

@@ -4,26 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{FeaturesError, Result};
 
-/// Which definition of the features to compute (SPEC §8).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Protocol {
-    /// The paper's text: road-frame front-centre features, SPEC §5/§6.
-    #[default]
-    Paper,
-    /// The released code (`main.py`): bbox corners, Euclidean distances, its stat and feature order.
-    Authors,
-}
-
-impl Protocol {
-    /// Name as written in configs.
-    pub fn name(self) -> &'static str {
-        match self {
-            Protocol::Paper => "paper",
-            Protocol::Authors => "authors",
-        }
-    }
-}
+pub use dlc_core::Protocol;
 
 /// The headway time of the tolerance factor `dP − vE·t_h`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -74,14 +55,11 @@ pub struct FeaturesConfig {
     pub t_h: Option<TimeHeadway>,
     /// zstd level of the store files (1–22; does not change the content, so not part of the inputs hash).
     pub zstd_level: i32,
-    /// Recompute every partition even when its inputs are unchanged (set by the CLI's `--force`; not a key).
-    #[serde(skip)]
-    pub force: bool,
 }
 
 impl Default for FeaturesConfig {
     fn default() -> Self {
-        FeaturesConfig { protocol: Protocol::Paper, t_h: None, zstd_level: 1, force: false }
+        FeaturesConfig { protocol: Protocol::Paper, t_h: None, zstd_level: 1 }
     }
 }
 
@@ -100,26 +78,33 @@ impl FeaturesConfig {
             && !(s.is_finite() && (0.0..=60.0).contains(&s))
         {
             return Err(FeaturesError::Config {
-                key: "features.t_h".into(),
+                key: "t_h".into(),
                 message: format!("must be a number of seconds in [0, 60] or \"ego_thw\", got {s}"),
             });
         }
         if !(1..=22).contains(&self.zstd_level) {
             return Err(FeaturesError::Config {
-                key: "features.zstd_level".into(),
+                key: "zstd_level".into(),
                 message: format!("must be in 1..=22, got {}", self.zstd_level),
             });
         }
         Ok(())
     }
 
-    /// The text recorded in each partition's inputs: everything that changes the content.
-    pub fn fingerprint(&self) -> String {
-        let t_h = match self.effective_t_h() {
-            TimeHeadway::Seconds(s) => format!("{s}"),
-            TimeHeadway::EgoThw => "ego_thw".into(),
-        };
-        format!("protocol={} t_h={t_h}", self.protocol.name())
+    /// What changes the content (the protocol and the effective `t_h`; not the compression level or
+    /// `force`): the config part of each partition's lineage.
+    pub fn content(&self) -> impl serde::Serialize + use<> {
+        (self.protocol, self.effective_t_h())
+    }
+}
+
+impl dlc_core::Check for FeaturesConfig {
+    fn check(&self) -> Vec<dlc_core::ConfigIssue> {
+        match self.validate() {
+            Ok(()) => Vec::new(),
+            Err(FeaturesError::Config { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
+            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
+        }
     }
 }
 

@@ -83,7 +83,7 @@ pub use config::{FeaturesConfig, Protocol, TimeHeadway};
 pub use error::{FeaturesError, Result};
 pub use scene::{
     AUTHORS_FEATURES, CaseFeatures, CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_FEATURES, N_NEIGHBOURS,
-    N_VEHICLES, PAPER_FEATURES, VEHICLES, Vehicle, case_features, traffic_factors,
+    N_VEHICLES, PAPER_FEATURES, ProtocolLayout, VEHICLES, Vehicle, case_features, traffic_factors,
 };
 pub use stats::{AUTHORS_STATS, N_STATS, PAPER_STATS, Stat};
 pub use store::{

@@ -91,25 +91,33 @@ pub const AUTHORS_FEATURES: [&str; N_FEATURES] = ["rel_x", "rel_y", "v_x", "v_y"
 pub const FACTOR_NAMES: [&str; N_FACTORS] =
     ["vE-vP", "vPL-vP", "vPR-vP", "dPL-dP", "dPR-dP", "dFL", "dFR", "vE-vFL", "vE-vFR", "dP-vE*t_h"];
 
-impl Protocol {
+/// The DOP layout and the track columns of each protocol (an extension of [`Protocol`], which lives in
+/// `dlc-core`).
+pub trait ProtocolLayout {
     /// Statistic order of the DOP's last axis.
-    pub fn stats(self) -> &'static [Stat; N_STATS] {
+    fn stats(self) -> &'static [Stat; N_STATS];
+    /// Feature order of the DOP's middle axis.
+    fn features(self) -> &'static [&'static str; N_FEATURES];
+    /// Track columns this protocol reads.
+    fn series_columns(self) -> &'static [SeriesColumn];
+}
+
+impl ProtocolLayout for Protocol {
+    fn stats(self) -> &'static [Stat; N_STATS] {
         match self {
             Protocol::Paper => &PAPER_STATS,
             Protocol::Authors => &AUTHORS_STATS,
         }
     }
 
-    /// Feature order of the DOP's middle axis.
-    pub fn features(self) -> &'static [&'static str; N_FEATURES] {
+    fn features(self) -> &'static [&'static str; N_FEATURES] {
         match self {
             Protocol::Paper => &PAPER_FEATURES,
             Protocol::Authors => &AUTHORS_FEATURES,
         }
     }
 
-    /// Track columns this protocol reads.
-    pub fn series_columns(self) -> &'static [SeriesColumn] {
+    fn series_columns(self) -> &'static [SeriesColumn] {
         match self {
             Protocol::Paper => &[
                 SeriesColumn::S,

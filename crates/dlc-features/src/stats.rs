@@ -70,33 +70,7 @@ fn std_about(x: &[f64], m: f64) -> f64 {
     (x.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / x.len() as f64).sqrt()
 }
 
-/// `numpy`'s linear interpolation between `a` and `b` (`_lerp`: computed from `b` when `t ≥ 0.5`).
-fn lerp(a: f64, b: f64, t: f64) -> f64 {
-    let d = b - a;
-    if t >= 0.5 { b - d * (1.0 - t) } else { a + d * t }
-}
-
-/// Percentile `q` (0–100) of an ascending slice, linear method (`numpy.percentile` default); 0 when empty.
-pub fn percentile_sorted(sorted: &[f64], q: f64) -> f64 {
-    let n = sorted.len();
-    if n == 0 {
-        return 0.0;
-    }
-    let h = (n - 1) as f64 * (q / 100.0).clamp(0.0, 1.0);
-    let lo = h.floor() as usize;
-    let hi = (lo + 1).min(n - 1);
-    lerp(sorted[lo], sorted[hi], h - lo as f64)
-}
-
-/// Median of an ascending slice (`numpy.median`); 0 when empty.
-pub fn median_sorted(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    match n {
-        0 => 0.0,
-        _ if n % 2 == 1 => sorted[n / 2],
-        _ => (sorted[n / 2 - 1] + sorted[n / 2]) / 2.0,
-    }
-}
+pub use dlc_core::stats::{median_sorted, percentile_sorted};
 
 /// The seven statistics of `x` in `order`; `scratch` is reused for the sorted copy. An empty slice gives zeros.
 pub fn describe(x: &[f64], order: &[Stat; N_STATS], scratch: &mut Vec<f64>) -> [f64; N_STATS] {

@@ -12,29 +12,32 @@ use arrow::array::{
     Array, ArrayRef, BooleanArray, FixedSizeListArray, Float32Array, Int32Array, Int64Array, RecordBatch,
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
+use dlc_core::tables::cases as case_col;
 use dlc_highd::load::load_recording;
-use dlc_store::{PartWriter, PartitionCommit, Store, read_parquet_columns, writer_properties};
+use dlc_store::{
+    Generations, PartWriter, PartitionCommit, StageInputs, Store, lineage, read_parquet_columns,
+    writer_properties,
+};
 use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::config::{FeaturesConfig, Protocol, TimeHeadway};
 use crate::error::{FeaturesError, Result};
 use crate::scene::{
-    CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_NEIGHBOURS, Scratch, VEHICLES, case_features_into,
+    CaseWindow, DOP_LEN, FACTOR_NAMES, N_FACTORS, N_NEIGHBOURS, ProtocolLayout, Scratch, VEHICLES,
+    case_features_into,
 };
 
-/// Table names this stage reads and writes.
+/// Table names this stage reads (`cases`, `tracks`) and writes (`features`).
 pub mod tables {
-    /// Input: one row per case (written by `dlc-label`).
-    pub const CASES: &str = "cases";
-    /// Input: one row per track and frame (written by ingest).
-    pub const TRACKS: &str = "tracks";
-    /// Output: one row per case.
-    pub const FEATURES: &str = "features";
+    pub use dlc_core::tables::{CASES, FEATURES, TRACKS};
 }
 
-/// Version tag recorded with each partition's inputs: a change of the computation forces recomputation.
-const FEATURES_VERSION: &str = concat!("dlc-features ", env!("CARGO_PKG_VERSION"), " layout 1");
+/// Version of this stage, recorded in each partition's lineage: bump it when the features computed from the
+/// same cases, tracks and config change, so stores written before are recomputed.
+pub const FEATURES_STAGE_VERSION: u32 = 2;
+/// Stage name in lineage records.
+pub const FEATURES_STAGE: &str = "features";
 
 /// What happened to one recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -53,6 +56,8 @@ pub struct RecordingFeatures {
     pub id: u32,
     /// Outcome.
     pub status: PartitionStatus,
+    /// Why it was computed or left as is (the lineage comparison).
+    pub reason: String,
     /// Cases in the partition.
     pub cases: u64,
     /// Cases with each neighbour present (P … ASR); zeros when unchanged.
@@ -80,6 +85,17 @@ impl FeaturesReport {
     /// Cases over all recordings (computed or unchanged).
     pub fn cases(&self) -> u64 {
         self.recordings.iter().map(|r| r.cases).sum()
+    }
+
+    /// One line per recording: computed or unchanged, and why (`dlc run --explain`).
+    pub fn explain(&self) -> Vec<String> {
+        self.recordings
+            .iter()
+            .map(|r| {
+                let what = if r.status == PartitionStatus::Computed { "computed" } else { "skipped" };
+                format!("recording {:02}: {what}: {}", r.id, r.reason)
+            })
+            .collect()
     }
 
     /// Cases computed in this run.
@@ -133,12 +149,12 @@ pub fn features_schema() -> SchemaRef {
         Field::new(name, DataType::FixedSizeList(Arc::new(Field::new("item", item, false)), n as i32), false)
     };
     Arc::new(Schema::new(vec![
-        Field::new("case_id", DataType::Int64, false),
-        Field::new("recording_id", DataType::Int32, false),
-        Field::new("track_id", DataType::Int32, false),
-        Field::new("label", DataType::Int32, false),
-        Field::new("window_start_frame", DataType::Int32, false),
-        Field::new("window_end_frame", DataType::Int32, false),
+        Field::new(case_col::CASE_ID, DataType::Int64, false),
+        Field::new(case_col::RECORDING_ID, DataType::Int32, false),
+        Field::new(case_col::TRACK_ID, DataType::Int32, false),
+        Field::new(case_col::LABEL, DataType::Int32, false),
+        Field::new(case_col::WINDOW_START_FRAME, DataType::Int32, false),
+        Field::new(case_col::WINDOW_END_FRAME, DataType::Int32, false),
         fsl("dop", DataType::Float32, DOP_LEN),
         fsl("factors", DataType::Float32, N_FACTORS),
         fsl("mask", DataType::Boolean, N_NEIGHBOURS),
@@ -186,7 +202,13 @@ fn read_cases(store: &Store, recording: u32) -> Result<Vec<CaseRow>> {
     let files = store.partition_files(tables::CASES, &key).ok_or_else(|| {
         FeaturesError::MissingPartition { store: store.root().to_path_buf(), table: tables::CASES, recording }
     })?;
-    let names = ["case_id", "track_id", "label", "window_start_frame", "window_end_frame"];
+    let names = [
+        case_col::CASE_ID,
+        case_col::TRACK_ID,
+        case_col::LABEL,
+        case_col::WINDOW_START_FRAME,
+        case_col::WINDOW_END_FRAME,
+    ];
     let mut out = Vec::new();
     for f in &files {
         for b in read_parquet_columns(f, Some(&names))? {
@@ -204,7 +226,7 @@ fn read_cases(store: &Store, recording: u32) -> Result<Vec<CaseRow>> {
                 }
                 Ok(a)
             };
-            let c = col("case_id")?;
+            let c = col(case_col::CASE_ID)?;
             let case_id = c
                 .as_any()
                 .downcast_ref::<Int64Array>()
@@ -213,10 +235,10 @@ fn read_cases(store: &Store, recording: u32) -> Result<Vec<CaseRow>> {
                 return Err(bad("column `case_id` has nulls".into()));
             }
             let (track, label, start, end) = (
-                i32col("track_id")?,
-                i32col("label")?,
-                i32col("window_start_frame")?,
-                i32col("window_end_frame")?,
+                i32col(case_col::TRACK_ID)?,
+                i32col(case_col::LABEL)?,
+                i32col(case_col::WINDOW_START_FRAME)?,
+                i32col(case_col::WINDOW_END_FRAME)?,
             );
             for r in 0..b.num_rows() {
                 out.push(CaseRow {
@@ -233,31 +255,29 @@ fn read_cases(store: &Store, recording: u32) -> Result<Vec<CaseRow>> {
     Ok(out)
 }
 
-fn partition_inputs(store: &Store, recording: u32, cfg: &FeaturesConfig) -> Result<BTreeMap<String, String>> {
+/// The lineage of recording `recording`'s features partition: this stage's version, the content config and
+/// the generations of the recording's `cases` and `tracks` partitions.
+pub fn partition_lineage(store: &Store, recording: u32, cfg: &FeaturesConfig) -> Result<StageInputs> {
     let key = format!("{recording:02}");
-    let describe = |table: &'static str| -> Result<String> {
+    let mut inputs = Generations::new();
+    for table in [tables::CASES, tables::TRACKS] {
         let p = store.partition(table, &key).ok_or_else(|| FeaturesError::MissingPartition {
             store: store.root().to_path_buf(),
             table,
             recording,
         })?;
-        let inputs = serde_json::to_string(&p.inputs).unwrap_or_default();
-        Ok(format!("g{} rows {} {inputs}", p.generation, p.rows))
-    };
-    let mut m = BTreeMap::new();
-    m.insert(tables::CASES.to_string(), describe(tables::CASES)?);
-    m.insert(tables::TRACKS.to_string(), describe(tables::TRACKS)?);
-    m.insert("config".to_string(), cfg.fingerprint());
-    m.insert("version".to_string(), FEATURES_VERSION.to_string());
-    Ok(m)
+        inputs.entry(table.to_string()).or_default().insert(key.clone(), p.generation);
+    }
+    Ok(StageInputs::new(FEATURES_STAGE, FEATURES_STAGE_VERSION, &cfg.content(), inputs))
 }
 
 /// Computes the `features` store of the store at `store_dir` from its `cases` and `tracks` tables, one
 /// partition per recording with cases, in parallel over recordings. `on_case_done(n)` is called as `n` more
-/// cases are finished (or found unchanged).
+/// cases are finished (or found unchanged). `force` recomputes unchanged partitions.
 pub fn compute_features(
     store_dir: &Path,
     cfg: &FeaturesConfig,
+    force: bool,
     on_case_done: &(dyn Fn(u64) + Sync),
 ) -> Result<FeaturesReport> {
     cfg.validate()?;
@@ -275,7 +295,7 @@ pub fn compute_features(
             if abort.load(Ordering::Relaxed) {
                 return Err(FeaturesError::Cancelled);
             }
-            let r = compute_one(&snapshot, &out, rec, cfg, &abort, on_case_done);
+            let r = compute_one(&snapshot, &out, rec, cfg, force, &abort, on_case_done);
             if r.is_err() {
                 abort.store(true, Ordering::Relaxed);
             }
@@ -333,20 +353,24 @@ fn compute_one(
     out: &Output,
     recording: u32,
     cfg: &FeaturesConfig,
+    force: bool,
     abort: &AtomicBool,
     on_case_done: &(dyn Fn(u64) + Sync),
 ) -> Result<RecordingFeatures> {
     let started = Instant::now();
     let key = format!("{recording:02}");
-    let inputs = partition_inputs(snapshot, recording, cfg)?;
-    if !cfg.force
+    let lineage = partition_lineage(snapshot, recording, cfg)?;
+    let freshness = lineage::partition_freshness(snapshot.partition(tables::FEATURES, &key), &lineage);
+    let inputs = lineage.to_partition_inputs();
+    if !force
+        && freshness.is_current()
         && let Some(p) = snapshot.partition(tables::FEATURES, &key)
-        && p.inputs == inputs
     {
         on_case_done(p.rows);
         return Ok(RecordingFeatures {
             id: recording,
             status: PartitionStatus::Unchanged,
+            reason: freshness.explain(),
             cases: p.rows,
             present: [0; N_NEIGHBOURS],
             seconds: started.elapsed().as_secs_f64(),
@@ -440,6 +464,7 @@ fn compute_one(
     Ok(RecordingFeatures {
         id: recording,
         status: PartitionStatus::Computed,
+        reason: if force { "forced".into() } else { freshness.explain() },
         cases: rows,
         present,
         seconds: started.elapsed().as_secs_f64(),
@@ -575,9 +600,8 @@ pub fn load_features(store: &Store, recordings: Option<&[u32]>) -> Result<Featur
             recording: id,
             message,
         };
-        let protocol = match part.info.get("protocol").and_then(|p| p.as_str()) {
-            Some("paper") => Protocol::Paper,
-            Some("authors") => Protocol::Authors,
+        let protocol = match part.info.get("protocol").and_then(|p| p.as_str()).map(str::parse::<Protocol>) {
+            Some(Ok(p)) => p,
             other => return Err(bad(format!("partition info names no known protocol ({other:?})"))),
         };
         if let Some(p) = set.protocol
@@ -608,13 +632,13 @@ fn append_batch(set: &mut FeatureSet, b: &RecordBatch, bad: &dyn Fn(String) -> F
         let a = c.as_any().downcast_ref::<Int32Array>().ok_or_else(|| typed(name, "Int32"))?;
         Ok(a.values().to_vec())
     };
-    let c = col("case_id")?;
-    let ids = c.as_any().downcast_ref::<Int64Array>().ok_or_else(|| typed("case_id", "Int64"))?;
+    let c = col(case_col::CASE_ID)?;
+    let ids = c.as_any().downcast_ref::<Int64Array>().ok_or_else(|| typed(case_col::CASE_ID, "Int64"))?;
     set.case_id.extend_from_slice(ids.values());
-    set.recording_id.extend(i32s("recording_id")?.into_iter().map(|v| v.max(0) as u32));
-    set.track_id.extend(i32s("track_id")?);
-    set.decision_frame.extend(i32s("window_end_frame")?);
-    set.label.extend(i32s("label")?.into_iter().map(|v| v.clamp(0, 255) as u8));
+    set.recording_id.extend(i32s(case_col::RECORDING_ID)?.into_iter().map(|v| v.max(0) as u32));
+    set.track_id.extend(i32s(case_col::TRACK_ID)?);
+    set.decision_frame.extend(i32s(case_col::WINDOW_END_FRAME)?);
+    set.label.extend(i32s(case_col::LABEL)?.into_iter().map(|v| v.clamp(0, 255) as u8));
     let list = |name: &str, size: usize| -> Result<ArrayRef> {
         let c = col(name)?;
         let l = c

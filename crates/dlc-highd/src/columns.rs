@@ -87,10 +87,5 @@ pub const ACCELERATION_LANE: &str = "acceleration_lane";
 
 /// Store (table) names written by ingest.
 pub mod tables {
-    /// One row per recording.
-    pub const RECORDINGS: &str = "recordings";
-    /// One row per track.
-    pub const TRACKS_META: &str = "tracks_meta";
-    /// One row per track and frame.
-    pub const TRACKS: &str = "tracks";
+    pub use dlc_core::tables::{RECORDINGS, TRACKS, TRACKS_META};
 }

@@ -746,11 +746,6 @@ fn check_tracks(sh: &Shared<'_>, segments: &[Segment], issues: &mut IssueSink) -
     Ok(())
 }
 
-/// Sets the number of worker threads used by ingest (rayon's global pool); call once, before any work.
-pub fn set_threads(n: usize) -> std::result::Result<(), rayon::ThreadPoolBuildError> {
-    rayon::ThreadPoolBuilder::new().num_threads(n.max(1)).build_global()
-}
-
 #[cfg(test)]
 mod tests {
     use super::TrackIndex;

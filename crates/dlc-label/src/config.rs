@@ -7,26 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{LabelError, Result};
 
-/// Which reproduction protocol.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Protocol {
-    /// The paper's text (SPEC §2–3): detected t_start, t_react, every 2-s keep window.
-    #[default]
-    Paper,
-    /// The released code (SPEC §8): window `i−100 … i−51`, one keep window per vehicle, recordings 1–57.
-    Authors,
-}
-
-impl Protocol {
-    /// Name as written in configs.
-    pub fn name(self) -> &'static str {
-        match self {
-            Protocol::Paper => "paper",
-            Protocol::Authors => "authors",
-        }
-    }
-}
+pub use dlc_core::Protocol;
 
 /// Lane-keep windows per track.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -145,6 +126,16 @@ impl LabelConfig {
     /// Seconds to frames at `frame_rate`.
     pub fn frames(&self, seconds: f64, frame_rate: f64) -> i32 {
         (seconds * frame_rate).round() as i32
+    }
+}
+
+impl dlc_core::Check for LabelConfig {
+    fn check(&self) -> Vec<dlc_core::ConfigIssue> {
+        match self.validate() {
+            Ok(()) => Vec::new(),
+            Err(LabelError::Config { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
+            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
+        }
     }
 }
 

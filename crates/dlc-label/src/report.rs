@@ -35,41 +35,7 @@ impl RecordingCounts {
     }
 }
 
-/// Quantile summary.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct Quantiles {
-    /// Values.
-    pub n: usize,
-    /// Median.
-    pub median: f64,
-    /// 5th percentile.
-    pub p5: f64,
-    /// 95th percentile.
-    pub p95: f64,
-}
-
-/// Linear-interpolation percentile (numpy's default) of sorted values.
-pub fn percentile_sorted(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let pos = q / 100.0 * (sorted.len() - 1) as f64;
-    let lo = pos.floor() as usize;
-    let hi = pos.ceil() as usize;
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
-}
-
-/// Median, 5th and 95th percentile.
-pub fn quantiles(values: &[f64]) -> Quantiles {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    Quantiles {
-        n: v.len(),
-        median: percentile_sorted(&v, 50.0),
-        p5: percentile_sorted(&v, 5.0),
-        p95: percentile_sorted(&v, 95.0),
-    }
-}
+pub use dlc_core::Quantiles;
 
 /// `labelling.json` as saved in the store: the report without the raw offsets list and timings.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -113,6 +79,9 @@ pub struct LabellingReport {
     pub recordings: Vec<u32>,
     /// Recordings recomputed (the rest were unchanged).
     pub relabelled: Vec<u32>,
+    /// Per recording: labelled or skipped, and why (the lineage comparison; `dlc run --explain`).
+    #[serde(default)]
+    pub reasons: Vec<String>,
     /// Totals.
     pub totals: RecordingCounts,
     /// t_start − t_cross over DLC events.
@@ -151,20 +120,5 @@ impl fmt::Display for LabellingReport {
             write!(f, "{tr}")?;
         }
         Ok(())
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn percentiles_match_numpy_linear() {
-        // numpy.percentile([1, 2, 3, 4], [5, 50, 95]) = [1.15, 2.5, 3.85]
-        let v = [1.0, 2.0, 3.0, 4.0];
-        assert!((percentile_sorted(&v, 5.0) - 1.15).abs() < 1e-12);
-        assert_eq!(percentile_sorted(&v, 50.0), 2.5);
-        assert!((percentile_sorted(&v, 95.0) - 3.85).abs() < 1e-12);
-        assert_eq!(quantiles(&[3.0, 1.0, 2.0]).median, 2.0);
     }
 }

@@ -2,24 +2,24 @@
 //! `events` and `cases` partitions of each recording atomically; recordings whose tracks and config are
 //! unchanged are skipped.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Mutex;
 use std::time::Instant;
 
 use dlc_highd::load::{SeriesColumn, load_recording, stored_recording_ids};
-use dlc_store::{PartitionCommit, Store, write_parquet_file};
+use dlc_store::{Generations, PartitionCommit, StageInputs, Store, lineage, write_parquet_file};
 use rayon::prelude::*;
 
 use crate::cases::{WindowRules, decision_row, keep_windows, lane_change_window};
-use crate::config::{LabelConfig, Protocol};
+use crate::config::LabelConfig;
 use crate::error::Result;
 use crate::events::{EventKind, Timing, detect_events};
-use crate::report::{LabellingReport, RecordingCounts, quantiles};
+use crate::report::{LabellingReport, RecordingCounts};
 use crate::schema::{
     CASES, CaseRecord, EVENTS, EventRecord, cases_batch, cases_schema, events_batch, events_schema,
 };
 use crate::truth::{compare_with_truth, read_truth};
+use dlc_core::quantiles;
 
 /// Stride of ids per recording: `id = recording · 10⁷ + n`.
 pub const ID_STRIDE: i64 = 10_000_000;
@@ -155,37 +155,29 @@ pub fn label_store(
     cfg.validate()?;
     let started = Instant::now();
     let store = Mutex::new(Store::open(store_dir)?);
-    let (ids, config_hash) = {
+    let ids = {
         let s = store.lock().map_err(|_| poisoned())?;
         let mut ids = stored_recording_ids(&s);
         if let Some(sel) = cfg.recording_selection() {
             let sel = dlc_highd::parse_selection(&sel)?;
             ids.retain(|i| sel.contains(i));
         }
-        let json = serde_json::to_string(cfg).unwrap_or_default();
-        (ids, format!("xxh3-64:{:016x}", xxhash_rust::xxh3::xxh3_64(json.as_bytes())))
+        ids
     };
     let results = ids
         .par_iter()
-        .map(|&id| -> Result<(u32, bool, RecordingLabels)> {
+        .map(|&id| -> Result<(u32, String, RecordingLabels)> {
             let key = format!("{id:02}");
-            let mut inputs = BTreeMap::new();
-            {
+            let (inputs, why) = {
                 let s = store.lock().map_err(|_| poisoned())?;
-                let tracks = s.partition(dlc_highd::columns::tables::TRACKS, &key);
-                inputs.insert(
-                    "tracks".to_string(),
-                    tracks.map(|p| format!("g{}", p.generation)).unwrap_or_default(),
-                );
-                inputs.insert("config".to_string(), config_hash.clone());
-                inputs.insert(
-                    "labeller".to_string(),
-                    concat!("dlc-label ", env!("CARGO_PKG_VERSION")).to_string(),
-                );
+                let lineage = partition_lineage(&s, id, cfg);
+                let freshness = lineage::partition_freshness(s.partition(EVENTS, &key), &lineage);
+                let cases_current =
+                    lineage::partition_freshness(s.partition(CASES, &key), &lineage).is_current();
                 if !force
-                    && let (Some(ev), Some(ca)) = (s.partition(EVENTS, &key), s.partition(CASES, &key))
-                    && ev.inputs == inputs
-                    && ca.inputs == inputs
+                    && freshness.is_current()
+                    && cases_current
+                    && let Some(ev) = s.partition(EVENTS, &key)
                     && let Ok(counts) = serde_json::from_value::<RecordingCounts>(ev.info.clone())
                 {
                     // Events are needed again only for the ground-truth comparison: read them from the store.
@@ -196,9 +188,12 @@ pub fn label_store(
                         None => Vec::new(),
                     };
                     on_recording_done(id);
-                    return Ok((id, false, RecordingLabels { events, cases: Vec::new(), counts }));
+                    let why = format!("skipped: {}", freshness.explain());
+                    return Ok((id, why, RecordingLabels { events, cases: Vec::new(), counts }));
                 }
-            }
+                let why = if force { "forced".to_string() } else { freshness.explain() };
+                (lineage.to_partition_inputs(), format!("labelled: {why}"))
+            };
             let rec = {
                 let s = store.lock().map_err(|_| poisoned())?;
                 let root = s.root().to_path_buf();
@@ -227,18 +222,20 @@ pub fn label_store(
                 .map_err(|_| poisoned())?
                 .commit(vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)])?;
             on_recording_done(id);
-            Ok((id, true, labels))
+            Ok((id, why, labels))
         })
         .collect::<Result<Vec<_>>>()?;
 
     let mut totals = RecordingCounts::default();
     let mut relabelled = Vec::new();
     let mut all_events = Vec::new();
-    for (id, fresh, labels) in &results {
+    let mut reasons = Vec::new();
+    for (id, why, labels) in &results {
         totals.add(&labels.counts);
-        if *fresh {
+        if why.starts_with("labelled") {
             relabelled.push(*id);
         }
+        reasons.push(format!("recording {id:02}: {why}"));
         all_events.extend(labels.events.iter().cloned());
     }
     let truth = match truth_dir {
@@ -254,12 +251,10 @@ pub fn label_store(
         None => None,
     };
     let report = LabellingReport {
-        protocol: match cfg.protocol {
-            Protocol::Paper => "paper".into(),
-            Protocol::Authors => "authors".into(),
-        },
+        protocol: cfg.protocol.name().into(),
         recordings: ids,
         relabelled,
+        reasons,
         start_offset_s: quantiles(&totals.start_offsets_s),
         totals,
         truth,
@@ -269,6 +264,23 @@ pub fn label_store(
     let json = serde_json::to_vec_pretty(&crate::report::LabellingFile::from(&report)).unwrap_or_default();
     dlc_store::write_atomic(&s.root().join("labelling.json"), &json)?;
     Ok(report)
+}
+
+/// Version of the labelling stage, recorded in each partition's lineage: bump it when the events or cases
+/// labelled from the same tracks and config change, so stores written before are relabelled.
+pub const LABEL_STAGE_VERSION: u32 = 2;
+/// Stage name in lineage records.
+pub const LABEL_STAGE: &str = "label";
+
+/// The lineage of recording `id`'s `events` and `cases` partitions: the stage version, the whole labelling
+/// config and the generation of the recording's `tracks` partition.
+pub fn partition_lineage(store: &Store, id: u32, cfg: &LabelConfig) -> StageInputs {
+    let key = format!("{id:02}");
+    let mut inputs = Generations::new();
+    if let Some(p) = store.partition(dlc_core::tables::TRACKS, &key) {
+        inputs.entry(dlc_core::tables::TRACKS.to_string()).or_default().insert(key, p.generation);
+    }
+    StageInputs::new(LABEL_STAGE, LABEL_STAGE_VERSION, cfg, inputs)
 }
 
 fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {

@@ -9,10 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 
-/// Table names.
-pub const EVENTS: &str = "events";
-/// Table names.
-pub const CASES: &str = "cases";
+use dlc_core::tables::cases as case_col;
+pub use dlc_core::tables::{CASES, EVENTS};
 
 /// One row of `events`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -113,16 +111,16 @@ pub fn events_schema() -> SchemaRef {
 pub fn cases_schema() -> SchemaRef {
     let i = |n: &str| Field::new(n, DataType::Int32, false);
     Arc::new(Schema::new(vec![
-        Field::new("case_id", DataType::Int64, false),
-        i("recording_id"),
-        i("track_id"),
-        i("label"),
-        i("window_start_frame"),
-        i("window_end_frame"),
-        i("decision_frame"),
-        Field::new("event_id", DataType::Int64, true),
-        i("driving_direction"),
-        i("lane_id"),
+        Field::new(case_col::CASE_ID, DataType::Int64, false),
+        i(case_col::RECORDING_ID),
+        i(case_col::TRACK_ID),
+        i(case_col::LABEL),
+        i(case_col::WINDOW_START_FRAME),
+        i(case_col::WINDOW_END_FRAME),
+        i(case_col::DECISION_FRAME),
+        Field::new(case_col::EVENT_ID, DataType::Int64, true),
+        i(case_col::DRIVING_DIRECTION),
+        i(case_col::LANE_ID),
     ]))
 }
 
@@ -244,11 +242,19 @@ pub fn read_cases(files: &[std::path::PathBuf]) -> Result<Vec<CaseRecord>> {
         for b in dlc_store::read_parquet_file(f)? {
             let i32c = |n: &str| typed::<Int32Array>(&b, n, f);
             let i64c = |n: &str| typed::<Int64Array>(&b, n, f);
-            let (id, rec, tr, label) =
-                (i64c("case_id")?, i32c("recording_id")?, i32c("track_id")?, i32c("label")?);
-            let (ws, we, df) =
-                (i32c("window_start_frame")?, i32c("window_end_frame")?, i32c("decision_frame")?);
-            let (ev, dd, lane) = (i64c("event_id")?, i32c("driving_direction")?, i32c("lane_id")?);
+            let (id, rec, tr, label) = (
+                i64c(case_col::CASE_ID)?,
+                i32c(case_col::RECORDING_ID)?,
+                i32c(case_col::TRACK_ID)?,
+                i32c(case_col::LABEL)?,
+            );
+            let (ws, we, df) = (
+                i32c(case_col::WINDOW_START_FRAME)?,
+                i32c(case_col::WINDOW_END_FRAME)?,
+                i32c(case_col::DECISION_FRAME)?,
+            );
+            let (ev, dd, lane) =
+                (i64c(case_col::EVENT_ID)?, i32c(case_col::DRIVING_DIRECTION)?, i32c(case_col::LANE_ID)?);
             for r in 0..b.num_rows() {
                 out.push(CaseRecord {
                     case_id: id.value(r),

@@ -8,8 +8,9 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{LabelError, Result};
-use crate::report::{Quantiles, quantiles};
 use crate::schema::EventRecord;
+use dlc_core::tables::truth as gt;
+use dlc_core::{Quantiles, quantiles};
 
 /// One ground-truth lane change.
 #[derive(Debug, Clone, PartialEq)]
@@ -30,7 +31,7 @@ pub struct TruthChange {
 
 /// Reads `NN_laneChanges.csv` of `recording` from `dir` (None if the file does not exist).
 pub fn read_truth(dir: &Path, recording: u32) -> Result<Option<Vec<TruthChange>>> {
-    let path = dir.join(format!("{recording:02}_laneChanges.csv"));
+    let path = dir.join(gt::file_name(recording));
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -45,8 +46,13 @@ pub fn read_truth(dir: &Path, recording: u32) -> Result<Option<Vec<TruthChange>>
             message: format!("header has no column `{name}`"),
         })
     };
-    let (t, s, c, d, r) =
-        (col("trackId")?, col("startFrame")?, col("crossFrame")?, col("direction")?, col("reason")?);
+    let (t, s, c, d, r) = (
+        col(gt::TRACK_ID)?,
+        col(gt::START_FRAME)?,
+        col(gt::CROSS_FRAME)?,
+        col(gt::DIRECTION)?,
+        col(gt::REASON)?,
+    );
     let mut out = Vec::new();
     for (i, line) in lines.enumerate() {
         if line.is_empty() {
@@ -62,11 +68,11 @@ pub fn read_truth(dir: &Path, recording: u32) -> Result<Option<Vec<TruthChange>>
             |k: usize, what: &str| f.get(k).and_then(|v| v.parse::<i32>().ok()).ok_or_else(|| bad(what));
         out.push(TruthChange {
             recording,
-            track: int(t, "trackId")?,
-            start_frame: int(s, "startFrame")?,
-            cross_frame: int(c, "crossFrame")?,
-            direction: f.get(d).ok_or_else(|| bad("direction"))?.to_string(),
-            reason: f.get(r).ok_or_else(|| bad("reason"))?.to_string(),
+            track: int(t, gt::TRACK_ID)?,
+            start_frame: int(s, gt::START_FRAME)?,
+            cross_frame: int(c, gt::CROSS_FRAME)?,
+            direction: f.get(d).ok_or_else(|| bad(gt::DIRECTION))?.to_string(),
+            reason: f.get(r).ok_or_else(|| bad(gt::REASON))?.to_string(),
         });
     }
     Ok(Some(out))

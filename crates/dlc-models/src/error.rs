@@ -34,6 +34,9 @@ pub enum ModelError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// A file or directory written atomically failed.
+    #[error(transparent)]
+    Atomic(#[from] dlc_core::IoError),
     /// A model directory is malformed (missing file, bad JSON, unknown kind).
     #[error("model directory {path}: {message}")]
     ModelDir {

@@ -11,6 +11,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use dlc_core::check::{Check, ConfigIssue, Issues};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use smartcore::ensemble::random_forest_classifier::{
@@ -54,26 +55,23 @@ impl Default for ForestConfig {
     }
 }
 
-impl ForestConfig {
-    /// Rejects zero trees, zero leaf size, `m` out of range.
-    pub fn check(&self) -> Result<()> {
-        let bad = |key: &str, message: &str| ModelError::Config {
-            key: format!("models.random_forest.{key}"),
-            message: message.into(),
-        };
-        if self.n_trees == 0 {
-            return Err(bad("n_trees", "must be ≥ 1"));
+impl Check for ForestConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.at_least_one("n_trees", usize::from(self.n_trees));
+        i.at_least_one("min_samples_leaf", self.min_samples_leaf);
+        i.require(
+            self.min_samples_split >= 2,
+            "min_samples_split",
+            format!("must be ≥ 2, found {}", self.min_samples_split),
+        );
+        if let Some(m) = self.m {
+            i.require((1..=FLAT_LEN).contains(&m), "m", format!("must be in 1..={FLAT_LEN}, found {m}"));
         }
-        if self.min_samples_leaf == 0 {
-            return Err(bad("min_samples_leaf", "must be ≥ 1"));
+        if let Some(d) = self.max_depth {
+            i.require(d >= 1, "max_depth", "must be ≥ 1");
         }
-        if self.min_samples_split < 2 {
-            return Err(bad("min_samples_split", "must be ≥ 2"));
-        }
-        if matches!(self.m, Some(m) if m == 0 || m > FLAT_LEN) {
-            return Err(bad("m", "must be in 1..=465"));
-        }
-        Ok(())
+        i.into_vec()
     }
 }
 
@@ -170,7 +168,7 @@ impl Model for ForestModel {
     }
 
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
-        self.config.check()?;
+        crate::config_ok(&self.config, KIND)?;
         let train = data.train;
         train.validate()?;
         if train.is_empty() {
@@ -181,10 +179,10 @@ impl Model for ForestModel {
         let standardizer = Standardizer::fit(&flat, FLAT_LEN);
         let mut x = flat;
         standardizer.apply(&mut x);
-        let trees = fit_trees(&self.config, &x, &train.labels)?;
-        self.fitted = Some(Fitted { standardizer, trees, train_x: x, labels: train.labels.clone() });
+        let trees = fit_trees(&self.config, &x, &train.label)?;
+        self.fitted = Some(Fitted { standardizer, trees, train_x: x, labels: train.label.clone() });
         let mut report = one_shot_report(KIND, train.len(), start);
-        let acc = crate::accuracy(&self.predict_proba(train)?, &train.labels);
+        let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)

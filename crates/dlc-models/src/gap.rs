@@ -22,6 +22,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use dlc_core::check::{Check, ConfigIssue, Issues};
 use serde::{Deserialize, Serialize};
 
 use crate::logistic::{finish_one_shot, not_fitted};
@@ -103,6 +104,30 @@ pub struct GapConfig {
 impl Default for GapConfig {
     fn default() -> Self {
         Self { scene: SceneConfig::default(), temperature: 1.0, fit: true, params: GapParams::default() }
+    }
+}
+
+impl Check for GapConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.positive("temperature", self.temperature);
+        let p = &self.params;
+        for (key, v) in [
+            ("params.threshold_left", p.threshold_left),
+            ("params.threshold_right", p.threshold_right),
+            ("params.free_gain", p.free_gain),
+            ("params.right_bias", p.right_bias),
+            ("params.lead.beta0", p.lead.beta0),
+            ("params.lead.beta1", p.lead.beta1),
+            ("params.lead.beta2", p.lead.beta2),
+            ("params.lag.beta0", p.lag.beta0),
+            ("params.lag.beta1", p.lag.beta1),
+            ("params.lag.beta2", p.lag.beta2),
+        ] {
+            i.require(v.is_finite(), key, format!("must be a finite number, found {v}"));
+        }
+        i.nested("scene", self.scene.check());
+        i.into_vec()
     }
 }
 
@@ -239,9 +264,9 @@ impl Model for GapModel {
         let start = Instant::now();
         let sc = scenes(data.train, &self.config.scene);
         let (params, acc) = if self.config.fit {
-            fit_params(&sc, &data.train.labels, self.config.params, self.config.scene.length)
+            fit_params(&sc, &data.train.label, self.config.params, self.config.scene.length)
         } else {
-            let ok = train_accuracy(&sc, &data.train.labels, &self.config.params, self.config.scene.length);
+            let ok = train_accuracy(&sc, &data.train.label, &self.config.params, self.config.scene.length);
             (self.config.params, ok as f64 / data.train.len().max(1) as f64)
         };
         self.params = params;

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use dlc_features::{FeatureSet, Protocol, ProtocolLayout, Stat};
+
 use crate::{ModelError, Result};
 
 /// DOP values per case: `[8 vehicles][8 features][7 stats]`, index `(v·8 + f)·7 + s`.
@@ -19,86 +21,91 @@ pub const N_FACTORS: usize = dlc_features::N_FACTORS;
 pub const N_NEIGHBOURS: usize = dlc_features::N_NEIGHBOURS;
 /// Width of the flattened input of the tabular baselines: factors, then mask, then DOP (10 + 7 + 448 = 465).
 pub const FLAT_LEN: usize = N_FACTORS + N_NEIGHBOURS + DOP_LEN;
-/// Classes: 0 keep, 1 left, 2 right.
-pub const N_CLASSES: usize = 3;
-/// Class names in class order.
-pub const CLASS_NAMES: [&str; N_CLASSES] = ["keep", "left", "right"];
+pub use dlc_core::{CLASS_NAMES, N_CLASSES};
 
-/// Where the rule models find the ego's longitudinal speed and headway in the DOP (they depend on the protocol).
+/// Where the rule models find the ego's longitudinal speed and headway in the DOP: derived from the
+/// protocol's feature and statistic lists ([`dlc_features::ProtocolLayout`]), never hard-coded per protocol.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct DopLayout {
-    /// Feature row of the longitudinal speed (`v_lon` = 3 for `paper`, `v_x` = 2 for `authors`).
+    /// Feature row of the longitudinal speed (`v_lon` in the paper's features, `v_x` in the authors').
     pub v_lon_feature: usize,
-    /// Feature row of the distance headway (`dhw` = 6 in both protocols).
+    /// Feature row of the distance headway (`dhw`).
     pub dhw_feature: usize,
-    /// Statistic column of the mean (0 in both protocols).
+    /// Statistic column of the mean.
     pub mean_stat: usize,
 }
 
-impl Default for DopLayout {
-    fn default() -> Self {
-        Self { v_lon_feature: 3, dhw_feature: 6, mean_stat: 0 }
+/// Names the longitudinal speed has in the protocols' feature lists.
+const LONGITUDINAL_SPEED: [&str; 2] = ["v_lon", "v_x"];
+/// Name of the distance headway in every feature list.
+const DISTANCE_HEADWAY: &str = "dhw";
+
+impl DopLayout {
+    /// The layout of `protocol`'s DOP.
+    pub fn of(protocol: Protocol) -> Result<DopLayout> {
+        let features = protocol.features();
+        let find = |want: &dyn Fn(&str) -> bool, what: &str| {
+            features.iter().position(|f| want(f)).ok_or_else(|| {
+                ModelError::Input(format!(
+                    "the {protocol} protocol's DOP has no {what} feature ({features:?})"
+                ))
+            })
+        };
+        Ok(DopLayout {
+            v_lon_feature: find(&|f| LONGITUDINAL_SPEED.contains(&f), "longitudinal speed")?,
+            dhw_feature: find(&|f| f == DISTANCE_HEADWAY, DISTANCE_HEADWAY)?,
+            mean_stat: protocol.stats().iter().position(|s| *s == Stat::Mean).ok_or_else(|| {
+                ModelError::Input(format!("the {protocol} protocol's DOP has no mean statistic"))
+            })?,
+        })
     }
 }
 
-/// Model input: `n` cases as contiguous buffers.
+impl Default for DopLayout {
+    /// The paper protocol's layout.
+    fn default() -> Self {
+        DopLayout::of(Protocol::Paper).unwrap_or(DopLayout { v_lon_feature: 3, dhw_feature: 6, mean_stat: 0 })
+    }
+}
+
+/// Model input: the cases as the features store holds them ([`FeatureSet`], read through `Deref`: `label`,
+/// `case_id`, `dop_of(i)`, …) and the DOP layout of their protocol.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct ModelInput {
-    /// `n × 448` DOP, `[vehicle][feature][stat]`.
-    pub dop: Vec<f32>,
-    /// `n × 10` traffic factors.
-    pub factors: Vec<f32>,
-    /// `n × 7` neighbour presence (0.0 / 1.0).
-    pub mask: Vec<f32>,
-    /// Class per case (0 keep, 1 left, 2 right).
-    pub labels: Vec<u8>,
-    /// Case ids.
-    pub case_ids: Vec<i64>,
-    /// Recording of each case.
-    pub recording_ids: Vec<u32>,
-    /// Ego track of each case.
-    pub track_ids: Vec<i32>,
+    /// The cases.
+    pub set: FeatureSet,
     /// Where the rule models read the ego's speed and headway.
     pub layout: DopLayout,
 }
 
-impl From<dlc_features::FeatureSet> for ModelInput {
-    /// Takes the feature buffers over without copying them (at highD scale each copy is ~1.3 GB).
-    fn from(f: dlc_features::FeatureSet) -> Self {
-        let layout = match f.protocol {
-            Some(dlc_features::Protocol::Authors) => DopLayout { v_lon_feature: 2, ..DopLayout::default() },
-            _ => DopLayout::default(),
-        };
-        Self {
-            dop: f.dop,
-            factors: f.factors,
-            mask: f.mask,
-            labels: f.label,
-            case_ids: f.case_id,
-            recording_ids: f.recording_id,
-            track_ids: f.track_id,
-            layout,
-        }
+impl std::ops::Deref for ModelInput {
+    type Target = FeatureSet;
+    fn deref(&self) -> &FeatureSet {
+        &self.set
     }
 }
 
-impl From<&dlc_features::FeatureSet> for ModelInput {
-    fn from(f: &dlc_features::FeatureSet) -> Self {
+impl std::ops::DerefMut for ModelInput {
+    fn deref_mut(&mut self) -> &mut FeatureSet {
+        &mut self.set
+    }
+}
+
+impl From<FeatureSet> for ModelInput {
+    /// Takes the feature buffers over without copying them (at highD scale each copy is ~1.3 GB).
+    fn from(set: FeatureSet) -> Self {
+        let layout = set.protocol.and_then(|p| DopLayout::of(p).ok()).unwrap_or_default();
+        Self { set, layout }
+    }
+}
+
+impl From<&FeatureSet> for ModelInput {
+    fn from(f: &FeatureSet) -> Self {
         Self::from(f.clone())
     }
 }
 
 impl ModelInput {
-    /// Number of cases.
-    pub fn len(&self) -> usize {
-        self.labels.len()
-    }
-
-    /// True when there are no cases.
-    pub fn is_empty(&self) -> bool {
-        self.labels.is_empty()
-    }
-
     /// Checks that every buffer has the length `n` cases need and that labels are classes.
     pub fn validate(&self) -> Result<()> {
         let n = self.len();
@@ -106,16 +113,16 @@ impl ModelInput {
             ("dop", self.dop.len(), n * DOP_LEN),
             ("factors", self.factors.len(), n * N_FACTORS),
             ("mask", self.mask.len(), n * N_NEIGHBOURS),
-            ("case_ids", self.case_ids.len(), n),
-            ("recording_ids", self.recording_ids.len(), n),
-            ("track_ids", self.track_ids.len(), n),
+            ("label", self.label.len(), n),
+            ("recording_id", self.recording_id.len(), n),
+            ("track_id", self.track_id.len(), n),
         ];
         for (name, got, want) in checks {
             if got != want {
                 return Err(ModelError::Input(format!("{name} has {got} values, {n} cases need {want}")));
             }
         }
-        if let Some(bad) = self.labels.iter().find(|&&l| l as usize >= N_CLASSES) {
+        if let Some(bad) = self.label.iter().find(|&&l| l as usize >= N_CLASSES) {
             return Err(ModelError::Input(format!("label {bad} is not a class (0 keep, 1 left, 2 right)")));
         }
         if let Some(i) = self.factors.iter().chain(&self.dop).chain(&self.mask).position(|v| !v.is_finite()) {
@@ -124,35 +131,31 @@ impl ModelInput {
         Ok(())
     }
 
-    /// Case `i`'s DOP.
-    pub fn dop_of(&self, i: usize) -> &[f32] {
-        &self.dop[i * DOP_LEN..(i + 1) * DOP_LEN]
-    }
-
-    /// Case `i`'s factors.
-    pub fn factors_of(&self, i: usize) -> &[f32] {
-        &self.factors[i * N_FACTORS..(i + 1) * N_FACTORS]
-    }
-
-    /// Case `i`'s mask.
-    pub fn mask_of(&self, i: usize) -> &[f32] {
-        &self.mask[i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS]
-    }
-
     /// The cases at `idx`, in that order (indices may repeat, e.g. after oversampling).
     pub fn select(&self, idx: &[usize]) -> ModelInput {
-        let mut out = ModelInput { layout: self.layout, ..ModelInput::default() };
+        let f = &self.set;
+        let pick = |v: &[i32]| -> Vec<i32> { idx.iter().filter_map(|&i| v.get(i).copied()).collect() };
+        let mut out = FeatureSet {
+            protocol: f.protocol,
+            case_id: idx.iter().map(|&i| f.case_id[i]).collect(),
+            recording_id: idx.iter().map(|&i| f.recording_id[i]).collect(),
+            track_id: pick(&f.track_id),
+            decision_frame: pick(&f.decision_frame),
+            label: idx.iter().map(|&i| f.label[i]).collect(),
+            ..FeatureSet::default()
+        };
         out.dop.reserve(idx.len() * DOP_LEN);
+        out.factors.reserve(idx.len() * N_FACTORS);
+        out.mask.reserve(idx.len() * N_NEIGHBOURS);
         for &i in idx {
-            out.dop.extend_from_slice(self.dop_of(i));
-            out.factors.extend_from_slice(self.factors_of(i));
-            out.mask.extend_from_slice(self.mask_of(i));
-            out.labels.push(self.labels[i]);
-            out.case_ids.push(self.case_ids[i]);
-            out.recording_ids.push(self.recording_ids[i]);
-            out.track_ids.push(self.track_ids[i]);
+            out.dop.extend_from_slice(f.dop_of(i));
+            out.factors.extend_from_slice(f.factors_of(i));
+            out.mask.extend_from_slice(f.mask_of(i));
+            if let Some(ids) = f.neighbour_ids.get(i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS) {
+                out.neighbour_ids.extend_from_slice(ids);
+            }
         }
-        out
+        ModelInput { set: out, layout: self.layout }
     }
 
     /// Case `i` flattened for the tabular baselines: factors, mask, DOP ([`FLAT_LEN`] values).
@@ -174,7 +177,7 @@ impl ModelInput {
     /// Cases per class.
     pub fn class_counts(&self) -> [usize; N_CLASSES] {
         let mut c = [0; N_CLASSES];
-        for &l in &self.labels {
+        for &l in &self.label {
             if let Some(x) = c.get_mut(l as usize) {
                 *x += 1;
             }
@@ -252,9 +255,39 @@ pub fn accuracy(probs: &[[f32; N_CLASSES]], labels: &[u8]) -> f64 {
     ok as f64 / labels.len() as f64
 }
 
+/// Recall of keep, left and right: the share of each class's cases whose argmax is that class (NaN for a
+/// class without cases).
+pub fn recall_per_class(probs: &[[f32; N_CLASSES]], labels: &[u8]) -> [f64; N_CLASSES] {
+    let mut hit = [0usize; N_CLASSES];
+    let mut n = [0usize; N_CLASSES];
+    for (p, &l) in probs.iter().zip(labels) {
+        if let Some(c) = n.get_mut(usize::from(l)) {
+            *c += 1;
+            if argmax3(p) == l {
+                hit[usize::from(l)] += 1;
+            }
+        }
+    }
+    std::array::from_fn(|c| if n[c] > 0 { hit[c] as f64 / n[c] as f64 } else { f64::NAN })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn recall_counts_each_class_on_its_own_cases() {
+        let p = |c: usize| {
+            let mut v = [0.1f32; N_CLASSES];
+            v[c] = 0.8;
+            v
+        };
+        // keep: 2 of 3 right; left: 1 of 1; right: none in the data.
+        let probs = [p(0), p(0), p(1), p(1)];
+        let labels = [0, 0, 0, 1];
+        let r = recall_per_class(&probs, &labels);
+        assert!((r[0] - 2.0 / 3.0).abs() < 1e-12 && r[1] == 1.0 && r[2].is_nan(), "{r:?}");
+    }
 
     #[test]
     fn standardizer_zeroes_constant_columns() {

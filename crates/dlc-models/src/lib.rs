@@ -13,8 +13,10 @@
 //!   speeds and distances they need from the factors.
 //! - [`predictions`]: the `predictions` and `splits` stores (writers and readers).
 //!
-//! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; [`load_baseline`] loads the four
-//! baselines, `dlc_dsa::load_model` any model.
+//! - [`summary`]: what a training run records for reports, as types (`train.json`, `model.json`'s head).
+//!
+//! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; `dlc-train`'s registry builds and
+//! loads every model by name.
 
 pub mod error;
 pub mod forest;
@@ -27,16 +29,15 @@ pub mod predictions;
 pub mod rng;
 pub mod scene;
 pub mod split;
+pub mod summary;
 pub mod synthetic;
-
-use std::path::Path;
 
 pub use error::{ModelError, Result};
 pub use forest::{ForestConfig, ForestModel};
 pub use gap::{CriticalGap, GapConfig, GapModel, GapParams};
 pub use input::{
     CLASS_NAMES, DOP_LEN, DopLayout, FLAT_LEN, ModelInput, N_CLASSES, N_FACTORS, N_FEATURES, N_NEIGHBOURS,
-    N_STATS, N_VEHICLES, Standardizer, accuracy, argmax3,
+    N_STATS, N_VEHICLES, Standardizer, accuracy, argmax3, recall_per_class,
 };
 pub use logistic::{LogisticConfig, LogisticModel};
 pub use mobil::{IdmConfig, MobilConfig, MobilModel};
@@ -52,34 +53,17 @@ pub use predictions::{
 pub use rng::SplitMix64;
 pub use scene::SceneConfig;
 pub use split::{Split, SplitKind, oversample_lc, split, split_indices};
+pub use summary::{
+    Generations, ModelFileHead, ModelSummary, PredictionsInfo, SplitSummary, TRAIN_SUMMARY,
+    TRAIN_SUMMARY_VERSION, TrainSummary,
+};
 
-/// Every model name of a training run, in report order: DSA-DLC and its three ablations (crate `dlc-dsa`),
-/// then the four baselines.
-pub const MODEL_NAMES: [&str; 8] = [
-    "dsa_dlc",
-    "dsa_dlc_no_ego_ds",
-    "dsa_dlc_no_surround_ds",
-    "dsa_dlc_no_ds",
-    logistic::KIND,
-    forest::KIND,
-    gap::KIND,
-    mobil::KIND,
-];
-
-/// Loads a baseline model directory by its `model.json` kind (`logistic`, `random_forest`,
-/// `gap_acceptance`, `mobil`).
-pub fn load_baseline(dir: &Path) -> Result<Box<dyn Model>> {
-    let kind = model_kind(dir)?;
-    Ok(match kind.as_str() {
-        logistic::KIND => Box::new(LogisticModel::load(dir)?),
-        forest::KIND => Box::new(ForestModel::load(dir)?),
-        gap::KIND => Box::new(GapModel::load(dir)?),
-        mobil::KIND => Box::new(MobilModel::load(dir)?),
-        other => {
-            return Err(ModelError::ModelDir {
-                path: dir.into(),
-                message: format!("unknown baseline kind `{other}`"),
-            });
-        }
-    })
+/// `Ok` when `config` has no [`dlc_core::Check`] issue; else the first one as a [`ModelError::Config`] with
+/// `model.` before its key (models re-check their config before fitting; experiment files are checked whole,
+/// with full keys, before any work).
+pub fn config_ok(config: &impl dlc_core::Check, model: &str) -> Result<()> {
+    match config.check().into_iter().next() {
+        None => Ok(()),
+        Some(i) => Err(ModelError::Config { key: format!("{model}.{}", i.key), message: i.message }),
+    }
 }

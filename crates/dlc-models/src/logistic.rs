@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::time::Instant;
 
+use dlc_core::check::{Check, ConfigIssue, Issues};
 use linfa::prelude::*;
 use linfa_logistic::MultiLogisticRegression;
 use serde::{Deserialize, Serialize};
@@ -35,24 +36,18 @@ impl Default for LogisticConfig {
     }
 }
 
-impl LogisticConfig {
-    /// Rejects negative or non-finite values.
-    pub fn check(&self) -> Result<()> {
-        if !(self.alpha.is_finite() && self.alpha >= 0.0) {
-            return Err(cfg("alpha", "must be a finite number ≥ 0"));
-        }
-        if !(self.gradient_tolerance.is_finite() && self.gradient_tolerance > 0.0) {
-            return Err(cfg("gradient_tolerance", "must be a finite number > 0"));
-        }
-        if self.max_iterations == 0 {
-            return Err(cfg("max_iterations", "must be ≥ 1"));
-        }
-        Ok(())
+impl Check for LogisticConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.require(
+            self.alpha.is_finite() && self.alpha >= 0.0,
+            "alpha",
+            format!("must be a finite number ≥ 0, found {}", self.alpha),
+        );
+        i.positive("gradient_tolerance", self.gradient_tolerance);
+        i.at_least_one("max_iterations", self.max_iterations as usize);
+        i.into_vec()
     }
-}
-
-fn cfg(key: &str, message: &str) -> ModelError {
-    ModelError::Config { key: format!("models.logistic.{key}"), message: message.into() }
 }
 
 /// The fitted coefficients: scores `x·W + b` for the classes present in training; absent classes get −∞.
@@ -114,7 +109,7 @@ impl Model for LogisticModel {
     }
 
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
-        self.config.check()?;
+        crate::config_ok(&self.config, KIND)?;
         let train = data.train;
         train.validate()?;
         let start = Instant::now();
@@ -123,7 +118,7 @@ impl Model for LogisticModel {
         let st = Standardizer::fit(&flat, FLAT_LEN);
         let mut x = flat;
         st.apply(&mut x);
-        let present: Vec<u8> = (0..N_CLASSES as u8).filter(|c| train.labels.contains(c)).collect();
+        let present: Vec<u8> = (0..N_CLASSES as u8).filter(|c| train.label.contains(c)).collect();
         if present.len() < 2 {
             return Err(ModelError::Input(format!(
                 "{KIND}: training data hold fewer than two classes ({present:?})"
@@ -133,7 +128,7 @@ impl Model for LogisticModel {
         // evaluation; in f32 a 5.6k × 465 fit took 4.3 s against 16.0 s in f64 (same accuracy ±0.2 pp).
         let records = ndarray016::Array2::from_shape_vec((n, FLAT_LEN), x)
             .map_err(|e| ModelError::Input(e.to_string()))?;
-        let targets = ndarray016::Array1::from_iter(train.labels.iter().map(|&l| l as usize));
+        let targets = ndarray016::Array1::from_iter(train.label.iter().map(|&l| l as usize));
         let ds = Dataset::new(records, targets);
         let fitted = MultiLogisticRegression::default()
             .alpha(self.config.alpha as f32)
@@ -146,7 +141,7 @@ impl Model for LogisticModel {
         let intercept = fitted.intercept().iter().map(|&b| b as f64).collect();
         self.fitted = Some(Fitted { standardizer: st, classes, weights, intercept });
         let mut report = one_shot_report(KIND, n, start);
-        let acc = crate::accuracy(&self.predict_proba(train)?, &train.labels);
+        let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)
@@ -215,7 +210,7 @@ pub(crate) fn finish_one_shot(
     progress: &dyn Fn(EpochStats),
 ) -> Result<()> {
     let valid_accuracy = match data.valid {
-        Some(v) if !v.is_empty() => Some(crate::accuracy(&model.predict_proba(v)?, &v.labels)),
+        Some(v) if !v.is_empty() => Some(crate::accuracy(&model.predict_proba(v)?, &v.label)),
         _ => None,
     };
     report.reported_accuracy = Some(match valid_accuracy {

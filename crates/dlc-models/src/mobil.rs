@@ -17,12 +17,13 @@
 use std::path::Path;
 use std::time::Instant;
 
+use dlc_core::check::{Check, ConfigIssue};
 use serde::{Deserialize, Serialize};
 
 use crate::logistic::{finish_one_shot, one_shot_report};
 use crate::model::{FORMAT_VERSION, MODEL_JSON, read_json, softmax3, write_json, write_model_dir};
 use crate::scene::{Neighbour, Scene, SceneConfig, Side, scenes};
-use crate::{EpochStats, FitData, FitReport, Model, ModelError, ModelInput, N_CLASSES, Result};
+use crate::{EpochStats, FitData, FitReport, Model, ModelInput, N_CLASSES, Result};
 
 /// Kind name of the MOBIL baseline.
 pub const KIND: &str = "mobil";
@@ -107,9 +108,8 @@ impl Default for MobilConfig {
     }
 }
 
-impl MobilConfig {
-    /// Rejects non-finite or out-of-range values.
-    pub fn check(&self) -> Result<()> {
+impl Check for MobilConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
         let i = &self.idm;
         let checks = [
             ("politeness", self.politeness >= 0.0),
@@ -124,17 +124,22 @@ impl MobilConfig {
             ("threshold", self.threshold.is_finite()),
             ("keep_right_bias", self.keep_right_bias.is_finite()),
         ];
-        for (key, ok) in checks {
-            if !ok {
-                return Err(ModelError::Config {
-                    key: format!("models.mobil.{key}"),
-                    message: "is out of range (must be finite; positive where it is a rate or scale)".into(),
-                });
-            }
-        }
-        Ok(())
+        let mut out: Vec<ConfigIssue> = checks
+            .into_iter()
+            .filter(|(_, ok)| !ok)
+            .map(|(key, _)| {
+                ConfigIssue::new(
+                    key,
+                    "is out of range (must be finite; positive where it is a rate or scale)",
+                )
+            })
+            .collect();
+        out.extend(self.scene.check().into_iter().map(|x| x.under("scene")));
+        out
     }
+}
 
+impl MobilConfig {
     fn margin(&self, s: &Scene, side: &Side, right: bool) -> f64 {
         let len = self.scene.length;
         if side.alongside || (self.require_target_neighbour && !side.seen()) {
@@ -206,18 +211,18 @@ impl Model for MobilModel {
     }
 
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
-        self.config.check()?;
+        crate::config_ok(&self.config, KIND)?;
         data.train.validate()?;
         let start = Instant::now();
         let mut report = one_shot_report(KIND, data.train.len(), start);
-        let acc = crate::accuracy(&self.predict_proba(data.train)?, &data.train.labels);
+        let acc = crate::accuracy(&self.predict_proba(data.train)?, &data.train.label);
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)
     }
 
     fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>> {
-        self.config.check()?;
+        crate::config_ok(&self.config, KIND)?;
         let t = self.config.temperature;
         Ok(scenes(input, &self.config.scene)
             .iter()

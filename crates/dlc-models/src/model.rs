@@ -3,7 +3,7 @@
 //! directory, report the parameter count. Also the shared training records ([`EpochStats`], [`FitReport`])
 //! and the atomic model-directory writer.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
@@ -64,7 +64,7 @@ pub struct EpochStats {
     /// Total epochs planned.
     pub epochs: usize,
     /// Mean training loss over the epoch (cross-entropy; NaN when the model has none; `null` in JSON).
-    #[serde(with = "nan_as_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub train_loss: f64,
     /// Accuracy on the validation split after the epoch.
     pub valid_accuracy: Option<f64>,
@@ -199,38 +199,10 @@ pub fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     std::fs::write(path, bytes).map_err(io("write", path))
 }
 
-/// Writes a model directory atomically: `write` fills a fresh temporary sibling directory, which then
-/// replaces `dir` by rename (an existing `dir` is moved aside first and removed afterwards).
+/// Writes a model directory atomically ([`dlc_core::write_dir_atomic`]): `write` fills a fresh temporary
+/// sibling directory, which then replaces `dir`.
 pub fn write_model_dir(dir: &Path, write: impl FnOnce(&Path) -> Result<()>) -> Result<()> {
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent).map_err(io("create directory", &parent))?;
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "model".into());
-    let nonce =
-        std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
-    let tmp = parent.join(format!(".{name}.tmp-{}-{nonce}", std::process::id()));
-    std::fs::create_dir_all(&tmp).map_err(io("create directory", &tmp))?;
-    if let Err(e) = write(&tmp) {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
-    }
-    let old = parent.join(format!(".{name}.old-{}-{nonce}", std::process::id()));
-    let had_old = dir.exists();
-    if had_old {
-        std::fs::rename(dir, &old).map_err(io("move aside", dir))?;
-    }
-    if let Err(e) = std::fs::rename(&tmp, dir) {
-        if had_old {
-            let _ = std::fs::rename(&old, dir);
-        }
-        return Err(io("rename into place", &tmp)(e));
-    }
-    if had_old {
-        let _ = std::fs::remove_dir_all(&old);
-    }
-    Ok(())
+    dlc_core::write_dir_atomic(dir, write)
 }
 
 /// Writes `values` as little-endian f32 (the weights file of the network and the forest's training rows).
@@ -263,17 +235,4 @@ pub fn softmax3(s: [f64; N_CLASSES]) -> [f32; N_CLASSES] {
     let e = s.map(|x| (x - m).exp());
     let z: f64 = e.iter().sum();
     e.map(|x| (x / z) as f32)
-}
-
-/// Serialises non-finite floats as JSON `null` and reads `null` back as NaN.
-mod nan_as_null {
-    use serde::{Deserialize, Deserializer, Serializer};
-
-    pub fn serialize<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
-        if v.is_finite() { s.serialize_some(v) } else { s.serialize_none() }
-    }
-
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-    }
 }

@@ -35,10 +35,9 @@ use dlc_store::{PartitionCommit, Store, write_parquet_file};
 
 use serde::{Deserialize, Serialize};
 
-use crate::{ModelError, N_CLASSES, Result, Selection, argmax3};
+use crate::{ModelError, N_CLASSES, PredictionsInfo, Result, Selection, SplitSummary, argmax3};
 
-/// Table name of the predictions store.
-pub const PREDICTIONS: &str = "predictions";
+pub use dlc_core::tables::PREDICTIONS;
 
 /// Schema of the `predictions` table.
 pub fn predictions_schema() -> SchemaRef {
@@ -101,7 +100,7 @@ pub fn predictions_batch(p: &PredictionSet<'_>) -> Result<RecordBatch> {
 pub fn write_predictions(
     store_dir: &Path,
     sets: &[PredictionSet<'_>],
-    info: &serde_json::Value,
+    info: &PredictionsInfo,
     replace_all: bool,
 ) -> Result<u64> {
     let mut store = Store::open(store_dir)?;
@@ -115,8 +114,9 @@ pub fn write_predictions(
 pub fn prediction_commits(
     store: &Store,
     sets: &[PredictionSet<'_>],
-    info: &serde_json::Value,
+    info: &PredictionsInfo,
 ) -> Result<Vec<PartitionCommit>> {
+    let info = serde_json::to_value(info).unwrap_or(serde_json::Value::Null);
     let mut commits = Vec::with_capacity(sets.len());
     for p in sets {
         let batch = predictions_batch(p)?;
@@ -151,10 +151,11 @@ pub fn write_training_outputs(
     store_dir: &Path,
     case_ids: &[i64],
     sides: &[SplitSide],
-    split_info: serde_json::Value,
+    split: &SplitSummary,
     sets: &[PredictionSet<'_>],
-    info: &serde_json::Value,
+    info: &PredictionsInfo,
 ) -> Result<()> {
+    let split_info = serde_json::to_value(split).unwrap_or(serde_json::Value::Null);
     let mut store = Store::open(store_dir)?;
     let mut commits = vec![splits_commit(&store, case_ids, sides, split_info)?];
     commits.extend(prediction_commits(&store, sets, info)?);
@@ -244,8 +245,7 @@ pub fn read_predictions(store_dir: &Path) -> Result<Vec<StoredPredictions>> {
     Ok(out)
 }
 
-/// Table name of the splits store.
-pub const SPLITS: &str = "splits";
+pub use dlc_core::tables::SPLITS;
 
 /// Which side of the protocol each case is on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -362,10 +362,11 @@ mod tests {
             case_ids: &[5, 9],
             probs: &probs,
         };
-        write_predictions(dir.path(), &[set("a"), set("b")], &serde_json::json!({"run": 1}), true).unwrap();
-        write_predictions(dir.path(), &[set("b")], &serde_json::json!({}), false).unwrap();
+        let info = PredictionsInfo { inputs: Default::default(), evaluated_from: None };
+        write_predictions(dir.path(), &[set("a"), set("b")], &info, true).unwrap();
+        write_predictions(dir.path(), &[set("b")], &info, false).unwrap();
         assert_eq!(read_predictions(dir.path()).unwrap().len(), 2, "partial write keeps the others");
-        write_predictions(dir.path(), &[set("a")], &serde_json::json!({}), true).unwrap();
+        write_predictions(dir.path(), &[set("a")], &info, true).unwrap();
         let back = read_predictions(dir.path()).unwrap();
         assert_eq!(back.len(), 1, "model b's partition is gone after a rewrite without it");
         assert_eq!((back[0].model.as_str(), back[0].selection.as_str()), ("a", "best_validation"));

@@ -16,6 +16,7 @@
 //! Distances are front-to-front (`|s_i − s_E|`); gaps subtract one vehicle length [`SceneConfig::length`].
 //! The ego's follower in its own lane is not among the seven neighbours, so it is unknown.
 
+use dlc_core::check::{Check, ConfigIssue, Issues};
 use serde::{Deserialize, Serialize};
 
 use crate::{DopLayout, ModelInput, N_FEATURES, N_STATS};
@@ -33,6 +34,23 @@ pub struct SceneConfig {
 impl Default for SceneConfig {
     fn default() -> Self {
         Self { t_h: 1.5, length: 5.0 }
+    }
+}
+
+impl Check for SceneConfig {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.require(
+            self.t_h.is_finite() && self.t_h >= 0.0,
+            "t_h",
+            format!("must be a finite number ≥ 0, found {}", self.t_h),
+        );
+        i.require(
+            self.length.is_finite() && self.length >= 0.0,
+            "length",
+            format!("must be a finite number ≥ 0, found {}", self.length),
+        );
+        i.into_vec()
     }
 }
 

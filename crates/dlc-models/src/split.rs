@@ -67,8 +67,8 @@ pub fn split_indices(
     let key = |i: usize| -> (u64, u64) {
         match kind {
             SplitKind::Random => (i as u64, 0),
-            SplitKind::Recording => (input.recording_ids[i] as u64, 0),
-            SplitKind::Vehicle => (input.recording_ids[i] as u64, input.track_ids[i] as u32 as u64),
+            SplitKind::Recording => (input.recording_id[i] as u64, 0),
+            SplitKind::Vehicle => (input.recording_id[i] as u64, input.track_id[i] as u32 as u64),
         }
     };
     let mut groups: BTreeMap<(u64, u64), Vec<usize>> = BTreeMap::new();
@@ -101,7 +101,7 @@ pub fn split_indices(
 pub fn oversample_lc(input: &ModelInput, train: &[usize], factor: usize) -> Vec<usize> {
     let mut out = Vec::with_capacity(train.len());
     for &i in train {
-        let reps = if input.labels.get(i).copied().unwrap_or(0) != 0 { factor.max(1) } else { 1 };
+        let reps = if input.label.get(i).copied().unwrap_or(0) != 0 { factor.max(1) } else { 1 };
         out.extend(std::iter::repeat_n(i, reps));
     }
     out
@@ -114,10 +114,10 @@ mod tests {
     fn toy(n: usize) -> ModelInput {
         let mut m = ModelInput::default();
         for i in 0..n {
-            m.labels.push((i % 5 == 0) as u8);
-            m.case_ids.push(i as i64);
-            m.recording_ids.push((i % 7) as u32 + 1);
-            m.track_ids.push((i % 23) as i32);
+            m.label.push((i % 5 == 0) as u8);
+            m.case_id.push(i as i64);
+            m.recording_id.push((i % 7) as u32 + 1);
+            m.track_id.push((i % 23) as i32);
         }
         m
     }

@@ -57,10 +57,10 @@ pub fn lane_change_problem(n: usize, recordings: u32, seed: u64) -> ModelInput {
         dop[3 * N_STATS] = v_e as f32; // ego v_lon mean (paper layout)
         dop[6 * N_STATS] = (d_p - 4.5) as f32; // ego dhw mean
         m.dop.extend_from_slice(&dop);
-        m.labels.push(label);
-        m.case_ids.push(i as i64);
-        m.recording_ids.push((i as u32 / 7) % recordings.max(1) + 1);
-        m.track_ids.push((i % 40) as i32 + 1);
+        m.label.push(label);
+        m.case_id.push(i as i64);
+        m.recording_id.push((i as u32 / 7) % recordings.max(1) + 1);
+        m.track_id.push((i % 40) as i32 + 1);
     }
     m
 }

@@ -20,8 +20,8 @@ fn fit_and_score(model: &mut dyn Model) -> (f64, f64) {
     let (train, test) = (data.select(&s.train), data.select(&s.test));
     let report = model.fit(FitData::train(&train), &|_| {}).unwrap();
     assert_eq!(report.curves.len(), 1);
-    let acc = accuracy(&model.predict_proba(&test).unwrap(), &test.labels);
-    (acc, majority(&test.labels))
+    let acc = accuracy(&model.predict_proba(&test).unwrap(), &test.label);
+    (acc, majority(&test.label))
 }
 
 #[test]
@@ -78,7 +78,15 @@ fn baselines_save_and_reload_to_identical_predictions() {
         let path = dir.path().join(m.kind());
         m.save(&path).unwrap();
         m.save(&path).unwrap(); // replacing an existing directory
-        let back = load_baseline(&path).unwrap();
+        let back: Box<dyn Model> = match m.kind().as_str() {
+            dlc_models::logistic::KIND => Box::new(LogisticModel::load(&path).unwrap()),
+            dlc_models::forest::KIND => Box::new(ForestModel::load(&path).unwrap()),
+            dlc_models::gap::KIND => Box::new(GapModel::load(&path).unwrap()),
+            other => {
+                assert_eq!(other, dlc_models::mobil::KIND);
+                Box::new(MobilModel::load(&path).unwrap())
+            }
+        };
         assert_eq!(back.kind(), m.kind());
         assert_eq!(back.predict_proba(&data).unwrap(), m.predict_proba(&data).unwrap(), "{}", m.kind());
         assert!(back.fit_report().is_some());
@@ -96,13 +104,13 @@ fn recording_and_vehicle_splits_never_share_groups() {
     let data = lane_change_problem(700, 9, 7);
     for seed in 0..5 {
         let s = split(&data, SplitKind::Recording, 0.2, seed).unwrap();
-        let a: BTreeSet<u32> = s.train.iter().map(|&i| data.recording_ids[i]).collect();
-        let b: BTreeSet<u32> = s.test.iter().map(|&i| data.recording_ids[i]).collect();
+        let a: BTreeSet<u32> = s.train.iter().map(|&i| data.recording_id[i]).collect();
+        let b: BTreeSet<u32> = s.test.iter().map(|&i| data.recording_id[i]).collect();
         assert!(a.is_disjoint(&b) && !a.is_empty() && !b.is_empty());
         assert_eq!(s.train.len() + s.test.len(), data.len());
 
         let v = split(&data, SplitKind::Vehicle, 0.2, seed).unwrap();
-        let key = |i: &usize| (data.recording_ids[*i], data.track_ids[*i]);
+        let key = |i: &usize| (data.recording_id[*i], data.track_id[*i]);
         let a: BTreeSet<_> = v.train.iter().map(key).collect();
         let b: BTreeSet<_> = v.test.iter().map(key).collect();
         assert!(a.is_disjoint(&b) && !b.is_empty());
@@ -111,8 +119,8 @@ fn recording_and_vehicle_splits_never_share_groups() {
         let val = split_indices(&data, &s.train, SplitKind::Recording, 0.2, seed).unwrap();
         let train_set: BTreeSet<usize> = s.train.iter().copied().collect();
         assert!(val.test.iter().chain(&val.train).all(|i| train_set.contains(i)));
-        let a: BTreeSet<u32> = val.train.iter().map(|&i| data.recording_ids[i]).collect();
-        let b: BTreeSet<u32> = val.test.iter().map(|&i| data.recording_ids[i]).collect();
+        let a: BTreeSet<u32> = val.train.iter().map(|&i| data.recording_id[i]).collect();
+        let b: BTreeSet<u32> = val.test.iter().map(|&i| data.recording_id[i]).collect();
         assert!(a.is_disjoint(&b));
     }
 }
@@ -124,7 +132,7 @@ fn oversampling_touches_training_only() {
     let over = oversample_lc(&data, &s.train, 16);
     let test_set: BTreeSet<usize> = s.test.iter().copied().collect();
     assert!(over.iter().all(|i| !test_set.contains(i)));
-    let lc = s.train.iter().filter(|&&i| data.labels[i] != 0).count();
+    let lc = s.train.iter().filter(|&&i| data.label[i] != 0).count();
     assert_eq!(over.len(), s.train.len() + 15 * lc);
     assert_eq!(s.test.len(), split(&data, SplitKind::Recording, 0.2, 1).unwrap().test.len());
 }
@@ -140,12 +148,16 @@ fn predictions_store_round_trip() {
         case_ids: &[10, 11],
         probs: &probs,
     };
-    let rows = write_predictions(dir.path(), &[set], &serde_json::json!({"run": "t"}), true).unwrap();
+    let mut inputs = dlc_models::Generations::new();
+    inputs.entry("features".into()).or_default().insert("01".into(), 7);
+    let info = dlc_models::PredictionsInfo { inputs, evaluated_from: Some("elsewhere".into()) };
+    let rows = write_predictions(dir.path(), &[set], &info, true).unwrap();
     assert_eq!(rows, 2);
     let store = dlc_store::Store::open_read(dir.path()).unwrap();
     let part = store.partition(PREDICTIONS, "mobil-test-max_test_over_steps").unwrap();
     assert_eq!(part.info["selection"], "max_test_over_steps");
-    assert_eq!(part.info["run"], "t");
+    assert_eq!(part.info["inputs"]["features"]["01"], 7);
+    assert_eq!(part.info["evaluated_from"], "elsewhere");
     let files = store.partition_files(PREDICTIONS, "mobil-test-max_test_over_steps").unwrap();
     let batches = dlc_store::read_parquet_file(&files[0]).unwrap();
     assert_eq!(batches[0].schema(), predictions_schema());
@@ -160,7 +172,7 @@ fn bad_inputs_are_errors_not_panics() {
     data.factors.pop();
     assert!(LogisticModel::new(LogisticConfig::default()).fit(FitData::train(&data), &|_| {}).is_err());
     let mut data = lane_change_problem(20, 2, 1);
-    data.labels[0] = 9;
+    data.label[0] = 9;
     assert!(GapModel::new(GapConfig::default()).fit(FitData::train(&data), &|_| {}).is_err());
     assert!(
         ForestModel::new(ForestConfig { n_trees: 0, ..ForestConfig::default() })

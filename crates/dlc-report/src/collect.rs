@@ -9,9 +9,13 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
+use dlc_core::tables::{CASES, FEATURES};
 use dlc_highd::load::{LoadedRecording, SeriesColumn, load_recording};
 use dlc_label::schema::{CaseRecord, EventRecord, read_cases, read_events};
-use dlc_models::{FitReport, Selection, StoredPredictions, read_predictions};
+use dlc_models::{
+    Generations, ModelFileHead, PredictionsInfo, Selection, StoredPredictions, TRAIN_SUMMARY, TrainSummary,
+    read_predictions,
+};
 use dlc_store::Store;
 use serde::Serialize;
 
@@ -25,9 +29,6 @@ use crate::figures::{
 };
 use crate::impact::{FollowerObs, ImpactCase, ImpactGroup, ImpactTable};
 use crate::metrics::{BootstrapCi, Metrics, bootstrap, mcnemar};
-
-/// File name of the training summary `dlc train` writes into the model folder.
-pub const TRAIN_SUMMARY: &str = "train.json";
 
 /// What the report needs beyond the stores.
 #[derive(Debug, Clone)]
@@ -57,58 +58,10 @@ pub struct BuiltReport {
     pub metrics: serde_json::Value,
 }
 
-/// A readable name for each model of `dlc train`.
-pub fn display_name(model: &str) -> String {
-    match model {
-        "dsa_dlc" => "DSA-DLC (DS of the ego and surrounding vehicles)".into(),
-        "dsa_dlc_no_ego_ds" => "DSA-DLC without DS of the ego vehicle".into(),
-        "dsa_dlc_no_surround_ds" => "DSA-DLC without DS of surrounding vehicles".into(),
-        "dsa_dlc_no_ds" => "DSA-DLC without any DS".into(),
-        "logistic" => "Logistic regression (linfa)".into(),
-        "random_forest" => "Random forest (smartcore)".into(),
-        "gap_acceptance" => "Gap acceptance (Ahmed 1996)".into(),
-        "mobil" => "MOBIL (IDM)".into(),
-        other => other.into(),
-    }
-}
-
-/// Position of a model in report order (unknown names last).
-fn model_rank(model: &str) -> usize {
-    let order = dlc_models::MODEL_NAMES;
-    order.iter().position(|m| *m == model).unwrap_or(order.len())
-}
-
-/// Per-model facts `dlc train` records in `<models>/train.json`.
-#[derive(Debug, Clone, Default, serde::Deserialize)]
-struct TrainRow {
-    model: String,
-    selection: String,
-    params: usize,
-    seconds: f64,
-}
-
-#[derive(Debug, Clone, Default, serde::Deserialize)]
-struct TrainSummary {
-    #[serde(default)]
-    models: Vec<TrainRow>,
-    #[serde(default)]
-    config: serde_json::Value,
-}
-
 /// The generations of the `features` and `cases` partitions of a store: recorded with the predictions at
 /// training time and compared by the report, so predictions are never joined with relabelled cases.
-pub fn input_generations(store_dir: &Path) -> Result<serde_json::Value> {
-    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
-    let gens = |t: &str| -> BTreeMap<String, u64> {
-        store
-            .table(t)
-            .map(|t| t.partitions.iter().map(|(k, p)| (k.clone(), p.generation)).collect())
-            .unwrap_or_default()
-    };
-    Ok(serde_json::json!({
-        "features": gens(dlc_features::tables::FEATURES),
-        "cases": gens(dlc_label::schema::CASES),
-    }))
+fn input_generations(store: &Store) -> Generations {
+    dlc_store::generations(store, &[FEATURES, CASES])
 }
 
 fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {
@@ -126,11 +79,7 @@ fn read_json_file<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
 
 /// The training curves of a saved model (`report.curves` of its `model.json`), empty when absent.
 fn model_curves(dir: &Path) -> Vec<Curve> {
-    let path = dir.join(dlc_models::MODEL_JSON);
-    let Ok(v) = read_json_file::<serde_json::Value>(&path) else { return Vec::new() };
-    let Some(r) = v.get("report").and_then(|r| serde_json::from_value::<FitReport>(r.clone()).ok()) else {
-        return Vec::new();
-    };
+    let Ok(ModelFileHead { report: Some(r), .. }) = ModelFileHead::read(dir) else { return Vec::new() };
     r.curves
         .iter()
         .map(|e| Curve {
@@ -169,9 +118,10 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             store_dir.display()
         )));
     }
-    let current = input_generations(store_dir)?;
+    let current = input_generations(&store);
     for p in &preds {
-        if p.info.get("inputs") != Some(&current) {
+        let info: Option<PredictionsInfo> = serde_json::from_value(p.info.clone()).ok();
+        if info.map(|i| i.inputs) != Some(current.clone()) {
             return Err(ReportError::Source(format!(
                 "{}: the test predictions of {} were made on features/cases that have changed since \
                  (relabelled or recomputed): re-run `dlc train`",
@@ -181,10 +131,7 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
         }
     }
     let cases = cases_by_id(&store)?;
-    let summary: TrainSummary = read_json_file(&models_dir.join(TRAIN_SUMMARY))?;
-    let split_info = store.partition(dlc_models::SPLITS, "all").map(|p| p.info.clone()).ok_or_else(|| {
-        ReportError::Source(format!("{}: no `splits` table (run `dlc train`)", store_dir.display()))
-    })?;
+    let summary: TrainSummary = TrainSummary::read(models_dir).map_err(|e| err("training summary", e))?;
     let truth_of = |p: &StoredPredictions| -> Result<Vec<u8>> {
         p.case_ids
             .iter()
@@ -201,12 +148,14 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             })
             .collect()
     };
-    let eval_every = summary.config.pointer("/dsa/eval_every_steps").and_then(|v| v.as_u64());
-
     // Report order: the paper's models, then the baselines; honest selection before `max_test_over_steps`.
     let mut preds = preds;
+    let row_of = |p: &StoredPredictions| {
+        summary.models.iter().find(|r| r.model == p.model && r.selection.name() == p.selection)
+    };
     preds.sort_by_key(|p| {
-        (model_rank(&p.model), p.model.clone(), p.selection == Selection::MaxTestOverSteps.name())
+        let rank = row_of(p).map(|r| r.rank).unwrap_or(usize::MAX);
+        (rank, p.model.clone(), p.selection == Selection::MaxTestOverSteps.name())
     });
     let mut models = Vec::new();
     let mut per_model_truth = Vec::new();
@@ -219,28 +168,27 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             None
         };
         let selection = selection_of(&p.selection).unwrap_or_default();
-        let row = summary.models.iter().find(|r| r.model == p.model && r.selection == p.selection);
-        let dir = if selection == Selection::MaxTestOverSteps {
-            models_dir.join(format!("{}.{}", p.model, p.selection))
-        } else {
-            models_dir.join(&p.model)
-        };
+        let row = row_of(p).ok_or_else(|| {
+            ReportError::Source(format!(
+                "{}: the test predictions of {} [{}] are not in {} (evaluated from another model folder? \
+                 re-run `dlc train`)",
+                store_dir.display(),
+                p.model,
+                p.selection,
+                models_dir.join(TRAIN_SUMMARY).display()
+            ))
+        })?;
         models.push(ModelResult {
             name: p.model.clone(),
-            display: display_name(&p.model),
+            display: row.display.clone(),
             selection: p.selection.clone(),
-            selection_label: match (selection, eval_every) {
-                (Selection::MaxTestOverSteps, Some(n)) => {
-                    format!("{}, test accuracy every {n} steps", selection.label())
-                }
-                _ => selection.label().to_string(),
-            },
+            selection_label: row.selection_label.clone(),
             uses_test: selection.uses_test(),
-            params: row.map(|r| r.params).unwrap_or(0),
-            fit_seconds: row.map(|r| r.seconds).unwrap_or(f64::NAN),
+            params: row.params,
+            fit_seconds: row.seconds,
             metrics,
             ci,
-            curves: model_curves(&dir),
+            curves: model_curves(&models_dir.join(&row.dir)),
         });
         per_model_truth.push(truth);
     }
@@ -286,13 +234,13 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
     };
 
     let (labelling, truth) = labelling_summary(store_dir)?;
-    let si = &split_info;
-    let split = si.get("kind").and_then(|v| v.as_str()).unwrap_or("unknown").to_string();
+    let si = &summary.split;
+    let split = si.kind.clone();
     let split_detail = format!(
         "test fraction {}, validation fraction {} of training; {} train, {} validation, {} test cases; seed {}",
-        si["test_fraction"], si["valid_fraction"], si["train"], si["validation"], si["test"], si["seed"]
+        si.test_fraction, si.valid_fraction, si.train, si.validation, si.test, si.seed
     );
-    let oversample_lc = si.get("oversample_lc").and_then(|v| v.as_u64()).unwrap_or(0) as usize;
+    let oversample_lc = si.oversample_lc;
 
     let data = ReportData {
         experiment: opts.experiment.clone(),
@@ -371,9 +319,7 @@ pub fn metrics_json(d: &ReportData) -> serde_json::Value {
 fn labelling_summary(store_dir: &Path) -> Result<(LabellingSummary, Option<TruthSummary>)> {
     let path = store_dir.join("labelling.json");
     let r: dlc_label::report::LabellingFile = read_json_file(&path)?;
-    let q = |q: &dlc_label::report::Quantiles| {
-        (q.n > 0).then_some(Quantiles { n: q.n as u64, median: q.median, p5: q.p5, p95: q.p95 })
-    };
+    let q = |q: &Quantiles| (q.n > 0).then_some(*q);
     let labelling = LabellingSummary {
         protocol: r.protocol.clone(),
         recordings: r.recordings.len(),
@@ -630,40 +576,25 @@ pub fn write_report(
     extra: &[(&str, Vec<u8>)],
 ) -> Result<ReportData> {
     let mut data = built.data.clone();
-    let mut result: Option<ReportData> = None;
-    dlc_models::write_model_dir(dir, |tmp| {
-        let inner = (|| -> Result<ReportData> {
-            if figures {
-                data.figures = draw_figures(tmp, store_dir, &data)?;
-            }
-            let write = |name: &str, text: &[u8]| {
-                let path: PathBuf = tmp.join(name);
-                std::fs::write(&path, text).map_err(|source| ReportError::Io {
-                    action: "writing",
-                    path,
-                    source,
-                })
-            };
-            write("report.md", crate::render::markdown(&data).as_bytes())?;
-            write("tables.tex", crate::render::latex(&data).as_bytes())?;
-            let mut json = serde_json::to_vec_pretty(&built.metrics).map_err(|e| err("metrics.json", e))?;
-            json.push(b'\n');
-            write("metrics.json", &json)?;
-            for (name, bytes) in extra {
-                write(name, bytes)?;
-            }
-            Ok(data.clone())
-        })();
-        match inner {
-            Ok(d) => {
-                result = Some(d);
-                Ok(())
-            }
-            Err(e) => Err(dlc_models::ModelError::Input(e.to_string())),
+    dlc_core::write_dir_atomic(dir, |tmp| -> Result<()> {
+        if figures {
+            data.figures = draw_figures(tmp, store_dir, &data)?;
         }
-    })
-    .map_err(|e| err(dir.display(), e))?;
-    result.ok_or_else(|| ReportError::Source("report not written".into()))
+        let write = |name: &str, text: &[u8]| {
+            let path: PathBuf = tmp.join(name);
+            std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
+        };
+        write("report.md", crate::render::markdown(&data).as_bytes())?;
+        write("tables.tex", crate::render::latex(&data).as_bytes())?;
+        let mut json = serde_json::to_vec_pretty(&built.metrics).map_err(|e| err("metrics.json", e))?;
+        json.push(b'\n');
+        write("metrics.json", &json)?;
+        for (name, bytes) in extra {
+            write(name, bytes)?;
+        }
+        Ok(())
+    })?;
+    Ok(data)
 }
 
 #[cfg(test)]

@@ -75,21 +75,7 @@ pub struct ImpactSection {
     pub table: ImpactTable,
 }
 
-/// Median and 5th / 95th percentiles of a sample.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Quantiles {
-    /// Sample size.
-    pub n: u64,
-    /// Median.
-    #[serde(with = "crate::nan_null")]
-    pub median: f64,
-    /// 5th percentile.
-    #[serde(with = "crate::nan_null")]
-    pub p5: f64,
-    /// 95th percentile.
-    #[serde(with = "crate::nan_null")]
-    pub p95: f64,
-}
+pub use dlc_core::Quantiles;
 
 /// What the labelling stage found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,16 +102,16 @@ pub struct TruthSummary {
     /// Labelled events matched to a ground-truth lane change.
     pub matched: u64,
     /// Share of ground-truth lane changes found.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub recall: f64,
     /// Share of labelled events that are real lane changes.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub precision: f64,
     /// Share of matched events with the right kind (discretionary / mandatory).
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub kind_accuracy: f64,
     /// Share of matched events with the right direction.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub direction_accuracy: f64,
     /// `|t_start error|`, s.
     pub start_error: Option<Quantiles>,

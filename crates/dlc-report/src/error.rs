@@ -44,6 +44,9 @@ pub enum ReportError {
     /// A store, model folder or labelling report could not be read (the message names it).
     #[error("{0}")]
     Source(String),
+    /// A file or directory written atomically failed.
+    #[error(transparent)]
+    Atomic(#[from] dlc_core::IoError),
     /// A file-system operation failed.
     #[error("{action} {}: {source}", path.display())]
     Io {

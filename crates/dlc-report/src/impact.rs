@@ -104,20 +104,20 @@ pub struct GroupImpact {
     /// Cases with rate below each of [`RATE_THRESHOLDS`].
     pub rate_below: [u64; 4],
     /// `rate_below / rated`.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub share_rate_below: [f64; 4],
     /// Cases with a classified safety impact (follower, finite TTCs): the safety denominator.
     pub classified: u64,
     /// Cases with positive, negative and no safety impact.
     pub safety_counts: [u64; 3],
     /// Share of positive safety impact.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub share_positive: f64,
     /// Share of negative safety impact.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub share_negative: f64,
     /// Share of no safety impact.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub share_none: f64,
     /// The rated speed change rates in case order (for the histogram).
     pub rates: Vec<f64>,

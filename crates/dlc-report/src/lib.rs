@@ -17,7 +17,6 @@ pub mod error;
 pub mod figures;
 pub mod impact;
 pub mod metrics;
-pub mod nan_null;
 pub mod render;
 
 pub use collect::{BuiltReport, ReportOptions, build_report, metrics_json, write_report};

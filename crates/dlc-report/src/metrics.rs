@@ -14,11 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ReportError, Result};
 
-/// Number of classes.
-pub const N_CLASSES: usize = 3;
-
-/// Names of the classes, indexed by label.
-pub const CLASS_NAMES: [&str; N_CLASSES] = ["keep", "left", "right"];
+pub use dlc_core::{CLASS_NAMES, N_CLASSES, SplitMix64};
 
 /// Confusion counts: `counts[real][predicted]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -104,27 +100,27 @@ pub struct Metrics {
     /// Confusion counts, row = real, column = predicted.
     pub confusion: [[u64; N_CLASSES]; N_CLASSES],
     /// Row-normalised confusion (NaN rows for classes without support).
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub row_normalised: [[f64; N_CLASSES]; N_CLASSES],
     /// Overall accuracy.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub accuracy: f64,
     /// Precision per class.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub precision: [f64; N_CLASSES],
     /// Recall per class (the diagonal of `row_normalised`).
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub recall: [f64; N_CLASSES],
     /// F1 per class.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub f1: [f64; N_CLASSES],
     /// Real cases per class.
     pub support: [u64; N_CLASSES],
     /// Mean F1 over classes with support.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub macro_f1: f64,
     /// Mean recall over classes with support.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub balanced_accuracy: f64,
 }
 
@@ -197,40 +193,6 @@ impl Metrics {
     }
 }
 
-/// SplitMix64 (Steele, Lea, Flood 2014): a small, fast generator with the same output on every machine.
-#[derive(Clone, Debug)]
-pub struct SplitMix64 {
-    state: u64,
-}
-
-impl SplitMix64 {
-    /// A generator seeded with `seed`.
-    pub fn new(seed: u64) -> SplitMix64 {
-        SplitMix64 { state: seed }
-    }
-
-    /// Next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.state = self.state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.state;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform integer in `0..n` without bias (Lemire's multiply-and-reject); `n` must be > 0.
-    pub fn below(&mut self, n: u64) -> u64 {
-        let mut m = u128::from(self.next_u64()) * u128::from(n);
-        if (m as u64) < n {
-            let threshold = n.wrapping_neg() % n;
-            while (m as u64) < threshold {
-                m = u128::from(self.next_u64()) * u128::from(n);
-            }
-        }
-        (m >> 64) as u64
-    }
-}
-
 /// Nominal coverage of the bootstrap intervals.
 pub const CI_LEVEL: f64 = 0.95;
 
@@ -242,39 +204,29 @@ pub struct BootstrapCi {
     /// Seed of the [`SplitMix64`] generator.
     pub seed: u64,
     /// Overall accuracy.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub accuracy: (f64, f64),
     /// Macro-F1.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub macro_f1: (f64, f64),
     /// Balanced accuracy.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub balanced_accuracy: (f64, f64),
     /// Precision per class.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub precision: [(f64, f64); N_CLASSES],
     /// Recall per class.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub recall: [(f64, f64); N_CLASSES],
     /// F1 per class.
-    #[serde(with = "crate::nan_null")]
+    #[serde(with = "dlc_core::nan_null")]
     pub f1: [(f64, f64); N_CLASSES],
 }
 
-/// Quantile `q` of sorted finite values by linear interpolation between order statistics: position
-/// `h = (m − 1)·q`, value `x[⌊h⌋] + (h − ⌊h⌋)·(x[⌊h⌋+1] − x[⌊h⌋])` (numpy's default, Hyndman–Fan type 7).
+/// Quantile `q` (0–1) of sorted finite values: numpy's linear percentile ([`dlc_core::percentile_sorted`]);
 /// NaN for an empty slice.
-pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
-    match sorted.len() {
-        0 => f64::NAN,
-        1 => sorted[0],
-        m => {
-            let h = (m - 1) as f64 * q.clamp(0.0, 1.0);
-            let lo = h.floor() as usize;
-            let hi = (lo + 1).min(m - 1);
-            sorted[lo] + (h - lo as f64) * (sorted[hi] - sorted[lo])
-        }
-    }
+fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    dlc_core::percentile_sorted(sorted, q * 100.0)
 }
 
 /// The central [`CI_LEVEL`] interval of the finite values (NaN values are skipped).

@@ -456,6 +456,16 @@ impl SimConfig {
     }
 }
 
+impl dlc_core::Check for SimConfig {
+    fn check(&self) -> Vec<dlc_core::ConfigIssue> {
+        match self.validate() {
+            Ok(()) => Vec::new(),
+            Err(SimError::ConfigValue { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
+            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -27,6 +27,9 @@ pub enum SimError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// Writing a file atomically failed.
+    #[error(transparent)]
+    Atomic(#[from] dlc_core::IoError),
     /// Serialising `simulation.json` failed.
     #[error("cannot serialise {}: {source}", path.display())]
     Json {

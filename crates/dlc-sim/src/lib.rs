@@ -84,8 +84,40 @@ pub fn simulate_recording(cfg: &SimConfig, id: u32, out_dir: &Path) -> Result<Re
 
 #[derive(Serialize)]
 struct SimulationJson<'a> {
+    version: u32,
     config: &'a SimConfig,
     summary: &'a SimSummary,
+}
+
+/// Version of the simulator's output: bump it when the same config produces other recordings, so that a
+/// stamped folder is simulated again.
+pub const SIM_STAGE_VERSION: u32 = 1;
+
+/// File that stamps a folder with the config (and stage version) of the completed simulation it holds.
+pub const STAMP_FILE: &str = "simulation.json";
+
+/// Why the folder `dir` must be simulated again for `cfg`, or None when its stamp records exactly this
+/// config and simulator version (its recordings are then those `cfg` produces).
+pub fn stamp_differs(dir: &Path, cfg: &SimConfig) -> Option<String> {
+    let Ok(bytes) = std::fs::read(dir.join(STAMP_FILE)) else {
+        return Some(format!("no {STAMP_FILE} in {}", dir.display()));
+    };
+    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else {
+        return Some(format!("{STAMP_FILE} is unreadable"));
+    };
+    if v.get("version").and_then(|x| x.as_u64()) != Some(u64::from(SIM_STAGE_VERSION)) {
+        return Some(format!("simulator version changed (now {SIM_STAGE_VERSION})"));
+    }
+    // Compare the JSON itself, so a key added to the simulator since (with its default) counts as a change.
+    if v.get("config") != serde_json::to_value(cfg).ok().as_ref() {
+        return Some("config changed".into());
+    }
+    None
+}
+
+/// Removes the stamp of `dir` (before simulating into it, so an interrupted run never looks complete).
+pub fn clear_stamp(dir: &Path) {
+    let _ = std::fs::remove_file(dir.join(STAMP_FILE));
 }
 
 /// Simulate cfg.recordings recordings into `out_dir` (created if missing), recordings in parallel with rayon.
@@ -109,9 +141,13 @@ pub fn simulate(
         })
         .collect::<Result<Vec<_>>>()?;
     let summary = SimSummary::from_recordings(per);
-    let path = out_dir.join("simulation.json");
-    let json = serde_json::to_vec_pretty(&SimulationJson { config: cfg, summary: &summary })
-        .map_err(|e| SimError::Json { path: path.clone(), source: e })?;
+    let path = out_dir.join(STAMP_FILE);
+    let json = serde_json::to_vec_pretty(&SimulationJson {
+        version: SIM_STAGE_VERSION,
+        config: cfg,
+        summary: &summary,
+    })
+    .map_err(|e| SimError::Json { path: path.clone(), source: e })?;
     output::write_atomic(path, &json)?;
     Ok(summary)
 }

@@ -1,13 +1,12 @@
 //! Writing a simulated recording as highD files (`NN_recordingMeta.csv`, `NN_tracksMeta.csv`, `NN_tracks.csv`)
 //! plus the ground truth `NN_laneChanges.csv`, with hand-rolled number formatting and atomic renames.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
+use dlc_core::AtomicFile;
 use std::path::{Path, PathBuf};
 
 use crate::config::SimConfig;
 use crate::engine::{FRAME_RATE, RecordingData, Row, TrackData};
-use crate::error::{Result, SimError};
+use crate::error::Result;
 use crate::rng::Rng;
 use crate::summary::{LaneStats, RecordingSummary, ThwHistogram};
 
@@ -25,28 +24,7 @@ pub use dlc_highd::columns::{
 /// profile starts and ends (zero lateral velocity at both): `startFrame − decisionFrame` = reactionDelay·25 and
 /// `endFrame − startFrame` = laneChangeDuration·25 (×0.8 for mandatory merges), rounded to frames. The style
 /// columns are in SI units (desiredSpeed in m/s, lookAhead in m).
-pub const LANE_CHANGE_COLUMNS: [&str; 20] = [
-    "trackId",
-    "decisionFrame",
-    "startFrame",
-    "crossFrame",
-    "endFrame",
-    "fromLaneId",
-    "toLaneId",
-    "direction",
-    "reason",
-    "desiredSpeed",
-    "timeGap",
-    "maxAcceleration",
-    "comfortableDeceleration",
-    "politeness",
-    "changingThreshold",
-    "keepRightBias",
-    "reactionDelay",
-    "laneChangeDuration",
-    "lookAhead",
-    "class",
-];
+pub use dlc_core::tables::truth::COLUMNS as LANE_CHANGE_COLUMNS;
 
 /// Appends `v` with exactly two decimals (half away from zero); never writes `-0.00`.
 pub fn push_f2(buf: &mut Vec<u8>, v: f64) {
@@ -88,39 +66,9 @@ fn push_header(buf: &mut Vec<u8>, cols: &[&str]) {
     buf.push(b'\n');
 }
 
-/// Writes a file through a temporary sibling name and renames it into place.
-pub(crate) struct AtomicFile {
-    tmp: PathBuf,
-    path: PathBuf,
-    w: BufWriter<File>,
-}
-
-impl AtomicFile {
-    pub(crate) fn create(path: PathBuf) -> Result<Self> {
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let tmp = path.with_file_name(format!(".{name}.tmp"));
-        let f = File::create(&tmp).map_err(|e| SimError::io(&tmp, e))?;
-        Ok(AtomicFile { tmp, path, w: BufWriter::with_capacity(1 << 20, f) })
-    }
-
-    pub(crate) fn write(&mut self, bytes: &[u8]) -> Result<()> {
-        self.w.write_all(bytes).map_err(|e| SimError::io(&self.tmp, e))
-    }
-
-    pub(crate) fn commit(self) -> Result<()> {
-        let AtomicFile { tmp, path, w } = self;
-        let f = w.into_inner().map_err(|e| SimError::io(&tmp, e.into_error()))?;
-        f.sync_all().ok();
-        drop(f);
-        std::fs::rename(&tmp, &path).map_err(|e| SimError::io(&path, e))
-    }
-}
-
 /// Writes `bytes` to `path` atomically.
 pub(crate) fn write_atomic(path: PathBuf, bytes: &[u8]) -> Result<()> {
-    let mut f = AtomicFile::create(path)?;
-    f.write(bytes)?;
-    f.commit()
+    Ok(dlc_core::write_atomic(&path, bytes)?)
 }
 
 /// Per-track derived metadata.

@@ -15,6 +15,9 @@ pub enum StoreError {
         /// The underlying error.
         source: std::io::Error,
     },
+    /// A file written atomically failed.
+    #[error(transparent)]
+    Atomic(#[from] dlc_core::IoError),
     /// The manifest could not be read or written.
     #[error("manifest {path}: {message}")]
     Manifest {

@@ -13,11 +13,13 @@
 //! by the next [`Store::open`] for writing. Readers (SQL, later stages) only read files the manifest names.
 
 pub mod error;
+pub mod lineage;
 pub mod manifest;
 pub mod parquet_io;
 pub mod sql;
 
 pub use error::{Result, StoreError};
+pub use lineage::{Freshness, Generations, StageInputs, StageRecord, generations};
 pub use manifest::{Manifest, Partition, PartitionCommit, Store, TableManifest, tmp_file, write_atomic};
 pub use parquet_io::{
     PartWriter, parquet_schema, read_parquet_columns, read_parquet_file, write_parquet_file,

@@ -304,14 +304,9 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
-/// Writes a whole file atomically: a temporary sibling, then a rename.
+/// Writes a whole file atomically: a temporary sibling, sync, then a rename ([`dlc_core::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension(format!("{}.tmp", std::process::id()));
-    if let Some(dir) = path.parent() {
-        fs::create_dir_all(dir).map_err(io("create directory", dir))?;
-    }
-    write_durable(&tmp, bytes)?;
-    fs::rename(&tmp, path).map_err(io("rename", &tmp))
+    Ok(dlc_core::write_atomic(path, bytes)?)
 }
 
 #[cfg(test)]

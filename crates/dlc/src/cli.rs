@@ -45,9 +45,9 @@ pub enum Command {
         /// Folder of model directories (default `<store>/models`).
         #[arg(long)]
         models: Option<PathBuf>,
-        /// Which cases to predict.
-        #[arg(long, value_enum, default_value = "test")]
-        cases: crate::commands::EvalCases,
+        /// Which cases to predict: `test`, `validation`, `train` or `all`.
+        #[arg(long, default_value = "test")]
+        cases: dlc_train::EvalCases,
         /// Only these models (names as in `dlc train`; repeatable).
         #[arg(long = "model")]
         only: Vec<String>,
@@ -65,6 +65,9 @@ pub enum Command {
         /// Print the plan only.
         #[arg(long)]
         dry_run: bool,
+        /// Print, per stage, why it runs or is skipped (its lineage compared with the store's).
+        #[arg(long)]
+        explain: bool,
     },
     /// Benchmarks against the named peers.
     Bench(BenchArgs),
@@ -85,13 +88,14 @@ pub struct ReportArgs {
     /// Experiment name printed in the header (default: the output folder's name).
     #[arg(long)]
     pub name: Option<String>,
-    /// Reference model of the McNemar tests and the impact analysis.
-    #[arg(long, default_value = "dsa_dlc")]
-    pub reference: String,
-    /// Bootstrap resamples (0 = no intervals).
-    #[arg(long, default_value_t = 1000)]
-    pub resamples: usize,
-    /// Seed of the bootstrap.
+    /// Reference model of the McNemar tests and the impact analysis (default: as in an experiment's
+    /// `[report]`, `dsa_dlc`).
+    #[arg(long)]
+    pub reference: Option<String>,
+    /// Bootstrap resamples (0 = no intervals; default as in `[report]`, 1000).
+    #[arg(long)]
+    pub resamples: Option<usize>,
+    /// Seed of the bootstrap (default 1).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Skip the figures.
@@ -121,15 +125,6 @@ pub struct IngestArgs {
     pub zstd_level: i32,
 }
 
-/// Protocols.
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum ProtocolArg {
-    /// The paper's text (SPEC §2–3).
-    Paper,
-    /// The authors' released code (SPEC §8).
-    Authors,
-}
-
 /// `dlc label`.
 #[derive(Debug, Args)]
 pub struct LabelArgs {
@@ -139,9 +134,9 @@ pub struct LabelArgs {
     /// Labelling config (TOML: a `[labelling]` table, or its keys at top level).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Protocol (overrides the config).
-    #[arg(long, value_enum)]
-    pub protocol: Option<ProtocolArg>,
+    /// Protocol, `paper` or `authors` (overrides the config).
+    #[arg(long)]
+    pub protocol: Option<dlc_core::Protocol>,
     /// Folder with the simulator's NN_laneChanges.csv files: compare detected events with them.
     #[arg(long)]
     pub truth: Option<PathBuf>,
@@ -159,9 +154,9 @@ pub struct FeaturesArgs {
     /// Features config (TOML: a `[features]` table, or its keys at top level).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Protocol (overrides the config).
-    #[arg(long, value_enum)]
-    pub protocol: Option<ProtocolArg>,
+    /// Protocol, `paper` or `authors` (overrides the config).
+    #[arg(long)]
+    pub protocol: Option<dlc_core::Protocol>,
     /// Recompute unchanged recordings.
     #[arg(long)]
     pub force: bool,

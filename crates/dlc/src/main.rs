@@ -1,5 +1,7 @@
-//! `dlc`: the command line over the dlc libraries (ingest, simulate, sql, bench).
+//! `dlc`: the command line over the dlc libraries; each subcommand maps its flags onto a library call and prints
+//! the result.
 
+mod build_info;
 mod cli;
 mod commands;
 mod progress;

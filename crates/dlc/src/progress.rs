@@ -90,3 +90,55 @@ impl Stages {
         let _ = self.multi.clear();
     }
 }
+
+/// Training progress: one epoch bar per iterative model (hidden with `quiet`), the split on stderr.
+pub struct TrainBars {
+    quiet: bool,
+    bar: std::sync::Mutex<Option<ProgressBar>>,
+}
+
+impl TrainBars {
+    /// Bars for one training or evaluation run.
+    pub fn new(quiet: bool) -> Self {
+        Self { quiet, bar: std::sync::Mutex::new(None) }
+    }
+}
+
+impl dlc_train::Progress for TrainBars {
+    fn split(&self, s: &dlc_models::SplitSummary, oversampled: usize) {
+        if !self.quiet {
+            eprintln!(
+                "split {}: {} train cases ({oversampled} after ×{} lane-change oversampling), {} validation, {} test",
+                s.kind, s.train, s.oversample_lc, s.validation, s.test
+            );
+        }
+    }
+
+    fn model_started(&self, name: &str, epochs: Option<usize>) {
+        let pb = count(epochs.unwrap_or(1) as u64, self.quiet || epochs.is_none(), name);
+        if let Ok(mut b) = self.bar.lock() {
+            *b = Some(pb);
+        }
+    }
+
+    fn epoch(&self, name: &str, e: &dlc_models::EpochStats) {
+        if let Ok(b) = self.bar.lock()
+            && let Some(pb) = b.as_ref()
+        {
+            pb.set_position(e.epoch as u64);
+            pb.set_message(format!(
+                "{name} loss {:.4} valid acc {:.3}",
+                e.train_loss,
+                e.valid_accuracy.unwrap_or(f64::NAN)
+            ));
+        }
+    }
+
+    fn model_finished(&self, _name: &str) {
+        if let Ok(mut b) = self.bar.lock()
+            && let Some(pb) = b.take()
+        {
+            pb.finish_and_clear();
+        }
+    }
+}

@@ -9,7 +9,7 @@ use std::path::Path;
 
 use anyhow::Result;
 
-use super::run::Experiment;
+use dlc_train::Experiment;
 
 /// The workspace lock file, embedded at build time so the manifest names the versions actually compiled in.
 const CARGO_LOCK: &str = include_str!("../../../../Cargo.lock");
@@ -92,7 +92,7 @@ pub fn manifest(
         "experiment": exp.name,
         "seed": exp.seed,
         "config_file": config_path.display().to_string(),
-        "config_hash": dlc_highd::hash::hash_bytes(&config_bytes),
+        "config_hash": dlc_core::hash_bytes(&config_bytes),
         "config": exp.effective(),
         "inputs": inputs,
         "store": store_dir.display().to_string(),

@@ -15,8 +15,6 @@ use anyhow::Result;
 
 use crate::cli::{Cli, Command};
 
-pub use train::EvalCases;
-
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     if let Some(n) = cli.threads {
@@ -33,25 +31,15 @@ pub fn run(cli: Cli) -> Result<()> {
         Command::Report(a) => report::run(a),
         Command::Sql(a) => sql::run(a),
         Command::Simulate(a) => simulate::run(a, cli.quiet),
-        Command::Run { experiment, dry_run } => run::run(&experiment, dry_run, cli.quiet),
+        Command::Run { experiment, dry_run, explain } => run::run(&experiment, dry_run, explain, cli.quiet),
         Command::Bench(a) => bench::run(a, cli.quiet),
     }
 }
 
-/// Reads the `[section]` table of a TOML file (or, when it has none, its top-level keys) as `T`; unknown keys
-/// and bad values are errors naming the file.
-pub fn read_section<T: serde::de::DeserializeOwned>(path: &std::path::Path, section: &str) -> Result<T> {
-    use anyhow::Context;
-    let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
-    let value: toml::Table = toml::from_str(&text).with_context(|| format!("parse {}", path.display()))?;
-    let table = match value.get(section) {
-        Some(toml::Value::Table(t)) => t.clone(),
-        _ => value,
-    };
-    toml::from_str(&toml::to_string(&table)?)
-        .with_context(|| format!("config {}: [{section}]", path.display()))
-}
-
+/// Sets the number of worker threads of rayon's global pool (every parallel stage); once, before any work.
 fn rayon_threads(n: usize) -> Result<()> {
-    dlc_highd::tracks::set_threads(n).map_err(|e| anyhow::anyhow!("--threads {n}: {e}"))
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n.max(1))
+        .build_global()
+        .map_err(|e| anyhow::anyhow!("--threads {n}: {e}"))
 }

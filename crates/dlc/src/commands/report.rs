@@ -13,7 +13,7 @@ pub fn run(a: ReportArgs) -> Result<()> {
     let protocol = dlc_store::Store::open_read(&a.store)
         .ok()
         .and_then(|s| {
-            s.table(dlc_features::tables::FEATURES)?
+            s.table(dlc_core::tables::FEATURES)?
                 .partitions
                 .values()
                 .next()?
@@ -23,12 +23,13 @@ pub fn run(a: ReportArgs) -> Result<()> {
                 .map(str::to_string)
         })
         .unwrap_or_else(|| "unknown".into());
+    let defaults = dlc_train::ReportSection::default();
     let opts = dlc_report::ReportOptions {
         experiment: name,
         data_source: format!("store {}", a.store.display()),
         protocol,
-        reference: a.reference.clone(),
-        bootstrap_resamples: a.resamples,
+        reference: a.reference.clone().unwrap_or(defaults.reference),
+        bootstrap_resamples: a.resamples.unwrap_or(defaults.bootstrap_resamples),
         seed: a.seed,
         figures: !a.no_figures,
     };

@@ -1,173 +1,20 @@
 //! `dlc run <experiment.toml>`: one config drives every stage: simulate (or a highD folder) → ingest →
 //! label → features → train (every model, test predictions) → report (`reports/<name>/`: report.md,
-//! tables.tex, figures, metrics.json, manifest.json). The whole file is validated before any work. Each stage
-//! skips work whose inputs and config section are unchanged (simulation stamp, ingest content hashes,
-//! labelling/features config hashes and store generations, the train stage's key in `<store>/stages.json`),
-//! so a changed `[train]` retrains without relabelling, and a killed run resumes at the unfinished stage.
+//! tables.tex, figures, metrics.json, manifest.json). The whole file is checked before any work
+//! (`dlc_train::Experiment`). Each stage skips work whose lineage is unchanged (the simulation stamp, ingest
+//! content hashes, the labelling/features partition lineage, the train stage record in `stages.json`), so a
+//! changed `[train]` retrains without relabelling and a killed run resumes at the unfinished stage;
+//! `--explain` prints, per stage, why it ran or was skipped.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use anyhow::{Context, Result, bail};
-use serde::{Deserialize, Serialize};
+use anyhow::Result;
+use dlc_train::{Experiment, Source};
 
-use crate::commands::train::{TrainConfig, TrainedModel, train, train_is_current};
-use crate::progress;
-
-/// Where the recordings come from.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
-#[serde(rename_all = "snake_case")]
-pub enum Source {
-    /// The built-in simulator writes them into `data.dir`.
-    Simulate,
-    /// A highD folder (`data.dir`, e.g. `datasets/highd/data`).
-    Highd,
-}
-
-/// `[data]`.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct DataSection {
-    /// Source of the recordings.
-    pub source: Source,
-    /// Folder of `NN_*.csv` files.
-    pub dir: PathBuf,
-    /// Recording selection, e.g. `"1-57"`.
-    #[serde(default)]
-    pub recordings: Option<String>,
-}
-
-/// `[ingest]`.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct IngestSection {
-    /// Store directory.
-    pub store: PathBuf,
-    /// Consistency errors as warnings.
-    #[serde(default)]
-    pub lenient: bool,
-    /// zstd level.
-    #[serde(default = "default_level")]
-    pub zstd_level: i32,
-}
-
-fn default_level() -> i32 {
-    1
-}
-
-/// A whole experiment file.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct Experiment {
-    /// Name (report folder).
-    pub name: String,
-    /// Seed of every random choice: overrides `simulate.seed`, `train.seed`, `train.dsa.seed`,
-    /// `train.random_forest.seed` and seeds the report's bootstrap.
-    pub seed: u64,
-    /// Input data.
-    pub data: DataSection,
-    /// Simulator settings (used when `data.source = "simulate"`).
-    #[serde(default)]
-    pub simulate: Option<dlc_sim::SimConfig>,
-    /// Ingest settings.
-    pub ingest: IngestSection,
-    /// Labelling settings (SPEC defaults when absent).
-    #[serde(default)]
-    pub labelling: dlc_label::LabelConfig,
-    /// Feature settings (SPEC defaults when absent).
-    #[serde(default)]
-    pub features: dlc_features::FeaturesConfig,
-    /// Models and protocol (defaults when absent: every model, recording split, 50 epochs).
-    #[serde(default)]
-    pub train: TrainConfig,
-    /// Report settings.
-    #[serde(default)]
-    pub report: ReportSection,
-}
-
-/// `[report]`.
-#[derive(Debug, Clone, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ReportSection {
-    /// Output folder (default `reports/<name>`).
-    pub dir: Option<PathBuf>,
-    /// Bootstrap resamples of the 95 % intervals (0 = none).
-    pub bootstrap_resamples: usize,
-    /// Draw the figures (PNG and SVG).
-    pub figures: bool,
-    /// Reference model of the McNemar tests and the impact analysis.
-    pub reference: String,
-}
-
-impl Default for ReportSection {
-    fn default() -> Self {
-        Self { dir: None, bootstrap_resamples: 1000, figures: true, reference: "dsa_dlc".into() }
-    }
-}
-
-impl Experiment {
-    /// Parses and validates an experiment file; paths are relative to the current directory.
-    pub fn load(path: &Path) -> Result<Experiment> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("read {}", path.display()))?;
-        let exp: Experiment =
-            toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        if let Some(sim) = &exp.simulate {
-            sim.validate().with_context(|| format!("{}: [simulate]", path.display()))?;
-        }
-        if exp.data.source == Source::Simulate && exp.simulate.is_none() {
-            bail!("{}: data.source = \"simulate\" needs a [simulate] section", path.display());
-        }
-        if let Some(sel) = &exp.data.recordings {
-            dlc_highd::parse_selection(sel)?;
-        }
-        exp.labelling.validate().with_context(|| format!("{}: [labelling]", path.display()))?;
-        exp.features.validate().with_context(|| format!("{}: [features]", path.display()))?;
-        exp.train.validate().with_context(|| format!("{}: [train]", path.display()))?;
-        let cfg = exp.train_config();
-        cfg.dsa.check().with_context(|| format!("{}: [train.dsa]", path.display()))?;
-        cfg.logistic.check().with_context(|| format!("{}: [train.logistic]", path.display()))?;
-        cfg.random_forest.check().with_context(|| format!("{}: [train.random_forest]", path.display()))?;
-        if !cfg.models.contains(&exp.report.reference) && !cfg.models.is_empty() {
-            bail!(
-                "{}: report.reference = \"{}\" is not among train.models ({})",
-                path.display(),
-                exp.report.reference,
-                cfg.models.join(", ")
-            );
-        }
-        Ok(exp)
-    }
-
-    /// The `[train]` section with the experiment seed applied.
-    pub fn train_config(&self) -> TrainConfig {
-        self.train.clone().seeded(self.seed)
-    }
-
-    /// The config as run: the experiment seed applied everywhere it overrides a section's own seed.
-    pub fn effective(&self) -> Experiment {
-        let mut e = self.clone();
-        e.train = self.train_config();
-        if let Some(sim) = e.simulate.as_mut() {
-            sim.seed = self.seed;
-        }
-        e
-    }
-
-    /// The report folder.
-    pub fn report_dir(&self) -> PathBuf {
-        self.report.dir.clone().unwrap_or_else(|| PathBuf::from("reports").join(&self.name))
-    }
-}
-
-/// True when `dir/simulation.json` records exactly `cfg` (the output of an earlier, completed run).
-fn simulation_unchanged(dir: &Path, cfg: &dlc_sim::SimConfig) -> bool {
-    let Ok(bytes) = std::fs::read(dir.join("simulation.json")) else { return false };
-    let Ok(v) = serde_json::from_slice::<serde_json::Value>(&bytes) else { return false };
-    // Compare the JSON itself, so a key added to the simulator since (with its default) counts as a change.
-    serde_json::to_value(cfg).is_ok_and(|now| v["config"] == now)
-}
+use crate::progress::{self, TrainBars};
 
 /// Wall seconds per stage, for the manifest.
-#[derive(Debug, Default, Serialize)]
+#[derive(Debug, Default)]
 struct Timings(Vec<(String, f64)>);
 
 impl Timings {
@@ -179,27 +26,32 @@ impl Timings {
     }
 }
 
-pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
-    let exp = Experiment::load(path)?;
-    let train_cfg = exp.train_config();
-    let source = match exp.data.source {
-        Source::Simulate => format!("simulate → {}", exp.data.dir.display()),
-        Source::Highd => format!("read highD from {}", exp.data.dir.display()),
-    };
-    let store_dir = exp.ingest.store.clone();
-    let plan = [
-        source,
-        format!("ingest → {}", store_dir.display()),
-        format!("label ({} protocol)", exp.labelling.protocol.name()),
-        format!("features ({} protocol)", exp.features.protocol.name()),
+/// The numbered plan `dlc run` prints before it starts.
+fn plan(exp: &Experiment) -> Vec<String> {
+    let train = exp.train_config();
+    vec![
+        match exp.data.source {
+            Source::Simulate => format!("simulate → {}", exp.data.dir.display()),
+            Source::Highd => format!("read highD from {}", exp.data.dir.display()),
+        },
+        format!("ingest → {}", exp.ingest.store.display()),
+        format!("label ({} protocol)", exp.labelling.protocol),
+        format!("features ({} protocol)", exp.features.protocol),
         format!(
             "train {} ({} split, {} epochs)",
-            train_cfg.models.join(", "),
-            train_cfg.split.name(),
-            train_cfg.dsa.epochs
+            train.models.join(", "),
+            train.split.name(),
+            train.dsa.epochs
         ),
         format!("report → {}", exp.report_dir().display()),
-    ];
+    ]
+}
+
+pub fn run(path: &Path, dry_run: bool, explain: bool, quiet: bool) -> Result<()> {
+    let exp = Experiment::load(path)?;
+    let train_cfg = exp.train_config();
+    let store_dir = exp.ingest.store.clone();
+    let plan = plan(&exp);
     println!("experiment {} (seed {}):", exp.name, exp.seed);
     for (i, p) in plan.iter().enumerate() {
         println!("  {}. {p}", i + 1);
@@ -208,34 +60,44 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
         return Ok(());
     }
     let stages = progress::Stages::new(plan.len() as u64, quiet);
+    let why = |stage: &str, line: &str| {
+        if explain {
+            stages.println(format!("explain {stage}: {line}"));
+        }
+    };
     let mut timings = Timings::default();
     let t_all = std::time::Instant::now();
 
     stages.next(if exp.data.source == Source::Simulate { "simulate" } else { "data" });
-    if let (Source::Simulate, Some(sim)) = (exp.data.source, &exp.simulate) {
-        let cfg = dlc_sim::SimConfig { seed: exp.seed, ..sim.clone() };
-        if simulation_unchanged(&exp.data.dir, &cfg) {
-            stages.println(format!(
-                "simulate: unchanged ({} has this config's output)",
-                exp.data.dir.display()
-            ));
-        } else {
-            timings.time("simulate", || {
-                // A stale stamp must not survive a run that is interrupted half-way.
-                let _ = std::fs::remove_file(exp.data.dir.join("simulation.json"));
-                let pb = stages.count(cfg.recordings as u64, "simulate");
-                let summary = dlc_sim::simulate(&cfg, &exp.data.dir, &|_| pb.inc(1))?;
-                pb.finish_and_clear();
+    match exp.sim_config() {
+        Some(cfg) => match dlc_sim::stamp_differs(&exp.data.dir, &cfg) {
+            None => {
+                why("simulate", "skipped: the folder's stamp records this config and simulator version");
                 stages.println(format!(
-                    "simulated {} recordings: {} vehicles, {} lane changes",
-                    summary.recordings.len(),
-                    summary.total.vehicles,
-                    summary.total.lane_changes
+                    "simulate: unchanged ({} has this config's output)",
+                    exp.data.dir.display()
                 ));
-                Ok(())
-            })?;
-        }
+            }
+            Some(reason) => {
+                why("simulate", &format!("runs: {reason}"));
+                timings.time("simulate", || {
+                    dlc_sim::clear_stamp(&exp.data.dir);
+                    let pb = stages.count(cfg.recordings as u64, "simulate");
+                    let summary = dlc_sim::simulate(&cfg, &exp.data.dir, &|_| pb.inc(1))?;
+                    pb.finish_and_clear();
+                    stages.println(format!(
+                        "simulated {} recordings: {} vehicles, {} lane changes",
+                        summary.recordings.len(),
+                        summary.total.vehicles,
+                        summary.total.lane_changes
+                    ));
+                    Ok(())
+                })?;
+            }
+        },
+        None => why("data", &format!("highD recordings are read from {}", exp.data.dir.display())),
     }
+
     stages.next("ingest");
     let selection = exp.data.recordings.as_deref().map(dlc_highd::parse_selection).transpose()?;
     let recs = dlc_highd::discover(&exp.data.dir, selection.as_ref())?;
@@ -251,6 +113,7 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
         pb.finish_and_clear();
         Ok(report)
     })?;
+    why("ingest", "a recording is re-ingested when the content hash of one of its three files changed");
     stages.println(report.to_string().trim_end());
 
     stages.next("label");
@@ -261,29 +124,42 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
         pb.finish_and_clear();
         Ok(labels)
     })?;
+    for line in &labels.reasons {
+        why("label", line);
+    }
     stages.println(labels.to_string().trim_end());
 
     stages.next("features");
     let features = timings.time("features", || {
         let n_cases: u64 = labels.totals.cases.values().sum();
         let pb = stages.count(n_cases, "features");
-        let f = dlc_features::compute_features(&store_dir, &exp.features, &|n| pb.inc(n))?;
+        let f = dlc_features::compute_features(&store_dir, &exp.features, false, &|n| pb.inc(n))?;
         pb.finish_and_clear();
         Ok(f)
     })?;
+    for line in features.explain() {
+        why("features", &line);
+    }
     stages.println(features.to_string().trim_end());
 
     stages.next("train");
-    let models_dir = train_cfg.model_dir.clone().unwrap_or_else(|| store_dir.join("models"));
-    if train_is_current(&store_dir, &train_cfg)? {
+    let models_dir = train_cfg.model_root(&store_dir);
+    let freshness = dlc_train::train_freshness(&store_dir, &train_cfg)?;
+    if freshness.is_current() {
+        why("train", &format!("skipped: {}", freshness.explain()));
         stages.println("train: unchanged (same [train] config, seed and features)");
     } else {
-        let rows: Vec<TrainedModel> =
-            timings.time("train", || stages.suspend(|| train(&store_dir, &train_cfg, quiet)))?;
-        stages.suspend(|| super::train::print(&rows));
+        why("train", &format!("runs: {}", freshness.explain()));
+        let bars = TrainBars::new(quiet);
+        let trained = timings.time("train", || {
+            Ok(stages
+                .suspend(|| dlc_train::train(&store_dir, &train_cfg, &bars, crate::build_info::COMMIT))?)
+        })?;
+        stages.suspend(|| super::train::print(&trained.summary.models));
     }
 
     stages.next("report");
+    why("report", "always rebuilt from the stores (metrics, tables, figures)");
     let out = exp.report_dir();
     let opts = dlc_report::ReportOptions {
         experiment: exp.name.clone(),
@@ -291,10 +167,7 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
             Source::Simulate => format!("simulated (dlc-sim) in {}", exp.data.dir.display()),
             Source::Highd => format!("highD at {}", exp.data.dir.display()),
         },
-        protocol: match (exp.labelling.protocol.name(), exp.features.protocol.name()) {
-            (l, f) if l == f => l.to_string(),
-            (l, f) => format!("labelling {l}, features {f}"),
-        },
+        protocol: exp.protocol_label(),
         reference: exp.report.reference.clone(),
         bootstrap_resamples: exp.report.bootstrap_resamples,
         seed: exp.seed,

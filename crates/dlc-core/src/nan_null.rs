@@ -1,6 +1,6 @@
 //! Serde helper: non-finite floats (NaN, ±inf) are written as JSON `null` and `null` reads back as NaN.
 //!
-//! Use with `#[serde(with = "crate::nan_null")]` on `f64`, `(f64, f64)`, `[T; 3]` and `[[T; 3]; 3]` fields.
+//! Use with `#[serde(with = "dlc_core::nan_null")]` on `f64`, `(f64, f64)`, `[T; 3]` and `[[T; 3]; 3]` fields.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};

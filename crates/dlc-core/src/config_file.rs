@@ -1,0 +1,147 @@
+//! The one loader of TOML config files, used by every command and by `dlc run`: a whole experiment file, or
+//! one `[section]` of it (a file may also hold a section's keys at its top level). Unknown keys and bad types
+//! are errors naming the file, line and column; values are then checked ([`Check`]) with full keys.
+
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+
+use crate::check::{Check, ConfigIssues};
+
+/// Why a config file could not be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigFileError {
+    /// The file could not be read.
+    #[error("read {}: {source}", path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML, or does not fit the schema (unknown key, wrong type, missing key).
+    #[error("{}{}: {message}", path.display(), at.map(|(l, c)| format!(":{l}:{c}")).unwrap_or_default())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Line and column (1-based), when known.
+        at: Option<(usize, usize)>,
+        /// What the parser said.
+        message: String,
+    },
+    /// Values out of range: every issue with its full key.
+    #[error("{}: {issues}", path.display())]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The issues.
+        issues: ConfigIssues,
+    },
+}
+
+fn read(path: &Path) -> Result<String, ConfigFileError> {
+    std::fs::read_to_string(path).map_err(|source| ConfigFileError::Read { path: path.to_path_buf(), source })
+}
+
+fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> ConfigFileError {
+    let at = e.span().map(|span| {
+        let before = &text[..span.start.min(text.len())];
+        let line = before.matches('\n').count() + 1;
+        let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        (line, col)
+    });
+    ConfigFileError::Parse { path: path.to_path_buf(), at, message: e.message().trim().to_string() }
+}
+
+/// Parses the whole file as `T` and checks it (keys as written in the file).
+pub fn load<T: DeserializeOwned + Check>(path: &Path) -> Result<T, ConfigFileError> {
+    let text = read(path)?;
+    let value: T = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    value.validate_as("").map_err(|issues| ConfigFileError::Invalid { path: path.to_path_buf(), issues })?;
+    Ok(value)
+}
+
+/// Parses the `[section]` table of the file (or, when it has none, its top-level keys) as `T` and checks it
+/// (keys prefixed with `section.`).
+pub fn load_section<T: DeserializeOwned + Check>(path: &Path, section: &str) -> Result<T, ConfigFileError> {
+    let text = read(path)?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    let value: T = match table.get(section) {
+        Some(toml::Value::Table(t)) => t.clone().try_into(),
+        _ => table.try_into(),
+    }
+    .map_err(|e: toml::de::Error| ConfigFileError::Parse {
+        path: path.to_path_buf(),
+        at: None,
+        message: format!("[{section}]: {}", e.message().trim()),
+    })?;
+    value
+        .validate_as(section)
+        .map_err(|issues| ConfigFileError::Invalid { path: path.to_path_buf(), issues })?;
+    Ok(value)
+}
+
+/// The integer top-level key `key` of the file, if present (e.g. an experiment's `seed` read by `dlc train
+/// --config`).
+pub fn top_level_u64(path: &Path, key: &str) -> Result<Option<u64>, ConfigFileError> {
+    let text = read(path)?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    match table.get(key) {
+        None => Ok(None),
+        Some(v) => v.as_integer().and_then(|i| u64::try_from(i).ok()).map(Some).ok_or_else(|| {
+            ConfigFileError::Parse {
+                path: path.to_path_buf(),
+                at: None,
+                message: format!("{key} must be an integer ≥ 0"),
+            }
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::check::{ConfigIssue, Issues};
+
+    #[derive(Debug, serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Train {
+        epochs: usize,
+    }
+    impl Check for Train {
+        fn check(&self) -> Vec<ConfigIssue> {
+            let mut i = Issues::default();
+            i.at_least_one("epochs", self.epochs);
+            i.into_vec()
+        }
+    }
+
+    fn file(text: &str) -> (PathBuf, impl Drop) {
+        struct Rm(PathBuf);
+        impl Drop for Rm {
+            fn drop(&mut self) {
+                let _ = std::fs::remove_file(&self.0);
+            }
+        }
+        let p = std::env::temp_dir().join(format!("dlc-core-cfg-{}-{}.toml", std::process::id(), text.len()));
+        std::fs::write(&p, text).unwrap();
+        (p.clone(), Rm(p))
+    }
+
+    #[test]
+    fn a_section_is_read_from_its_table_or_the_top_level_and_checked_with_its_full_key() {
+        let (p, _rm) = file("name = \"x\"\n[train]\nepochs = 3\n");
+        assert_eq!(load_section::<Train>(&p, "train").unwrap().epochs, 3);
+        let (p, _rm) = file("epochs = 0\n");
+        let e = load_section::<Train>(&p, "train").unwrap_err().to_string();
+        assert!(e.ends_with("train.epochs: must be ≥ 1, found 0"), "{e}");
+    }
+
+    #[test]
+    fn unknown_keys_name_the_line_and_column() {
+        let (p, _rm) = file("epochs = 2\n  epoch = 3\n");
+        let e = load::<Train>(&p).unwrap_err().to_string();
+        assert!(e.contains(".toml:2:3: unknown field `epoch`"), "{e}");
+    }
+}

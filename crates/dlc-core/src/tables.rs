@@ -1,0 +1,91 @@
+//! The name of every table of a store (`<store>/<table>/…parquet`), in pipeline order.
+
+/// One row per recording (recordingMeta + lane layout), written by ingest.
+pub const RECORDINGS: &str = "recordings";
+/// One row per track (tracksMeta), written by ingest.
+pub const TRACKS_META: &str = "tracks_meta";
+/// One row per track and frame (tracks + road frame), written by ingest.
+pub const TRACKS: &str = "tracks";
+/// Lane-change events, written by labelling.
+pub const EVENTS: &str = "events";
+/// Labelled cases (lane changes and lane keeps), written by labelling.
+pub const CASES: &str = "cases";
+/// DOP tensors and traffic factors per case, written by features.
+pub const FEATURES: &str = "features";
+/// Train / validation / test side of every case, written by training.
+pub const SPLITS: &str = "splits";
+/// Class probabilities per model, split and selection, written by training and evaluation.
+pub const PREDICTIONS: &str = "predictions";
+
+/// Every table, in pipeline order.
+pub const ALL: [&str; 8] = [RECORDINGS, TRACKS_META, TRACKS, EVENTS, CASES, FEATURES, SPLITS, PREDICTIONS];
+
+/// Column names of the `cases` table: written by labelling, read by features, models and reports.
+pub mod cases {
+    /// Case id (unique within a store).
+    pub const CASE_ID: &str = "case_id";
+    /// Recording id.
+    pub const RECORDING_ID: &str = "recording_id";
+    /// Track id of the ego.
+    pub const TRACK_ID: &str = "track_id";
+    /// 0 keep, 1 left, 2 right.
+    pub const LABEL: &str = "label";
+    /// First frame of the history window.
+    pub const WINDOW_START_FRAME: &str = "window_start_frame";
+    /// Last frame of the history window.
+    pub const WINDOW_END_FRAME: &str = "window_end_frame";
+    /// t_decision as a frame.
+    pub const DECISION_FRAME: &str = "decision_frame";
+    /// The lane-change event (null for lane keeps).
+    pub const EVENT_ID: &str = "event_id";
+    /// highD drivingDirection.
+    pub const DRIVING_DIRECTION: &str = "driving_direction";
+    /// highD laneId at the window's end.
+    pub const LANE_ID: &str = "lane_id";
+}
+
+/// The simulator's ground truth file `NN_laneChanges.csv`: written by `dlc-sim`, read by labelling's
+/// comparison.
+pub mod truth {
+    /// File name of recording `id`'s ground truth.
+    pub fn file_name(id: u32) -> String {
+        format!("{id:02}_laneChanges.csv")
+    }
+    /// Track id.
+    pub const TRACK_ID: &str = "trackId";
+    /// Frame the driver decided.
+    pub const DECISION_FRAME: &str = "decisionFrame";
+    /// First frame of lateral motion.
+    pub const START_FRAME: &str = "startFrame";
+    /// First frame in the target lane.
+    pub const CROSS_FRAME: &str = "crossFrame";
+    /// Last frame of lateral motion.
+    pub const END_FRAME: &str = "endFrame";
+    /// `left` or `right`.
+    pub const DIRECTION: &str = "direction";
+    /// `discretionary` or `mandatory`.
+    pub const REASON: &str = "reason";
+    /// Every column, in file order (the style columns are in SI units).
+    pub const COLUMNS: [&str; 20] = [
+        TRACK_ID,
+        DECISION_FRAME,
+        START_FRAME,
+        CROSS_FRAME,
+        END_FRAME,
+        "fromLaneId",
+        "toLaneId",
+        DIRECTION,
+        REASON,
+        "desiredSpeed",
+        "timeGap",
+        "maxAcceleration",
+        "comfortableDeceleration",
+        "politeness",
+        "changingThreshold",
+        "keepRightBias",
+        "reactionDelay",
+        "laneChangeDuration",
+        "lookAhead",
+        "class",
+    ];
+}

@@ -1,0 +1,216 @@
+//! An experiment file (`experiments/*.toml`): the data, every stage's section and the seed that overrides
+//! each section's own. [`Experiment::load`] parses the whole file (unknown keys are errors with line and
+//! column) and checks every section before any work, reporting every bad value with its full key.
+
+use std::path::{Path, PathBuf};
+
+use dlc_core::check::{Check, ConfigIssue, Issues};
+use dlc_core::config_file::{self, ConfigFileError};
+use serde::{Deserialize, Serialize};
+
+use crate::TrainConfig;
+
+/// Where the recordings come from.
+#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Source {
+    /// The built-in simulator writes them into `data.dir`.
+    Simulate,
+    /// A highD folder (`data.dir`, e.g. `datasets/highd/data`).
+    Highd,
+}
+
+/// `[data]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataSection {
+    /// Source of the recordings.
+    pub source: Source,
+    /// Folder of `NN_*.csv` files.
+    pub dir: PathBuf,
+    /// Recording selection, e.g. `"1-57"`.
+    #[serde(default)]
+    pub recordings: Option<String>,
+}
+
+impl Check for DataSection {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        if let Some(sel) = &self.recordings
+            && let Err(e) = dlc_highd::parse_selection(sel)
+        {
+            i.require(false, "recordings", e.to_string());
+        }
+        i.into_vec()
+    }
+}
+
+/// `[ingest]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct IngestSection {
+    /// Store directory.
+    pub store: PathBuf,
+    /// Consistency errors as warnings.
+    #[serde(default)]
+    pub lenient: bool,
+    /// zstd level of the Parquet files (default: the ingest default).
+    #[serde(default = "default_zstd_level")]
+    pub zstd_level: i32,
+}
+
+fn default_zstd_level() -> i32 {
+    dlc_highd::IngestOptions::default().zstd_level
+}
+
+impl Check for IngestSection {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.require(
+            (1..=22).contains(&self.zstd_level),
+            "zstd_level",
+            format!("must be in 1..=22, found {}", self.zstd_level),
+        );
+        i.into_vec()
+    }
+}
+
+/// `[report]`.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ReportSection {
+    /// Output folder (default `reports/<name>`).
+    pub dir: Option<PathBuf>,
+    /// Bootstrap resamples of the 95 % intervals (0 = none).
+    pub bootstrap_resamples: usize,
+    /// Draw the figures (PNG and SVG).
+    pub figures: bool,
+    /// Reference model of the McNemar tests and the impact analysis.
+    pub reference: String,
+}
+
+impl Default for ReportSection {
+    fn default() -> Self {
+        Self { dir: None, bootstrap_resamples: 1000, figures: true, reference: "dsa_dlc".into() }
+    }
+}
+
+impl Check for ReportSection {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.require(
+            crate::registry::entry(&self.reference).is_some(),
+            "reference",
+            format!(
+                "unknown model \"{}\" (known: {})",
+                self.reference,
+                crate::registry::model_names().collect::<Vec<_>>().join(", ")
+            ),
+        );
+        i.into_vec()
+    }
+}
+
+/// A whole experiment file.
+#[derive(Debug, Clone, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Experiment {
+    /// Name (report folder).
+    pub name: String,
+    /// Seed of every random choice: overrides `simulate.seed`, `train.seed`, `train.dsa.seed`,
+    /// `train.random_forest.seed` and seeds the report's bootstrap.
+    pub seed: u64,
+    /// Input data.
+    pub data: DataSection,
+    /// Simulator settings (used when `data.source = "simulate"`).
+    #[serde(default)]
+    pub simulate: Option<dlc_sim::SimConfig>,
+    /// Ingest settings.
+    pub ingest: IngestSection,
+    /// Labelling settings (SPEC defaults when absent).
+    #[serde(default)]
+    pub labelling: dlc_label::LabelConfig,
+    /// Feature settings (SPEC defaults when absent).
+    #[serde(default)]
+    pub features: dlc_features::FeaturesConfig,
+    /// Models and protocol (defaults when absent: every model, recording split, 50 epochs).
+    #[serde(default)]
+    pub train: TrainConfig,
+    /// Report settings.
+    #[serde(default)]
+    pub report: ReportSection,
+}
+
+impl Check for Experiment {
+    fn check(&self) -> Vec<ConfigIssue> {
+        let mut i = Issues::default();
+        i.nested("data", self.data.check());
+        match (&self.simulate, self.data.source) {
+            (Some(sim), _) => i.nested("simulate", sim.check()),
+            (None, Source::Simulate) => {
+                i.require(false, "simulate", "data.source = \"simulate\" needs a [simulate] section")
+            }
+            (None, Source::Highd) => {}
+        }
+        i.nested("ingest", self.ingest.check());
+        i.nested("labelling", self.labelling.check());
+        i.nested("features", self.features.check());
+        i.nested("train", self.train.check());
+        i.nested("report", self.report.check());
+        if !self.train.models.is_empty() && !self.train.models.contains(&self.report.reference) {
+            i.require(
+                false,
+                "report.reference",
+                format!(
+                    "\"{}\" is not among train.models ({})",
+                    self.report.reference,
+                    self.train.models.join(", ")
+                ),
+            );
+        }
+        i.into_vec()
+    }
+}
+
+impl Experiment {
+    /// Parses and checks an experiment file; paths in it are relative to the current directory.
+    pub fn load(path: &Path) -> Result<Experiment, ConfigFileError> {
+        config_file::load(path)
+    }
+
+    /// The `[train]` section with the experiment seed applied.
+    pub fn train_config(&self) -> TrainConfig {
+        self.train.clone().seeded(self.seed)
+    }
+
+    /// The simulator config with the experiment seed applied (None for highD data).
+    pub fn sim_config(&self) -> Option<dlc_sim::SimConfig> {
+        match (self.data.source, &self.simulate) {
+            (Source::Simulate, Some(sim)) => Some(dlc_sim::SimConfig { seed: self.seed, ..sim.clone() }),
+            _ => None,
+        }
+    }
+
+    /// The config as run: the experiment seed applied everywhere it overrides a section's own seed.
+    pub fn effective(&self) -> Experiment {
+        let mut e = self.clone();
+        e.train = self.train_config();
+        if let Some(sim) = e.simulate.as_mut() {
+            sim.seed = self.seed;
+        }
+        e
+    }
+
+    /// The report folder.
+    pub fn report_dir(&self) -> PathBuf {
+        self.report.dir.clone().unwrap_or_else(|| PathBuf::from("reports").join(&self.name))
+    }
+
+    /// The protocol line of the report: one name when labelling and features agree.
+    pub fn protocol_label(&self) -> String {
+        match (self.labelling.protocol, self.features.protocol) {
+            (l, f) if l == f => l.name().to_string(),
+            (l, f) => format!("labelling {l}, features {f}"),
+        }
+    }
+}

@@ -1,0 +1,321 @@
+//! Training and evaluation runs over a features store: the split (SPEC §8), oversampling, one fit per
+//! configured model (plus the authors' `max_test_over_steps` companion where tracked), the saved model
+//! folders, the `splits` and test `predictions` tables in one store commit, the typed
+//! [`TrainSummary`] in `<models>/train.json`, and the train stage's lineage record.
+
+use std::path::{Path, PathBuf};
+
+use dlc_core::Check;
+use dlc_core::tables::{CASES, FEATURES};
+use dlc_models::{
+    EpochStats, FitData, Model, ModelInput, ModelSummary, PredictionSet, PredictionsInfo, Selection,
+    SplitSide, SplitSummary, TRAIN_SUMMARY, TRAIN_SUMMARY_VERSION, TrainSummary, accuracy, oversample_lc,
+    read_splits, recall_per_class, split, split_indices, write_predictions, write_training_outputs,
+};
+use dlc_store::lineage::{self, Freshness, StageInputs};
+use dlc_store::{Store, generations};
+
+use crate::config::{EvalCases, TrainConfig};
+use crate::error::{Result, TrainError};
+use crate::registry;
+
+/// Stage name of training in `stages.json`.
+pub const TRAIN_STAGE: &str = "train";
+/// Version of the train stage: bump it when the models trained from the same features and config change
+/// (a new split draw, a changed loss, a new selection), so stores trained before retrain.
+pub const TRAIN_STAGE_VERSION: u32 = 2;
+
+/// What a caller sees of a run as it goes (progress bars, logs). Every method has an empty default.
+pub trait Progress {
+    /// The split is drawn: its summary and the training cases after oversampling.
+    fn split(&self, _split: &SplitSummary, _oversampled: usize) {}
+    /// A model starts fitting (`epochs` for iterative models).
+    fn model_started(&self, _name: &str, _epochs: Option<usize>) {}
+    /// One epoch of `name` finished.
+    fn epoch(&self, _name: &str, _stats: &EpochStats) {}
+    /// `name` finished fitting (or predicting, when evaluating).
+    fn model_finished(&self, _name: &str) {}
+}
+
+/// No progress output.
+impl Progress for () {}
+
+/// The outcome of [`train`]: the summary written to `train.json`, and where.
+#[derive(Debug, Clone)]
+pub struct TrainedRun {
+    /// The summary.
+    pub summary: TrainSummary<TrainConfig>,
+    /// The model folder root.
+    pub model_root: PathBuf,
+}
+
+/// The lineage of the train stage on `store_dir`: the config as run and the generations of the `features`
+/// and `cases` partitions it reads.
+pub fn train_lineage(store_dir: &Path, cfg: &TrainConfig) -> Result<StageInputs> {
+    let store = Store::open_read(store_dir)?;
+    Ok(StageInputs::new(TRAIN_STAGE, TRAIN_STAGE_VERSION, cfg, generations(&store, &[FEATURES, CASES])))
+}
+
+/// Whether the store's models and predictions come from a finished [`train`] with exactly this config on
+/// the current features, and why not.
+pub fn train_freshness(store_dir: &Path, cfg: &TrainConfig) -> Result<Freshness> {
+    Ok(lineage::freshness(store_dir, &train_lineage(store_dir, cfg)?))
+}
+
+fn prediction_inputs(store_dir: &Path) -> Result<dlc_models::Generations> {
+    Ok(generations(&Store::open_read(store_dir)?, &[FEATURES, CASES]))
+}
+
+/// Folder name of a model's `max_test_over_steps` companion next to the model itself.
+pub fn companion_dir_name(model: &str) -> String {
+    format!("{model}.{}", Selection::MaxTestOverSteps.name())
+}
+
+/// The model name of a folder name (`dsa_dlc.max_test_over_steps` → `dsa_dlc`).
+fn model_of_dir(dir_name: &str) -> &str {
+    dir_name.strip_suffix(&format!(".{}", Selection::MaxTestOverSteps.name())).unwrap_or(dir_name)
+}
+
+/// The model folders under `root` (those holding a `model.json`; hidden temporary folders skipped), sorted.
+fn model_dirs(root: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(root).map_err(dlc_core::atomic::io("read model directory", root))?;
+    let mut dirs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| !p.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.')))
+        .filter(|p| p.join(dlc_models::MODEL_JSON).is_file())
+        .collect();
+    dirs.sort();
+    Ok(dirs)
+}
+
+fn dir_name(p: &Path) -> String {
+    p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+}
+
+/// The selection label every table prints for `selection` under this config.
+fn selection_label(selection: Selection, cfg: Option<&TrainConfig>) -> String {
+    match (selection, cfg) {
+        (Selection::MaxTestOverSteps, Some(c)) => {
+            format!("{}, test accuracy every {} steps", selection.label(), c.dsa.eval_every_steps)
+        }
+        _ => selection.label().to_string(),
+    }
+}
+
+/// One summary row of a fitted or loaded model predicting `input`.
+fn summarise(
+    name: &str,
+    dir: &str,
+    model: &dyn Model,
+    probs: &[[f32; 3]],
+    input: &ModelInput,
+    seconds: f64,
+    cfg: Option<&TrainConfig>,
+) -> ModelSummary {
+    let selection = model.fit_report().map(|r| r.selection).unwrap_or(Selection::LastEpoch);
+    ModelSummary {
+        model: name.to_string(),
+        display: registry::entry(name).map(|e| e.display.to_string()).unwrap_or_else(|| name.to_string()),
+        rank: registry::rank(name),
+        dir: dir.to_string(),
+        selection,
+        selection_label: selection_label(selection, cfg),
+        params: model.param_count(),
+        test_accuracy: accuracy(probs, &input.label),
+        test_recall: recall_per_class(probs, &input.label),
+        seconds,
+    }
+}
+
+/// Fits every configured model on the store's features: writes each model folder (plus
+/// `<name>.max_test_over_steps` companions) and `train.json`, removes folders of models no longer
+/// configured, writes the `splits` table and the test-split `predictions` in one store commit, and records
+/// the stage's lineage (`build` names the binary's git commit). The lineage record is cleared first, so a
+/// killed run never looks finished.
+pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &str) -> Result<TrainedRun> {
+    cfg.validate_as("train")?;
+    lineage::clear_stage(store, TRAIN_STAGE)?;
+    let input = ModelInput::from(dlc_features::load_features_dir(store, None)?);
+    input.validate()?;
+    let outer = split(&input, cfg.split, cfg.test_fraction, cfg.seed)?;
+    let inner = split_indices(&input, &outer.train, cfg.split, cfg.valid_fraction, cfg.seed.wrapping_add(1))?;
+    let mut sides = vec![SplitSide::Train; input.len()];
+    for &i in &inner.test {
+        sides[i] = SplitSide::Validation;
+    }
+    for &i in &outer.test {
+        sides[i] = SplitSide::Test;
+    }
+    let split_summary = SplitSummary {
+        kind: cfg.split.name().to_string(),
+        test_fraction: cfg.test_fraction,
+        valid_fraction: cfg.valid_fraction,
+        seed: cfg.seed,
+        oversample_lc: cfg.oversample_lc,
+        train: inner.train.len(),
+        validation: inner.test.len(),
+        test: outer.test.len(),
+    };
+    let all_case_ids = input.case_id.clone();
+    let train_idx = oversample_lc(&input, &inner.train, cfg.oversample_lc);
+    let (train_in, valid_in, test_in) =
+        (input.select(&train_idx), input.select(&inner.test), input.select(&outer.test));
+    drop(input);
+    if test_in.is_empty() || train_in.is_empty() {
+        return Err(TrainError::Data(format!(
+            "the {} split left an empty side ({} train, {} test cases): add recordings or change train.split",
+            cfg.split.name(),
+            train_in.len(),
+            test_in.len()
+        )));
+    }
+    progress.split(&split_summary, train_in.len());
+    let model_root = cfg.model_root(store);
+    let mut rows = Vec::new();
+    let mut all_probs = Vec::new();
+    for name in &cfg.models {
+        let entry = registry::entry(name)
+            .ok_or_else(|| TrainError::Data(format!("unknown model \"{name}\" (train.models)")))?;
+        let mut model = (entry.build)(cfg);
+        progress.model_started(name, name.starts_with("dsa").then_some(cfg.dsa.epochs));
+        let data = FitData { train: &train_in, valid: Some(&valid_in), test: Some(&test_in) };
+        let report =
+            model.fit(data, &|e| progress.epoch(name, &e)).map_err(|e| TrainError::from(e).in_model(name))?;
+        progress.model_finished(name);
+        let companion = model.max_test_companion();
+        let mut fitted: Vec<(String, Box<dyn Model>, f64)> = vec![(name.clone(), model, report.seconds)];
+        if let Some(c) = companion {
+            fitted.push((companion_dir_name(name), c, 0.0));
+        }
+        for (dir, model, seconds) in fitted {
+            let probs = model.predict_proba(&test_in).map_err(|e| TrainError::from(e).in_model(&dir))?;
+            model.save(&model_root.join(&dir)).map_err(|e| TrainError::from(e).in_model(&dir))?;
+            let row = summarise(name, &dir, model.as_ref(), &probs, &test_in, seconds, Some(cfg));
+            all_probs.push((name.clone(), row.selection, probs));
+            rows.push(row);
+        }
+    }
+    // Model folders first (with train.json; folders of models no longer configured removed), then the splits
+    // and predictions in one store commit, then the lineage record: a kill leaves the record cleared.
+    let summary = TrainSummary {
+        format_version: TRAIN_SUMMARY_VERSION,
+        split: split_summary.clone(),
+        models: rows,
+        config: cfg.clone(),
+    };
+    write_summary(&model_root, &summary)?;
+    for dir in model_dirs(&model_root)? {
+        if !summary.models.iter().any(|m| m.dir == dir_name(&dir)) {
+            std::fs::remove_dir_all(&dir).map_err(dlc_core::atomic::io("remove stale model", &dir))?;
+        }
+    }
+    let sets: Vec<PredictionSet<'_>> = all_probs
+        .iter()
+        .map(|(name, selection, probs)| PredictionSet {
+            model: name,
+            split: SplitSide::Test.name(),
+            selection: *selection,
+            case_ids: &test_in.case_id,
+            probs,
+        })
+        .collect();
+    let info = PredictionsInfo { inputs: prediction_inputs(store)?, evaluated_from: None };
+    write_training_outputs(store, &all_case_ids, &sides, &split_summary, &sets, &info)?;
+    lineage::record_stage(store, &train_lineage(store, cfg)?, build)?;
+    Ok(TrainedRun { summary, model_root })
+}
+
+fn write_summary(model_root: &Path, summary: &TrainSummary<TrainConfig>) -> Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(summary)
+        .map_err(|e| TrainError::Data(format!("serialise {TRAIN_SUMMARY}: {e}")))?;
+    bytes.push(b'\n');
+    dlc_core::write_atomic(&model_root.join(TRAIN_SUMMARY), &bytes)?;
+    Ok(())
+}
+
+/// Loads every model folder under `models` (or only those of the models named in `only`), predicts the chosen
+/// cases of the store's features, writes them to the `predictions` table (replacing those partitions) and
+/// returns one row per folder.
+pub fn evaluate(
+    store: &Path,
+    models: &Path,
+    cases: EvalCases,
+    only: &[String],
+    progress: &dyn Progress,
+) -> Result<Vec<ModelSummary>> {
+    let input = ModelInput::from(dlc_features::load_features_dir(store, None)?);
+    input.validate()?;
+    let idx: Vec<usize> = match cases {
+        EvalCases::All => (0..input.len()).collect(),
+        side => {
+            let side = match side {
+                EvalCases::Test => SplitSide::Test,
+                EvalCases::Validation => SplitSide::Validation,
+                _ => SplitSide::Train,
+            };
+            let (map, _) = read_splits(store)?;
+            input
+                .case_id
+                .iter()
+                .enumerate()
+                .filter(|(_, id)| map.get(id) == Some(&side))
+                .map(|(i, _)| i)
+                .collect()
+        }
+    };
+    let sub = input.select(&idx);
+    drop(input);
+    if sub.is_empty() {
+        return Err(TrainError::Data(format!(
+            "no {} cases in {} (train first, or use --cases all)",
+            cases.name(),
+            store.display()
+        )));
+    }
+    let mut dirs = model_dirs(models)?;
+    if !only.is_empty() {
+        dirs.retain(|d| only.iter().any(|m| m == model_of_dir(&dir_name(d))));
+    }
+    if dirs.is_empty() {
+        return Err(TrainError::Data(format!(
+            "no model directories (with {}) under {}",
+            dlc_models::MODEL_JSON,
+            models.display()
+        )));
+    }
+    let mut rows = Vec::new();
+    let mut all = Vec::new();
+    for d in &dirs {
+        let dir = dir_name(d);
+        let name = model_of_dir(&dir).to_string();
+        progress.model_started(&name, None);
+        let model = registry::load_model(d).map_err(|e| TrainError::from(e).in_model(&dir))?;
+        let probs = model.predict_proba(&sub).map_err(|e| TrainError::from(e).in_model(&dir))?;
+        let seconds = model.fit_report().map(|r| r.seconds).unwrap_or(0.0);
+        let row = summarise(&name, &dir, model.as_ref(), &probs, &sub, seconds, None);
+        all.push((name.clone(), row.selection, probs));
+        rows.push(row);
+        progress.model_finished(&name);
+    }
+    let sets: Vec<PredictionSet<'_>> = all
+        .iter()
+        .map(|(name, selection, probs)| PredictionSet {
+            model: name,
+            split: cases.name(),
+            selection: *selection,
+            case_ids: &sub.case_id,
+            probs,
+        })
+        .collect();
+    let own = models == store.join("models");
+    let info = PredictionsInfo {
+        inputs: prediction_inputs(store)?,
+        evaluated_from: (!own).then(|| models.display().to_string()),
+    };
+    // Test predictions from other model folders no longer come from the recorded training run.
+    if cases == EvalCases::Test && !own {
+        lineage::clear_stage(store, TRAIN_STAGE)?;
+    }
+    write_predictions(store, &sets, &info, false)?;
+    Ok(rows)
+}

@@ -1,0 +1,123 @@
+//! The one table of every model dlc trains: its name (as in `train.models`, model folders and the
+//! predictions store), the name reports print, how to build it from the `[train]` config and how to load a
+//! saved folder. Report order is table order.
+//!
+//! Adding a model: implement [`dlc_models::Model`] in its crate, then add one [`ModelEntry`] here.
+
+use std::path::Path;
+
+use dlc_dsa::{DsaConfig, DsaModel, Variant};
+use dlc_models::{
+    ForestModel, GapModel, LogisticModel, MobilModel, Model, ModelError, ModelFileHead, forest, gap,
+    logistic, mobil,
+};
+
+use crate::TrainConfig;
+
+/// One model of the registry.
+#[derive(Clone, Copy)]
+pub struct ModelEntry {
+    /// Name in configs, model folders and the predictions store (also the `kind` of its `model.json`).
+    pub name: &'static str,
+    /// The name reports print.
+    pub display: &'static str,
+    /// A fresh, unfitted model with the settings of `[train]`.
+    pub build: fn(&TrainConfig) -> Box<dyn Model>,
+    /// Loads a saved model folder of this model.
+    pub load: fn(&Path) -> dlc_models::Result<Box<dyn Model>>,
+}
+
+impl std::fmt::Debug for ModelEntry {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ModelEntry").field("name", &self.name).field("display", &self.display).finish()
+    }
+}
+
+fn dsa(cfg: &TrainConfig, variant: Variant) -> Box<dyn Model> {
+    Box::new(DsaModel::new(DsaConfig { variant, ..cfg.dsa.clone() }))
+}
+
+fn load_dsa(dir: &Path) -> dlc_models::Result<Box<dyn Model>> {
+    Ok(Box::new(DsaModel::load(dir)?))
+}
+
+/// Every model, in report order: DSA-DLC and its three ablations, then the four baselines.
+pub static MODELS: [ModelEntry; 8] = [
+    ModelEntry {
+        name: "dsa_dlc",
+        display: "DSA-DLC (DS of the ego and surrounding vehicles)",
+        build: |c| dsa(c, Variant::Full),
+        load: load_dsa,
+    },
+    ModelEntry {
+        name: "dsa_dlc_no_ego_ds",
+        display: "DSA-DLC without DS of the ego vehicle",
+        build: |c| dsa(c, Variant::NoEgoDs),
+        load: load_dsa,
+    },
+    ModelEntry {
+        name: "dsa_dlc_no_surround_ds",
+        display: "DSA-DLC without DS of surrounding vehicles",
+        build: |c| dsa(c, Variant::NoSurroundDs),
+        load: load_dsa,
+    },
+    ModelEntry {
+        name: "dsa_dlc_no_ds",
+        display: "DSA-DLC without any DS",
+        build: |c| dsa(c, Variant::NoDs),
+        load: load_dsa,
+    },
+    ModelEntry {
+        name: logistic::KIND,
+        display: "Logistic regression (linfa)",
+        build: |c| Box::new(LogisticModel::new(c.logistic.clone())),
+        load: |d| Ok(Box::new(LogisticModel::load(d)?)),
+    },
+    ModelEntry {
+        name: forest::KIND,
+        display: "Random forest (smartcore)",
+        build: |c| Box::new(ForestModel::new(c.random_forest.clone())),
+        load: |d| Ok(Box::new(ForestModel::load(d)?)),
+    },
+    ModelEntry {
+        name: gap::KIND,
+        display: "Gap acceptance (Ahmed 1996)",
+        build: |c| Box::new(GapModel::new(c.gap_acceptance.clone())),
+        load: |d| Ok(Box::new(GapModel::load(d)?)),
+    },
+    ModelEntry {
+        name: mobil::KIND,
+        display: "MOBIL (IDM)",
+        build: |c| Box::new(MobilModel::new(c.mobil.clone())),
+        load: |d| Ok(Box::new(MobilModel::load(d)?)),
+    },
+];
+
+/// The entry named `name`.
+pub fn entry(name: &str) -> Option<&'static ModelEntry> {
+    MODELS.iter().find(|e| e.name == name)
+}
+
+/// Position of `name` in report order (unknown names last).
+pub fn rank(name: &str) -> usize {
+    MODELS.iter().position(|e| e.name == name).unwrap_or(MODELS.len())
+}
+
+/// Every model name, in report order.
+pub fn model_names() -> impl Iterator<Item = &'static str> {
+    MODELS.iter().map(|e| e.name)
+}
+
+/// Loads any saved model folder: its `model.json` kind picks the registry entry.
+pub fn load_model(dir: &Path) -> dlc_models::Result<Box<dyn Model>> {
+    let head = ModelFileHead::read(dir)?;
+    let e = entry(&head.kind).ok_or_else(|| ModelError::ModelDir {
+        path: dir.to_path_buf(),
+        message: format!(
+            "unknown model kind `{}` (known: {})",
+            head.kind,
+            model_names().collect::<Vec<_>>().join(", ")
+        ),
+    })?;
+    (e.load)(dir)
+}
