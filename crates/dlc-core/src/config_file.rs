@@ -44,13 +44,21 @@ fn read(path: &Path) -> Result<String, ConfigFileError> {
 }
 
 fn parse_error(path: &Path, text: &str, e: &toml::de::Error) -> ConfigFileError {
+    let mut message = e.message().trim().to_string();
     let at = e.span().map(|span| {
-        let before = &text[..span.start.min(text.len())];
+        let start = span.start.min(text.len());
+        let before = &text[..start];
         let line = before.matches('\n').count() + 1;
-        let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+        let line_start = before.rfind('\n').map_or(0, |i| i + 1);
+        let col = before.len() - line_start + 1;
+        // The offending line itself, so the key is named even where the parser's message does not.
+        let src = text[line_start..].lines().next().unwrap_or("").trim();
+        if !src.is_empty() {
+            message.push_str(&format!(" (in `{src}`)"));
+        }
         (line, col)
     });
-    ConfigFileError::Parse { path: path.to_path_buf(), at, message: e.message().trim().to_string() }
+    ConfigFileError::Parse { path: path.to_path_buf(), at, message }
 }
 
 /// Parses the whole file as `T` and checks it (keys as written in the file).
@@ -142,6 +150,6 @@ mod tests {
     fn unknown_keys_name_the_line_and_column() {
         let (p, _rm) = file("epochs = 2\n  epoch = 3\n");
         let e = load::<Train>(&p).unwrap_err().to_string();
-        assert!(e.contains(".toml:2:3: unknown field `epoch`"), "{e}");
+        assert!(e.contains(".toml:2:3: unknown field `epoch`") && e.contains("(in `epoch = 3`)"), "{e}");
     }
 }

@@ -78,13 +78,13 @@ impl FeaturesConfig {
             && !(s.is_finite() && (0.0..=60.0).contains(&s))
         {
             return Err(FeaturesError::Config {
-                key: "t_h".into(),
+                key: "features.t_h".into(),
                 message: format!("must be a number of seconds in [0, 60] or \"ego_thw\", got {s}"),
             });
         }
         if !(1..=22).contains(&self.zstd_level) {
             return Err(FeaturesError::Config {
-                key: "zstd_level".into(),
+                key: "features.zstd_level".into(),
                 message: format!("must be in 1..=22, got {}", self.zstd_level),
             });
         }
@@ -102,7 +102,10 @@ impl dlc_core::Check for FeaturesConfig {
     fn check(&self) -> Vec<dlc_core::ConfigIssue> {
         match self.validate() {
             Ok(()) => Vec::new(),
-            Err(FeaturesError::Config { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
+            // The crate's own errors name the full key (`features.t_h`); the check's keys are relative.
+            Err(FeaturesError::Config { key, message }) => {
+                vec![dlc_core::ConfigIssue::new(key.strip_prefix("features.").unwrap_or(&key), message)]
+            }
             Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
         }
     }
