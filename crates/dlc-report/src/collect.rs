@@ -3,10 +3,14 @@
 //! model, the impact analysis of SPEC §10 (follower in the target lane, read from the tracks), the labelling
 //! report, figures, `report.md`, `tables.tex` and `metrics.json`.
 //!
+//! This module reads the stores and checks that they belong together (predictions made on the current
+//! features/cases generations); the follower geometry is [`crate::impact`]'s, which figures a report has is
+//! [`crate::figures`]'s and the text is [`crate::render`]'s.
+//!
 //! `metrics.json` holds only numbers computed from the stores (no timings, no paths), so the same config and
 //! seed give the same file bit for bit; timings belong in the runner's `manifest.json`.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use dlc_highd::load::{LoadedRecording, SeriesColumn, load_recording};
@@ -16,14 +20,11 @@ use dlc_store::Store;
 use serde::Serialize;
 
 use crate::data::{
-    Curve, Figure, ImpactSection, LabellingSummary, McNemarRow, ModelResult, Quantiles, ReportData,
-    TruthSummary,
+    Curve, ImpactSection, LabellingSummary, McNemarRow, ModelResult, Quantiles, ReportData, TruthSummary,
 };
 use crate::error::{ReportError, Result};
-use crate::figures::{
-    TrajectoryExample, confusion_heatmap, speed_change_histogram, training_curves, trajectory_example,
-};
-use crate::impact::{FollowerObs, ImpactCase, ImpactGroup, ImpactTable};
+use crate::figures::draw_figures;
+use crate::impact::{ImpactCase, ImpactGroup, ImpactTable, VehicleAt, observe_follower};
 use crate::metrics::{BootstrapCi, Metrics, bootstrap, mcnemar};
 
 /// File name of the training summary `dlc train` writes into the model folder.
@@ -111,7 +112,7 @@ pub fn input_generations(store_dir: &Path) -> Result<serde_json::Value> {
     }))
 }
 
-fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {
+pub(crate) fn err(context: impl std::fmt::Display, e: impl std::fmt::Display) -> ReportError {
     ReportError::Source(format!("{context}: {e}"))
 }
 
@@ -394,75 +395,6 @@ fn labelling_summary(store_dir: &Path) -> Result<(LabellingSummary, Option<Truth
     Ok((labelling, truth))
 }
 
-/// A vehicle at one frame, in the road frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct VehicleAt {
-    /// Track id.
-    pub id: i32,
-    /// highD laneId.
-    pub lane: i32,
-    /// Front position along travel, m.
-    pub s: f64,
-    /// Longitudinal speed, m/s.
-    pub v: f64,
-    /// Length, m.
-    pub length: f64,
-}
-
-/// The nearest vehicle in `lane` whose front is behind `s` (excluding `exclude`); pass the ego's rear as
-/// `s` so that vehicles alongside it do not count as its follower.
-pub fn follower_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
-    scene
-        .iter()
-        .filter(|v| v.lane == lane && v.id != exclude && v.s < s)
-        .max_by(|a, b| a.s.total_cmp(&b.s))
-        .copied()
-}
-
-/// The nearest vehicle in `lane` whose front is ahead of `s` (excluding `exclude`).
-pub fn leader_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
-    scene
-        .iter()
-        .filter(|v| v.lane == lane && v.id != exclude && v.s > s)
-        .min_by(|a, b| a.s.total_cmp(&b.s))
-        .copied()
-}
-
-/// TTC of `follower` to `leader` (SPEC §10): bumper gap over closing speed; positive = closing, negative =
-/// opening, 0 = no leader; equal speeds give the most negative finite value (never colliding).
-pub fn ttc(follower: &VehicleAt, leader: Option<&VehicleAt>) -> f64 {
-    let Some(l) = leader else { return 0.0 };
-    let gap = l.s - l.length - follower.s;
-    let closing = follower.v - l.v;
-    if closing == 0.0 { f64::MIN } else { gap / closing }
-}
-
-/// The follower observation of one lane change: the follower in `to_lane` wholly behind the ego at `start`
-/// (front behind the ego's rear; a vehicle alongside is not a follower), its speed and TTC to its leader at
-/// `start`, and at `end` its speed and TTC to the ego. None when there is no follower at `start`, or at `end`
-/// it has left the window, left `to_lane` or is no longer behind the ego.
-pub fn observe_follower(
-    at_start: &[VehicleAt],
-    at_end: &[VehicleAt],
-    ego: i32,
-    to_lane: i32,
-) -> Option<FollowerObs> {
-    let ego_start = at_start.iter().find(|v| v.id == ego)?;
-    let f = follower_in_lane(at_start, to_lane, ego_start.s - ego_start.length, ego)?;
-    let leader = leader_in_lane(at_start, to_lane, f.s, f.id);
-    let f_end = at_end.iter().find(|v| v.id == f.id)?;
-    let ego_end = at_end.iter().find(|v| v.id == ego)?;
-    if f_end.lane != to_lane || f_end.s > ego_end.s - ego_end.length {
-        return None;
-    }
-    Some(FollowerObs {
-        v_start: f.v,
-        v_end: f_end.v,
-        ttc_start: ttc(&f, leader.as_ref()),
-        ttc_end: ttc(f_end, Some(ego_end)),
-    })
-}
-
 /// Every vehicle of a loaded recording present at `frame`.
 fn scene_at(rec: &LoadedRecording, frame: i32) -> Vec<VehicleAt> {
     rec.tracks
@@ -474,7 +406,7 @@ fn scene_at(rec: &LoadedRecording, frame: i32) -> Vec<VehicleAt> {
         .collect()
 }
 
-fn events_by_id(store: &Store) -> Result<BTreeMap<i64, EventRecord>> {
+pub(crate) fn events_by_id(store: &Store) -> Result<BTreeMap<i64, EventRecord>> {
     let files = store.table_files(dlc_label::schema::EVENTS).map_err(|e| err("events", e))?;
     let events = read_events(&files).map_err(|e| err("events", e))?;
     Ok(events.into_iter().map(|e| (e.event_id, e)).collect())
@@ -515,107 +447,6 @@ fn impact_cases(
         }
     }
     out.sort_by_key(|c| c.case_id);
-    Ok(out)
-}
-
-/// Draws the report's figures into `<dir>/figures/` and returns them (paths relative to `dir`).
-pub fn draw_figures(dir: &Path, store_dir: &Path, data: &ReportData) -> Result<Vec<Figure>> {
-    let fig_dir = dir.join("figures");
-    let mut figures = Vec::new();
-    let mut seen = BTreeSet::new();
-    for m in &data.models {
-        let stem = format!("confusion-{}-{}", m.name, m.selection);
-        if !seen.insert(stem.clone()) {
-            continue;
-        }
-        // The short name fits the figure's width; the caption carries the long one.
-        let title = format!("{} [{}]", m.name, m.selection);
-        confusion_heatmap(&fig_dir.join(&stem), &title, &m.metrics.confusion_matrix())?;
-        figures.push(Figure {
-            caption: format!(
-                "Row-normalised confusion matrix (test split): {} [{}]",
-                m.display, m.selection_label
-            ),
-            path: format!("figures/{stem}"),
-        });
-    }
-    let curves: Vec<(String, Vec<Curve>)> = data
-        .models
-        .iter()
-        .filter(|m| m.curves.len() > 1 && !m.uses_test)
-        .map(|m| (m.name.clone(), m.curves.clone()))
-        .collect();
-    if !curves.is_empty() {
-        training_curves(&fig_dir.join("training-curves"), &curves)?;
-        figures.push(Figure {
-            caption:
-                "Training loss and validation accuracy per epoch (dashed: max test accuracy over steps, \
-                      the authors' selection)"
-                    .into(),
-            path: "figures/training-curves".into(),
-        });
-    }
-    if let Some(imp) = &data.impact {
-        speed_change_histogram(&fig_dir.join("speed-change-rate"), &imp.table.tn.rates, &imp.table.fp.rates)?;
-        figures.push(Figure {
-            caption: format!(
-                "Speed change rate of the follower in the target lane, TN vs FP cases of {} [{}]",
-                imp.model, imp.selection_label
-            ),
-            path: "figures/speed-change-rate".into(),
-        });
-    }
-    for (k, ex) in trajectory_examples(store_dir)?.into_iter().enumerate() {
-        let stem = format!("trajectory-{}", k + 1);
-        trajectory_example(&fig_dir.join(&stem), &ex)?;
-        figures.push(Figure { caption: ex.title.clone(), path: format!("figures/{stem}") });
-    }
-    Ok(figures)
-}
-
-/// One example lane change per direction (the first DLC events of the first recording that has both), with
-/// t_decision, t_start, t_cross and t_end marked.
-fn trajectory_examples(store_dir: &Path) -> Result<Vec<TrajectoryExample>> {
-    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
-    let events = events_by_id(&store)?;
-    let mut picked: Vec<&EventRecord> = Vec::new();
-    for dir in ["left", "right"] {
-        if let Some(e) = events
-            .values()
-            .find(|e| e.direction == dir && e.kind.eq_ignore_ascii_case("dlc") && e.case_status == "case")
-        {
-            picked.push(e);
-        }
-    }
-    let mut out = Vec::new();
-    for e in picked {
-        let rec =
-            load_recording(&store, e.recording_id.max(0) as u32, &[SeriesColumn::L, SeriesColumn::VLat])
-                .map_err(|x| err(format!("recording {}", e.recording_id), x))?;
-        let Some(t) = rec.track(e.track_id) else { continue };
-        let margin = rec.frame_rate.round() as i32;
-        let (from, to) = (e.decision_frame.min(e.start_frame) - margin, e.end_frame + margin);
-        let rows: Vec<usize> = (0..t.len()).filter(|&i| t.frame[i] >= from && t.frame[i] <= to).collect();
-        if rows.len() < 2 {
-            continue;
-        }
-        let time = |f: i32| (f - 1) as f64 / rec.frame_rate;
-        out.push(TrajectoryExample {
-            title: format!(
-                "Lane change {} of vehicle {} (recording {}), lane {} → {}",
-                e.direction, e.track_id, e.recording_id, e.from_lane, e.to_lane
-            ),
-            t: rows.iter().map(|&i| time(t.frame[i])).collect(),
-            lateral: rows.iter().map(|&i| t.l[i]).collect(),
-            v_lat: rows.iter().map(|&i| t.v_lat[i]).collect(),
-            marks: vec![
-                ("t_decision".into(), time(e.decision_frame)),
-                ("t_start".into(), time(e.start_frame)),
-                ("t_cross".into(), time(e.cross_frame)),
-                ("t_end".into(), time(e.end_frame)),
-            ],
-        });
-    }
     Ok(out)
 }
 
@@ -664,57 +495,4 @@ pub fn write_report(
     })
     .map_err(|e| err(dir.display(), e))?;
     result.ok_or_else(|| ReportError::Source("report not written".into()))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn v(id: i32, lane: i32, s: f64, speed: f64) -> VehicleAt {
-        VehicleAt { id, lane, s, v: speed, length: 5.0 }
-    }
-
-    #[test]
-    fn follower_is_the_nearest_vehicle_behind_in_the_target_lane() {
-        // Ego 1 in lane 3 at s = 100 changing to lane 4; in lane 4: 2 at 80 (nearest behind), 3 at 50 (further
-        // behind), 4 at 130 (ahead: the follower's leader); 5 in lane 3 behind the ego is not a candidate.
-        let start = [
-            v(1, 3, 100.0, 30.0),
-            v(2, 4, 80.0, 32.0),
-            v(3, 4, 50.0, 33.0),
-            v(4, 4, 130.0, 28.0),
-            v(5, 3, 90.0, 30.0),
-        ];
-        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
-        let obs = observe_follower(&start, &end, 1, 4).unwrap();
-        assert_eq!((obs.v_start, obs.v_end), (32.0, 30.0));
-        // Start: gap to 4 = 130 − 5 − 80 = 45 m, closing 32 − 28 = 4 m/s → 11.25 s.
-        assert!((obs.ttc_start - 11.25).abs() < 1e-12);
-        // End: leader is the ego: gap 160 − 5 − 140 = 15 m, closing 30 − 31 = −1 → −15 s (opening).
-        assert!((obs.ttc_end + 15.0).abs() < 1e-12);
-    }
-
-    #[test]
-    fn no_follower_or_follower_gone_gives_none_and_no_leader_gives_zero_ttc() {
-        let start = [v(1, 3, 100.0, 30.0), v(4, 4, 130.0, 28.0)];
-        assert!(observe_follower(&start, &start, 1, 4).is_none(), "only a leader in the target lane");
-        let start = [v(1, 3, 100.0, 30.0), v(2, 4, 80.0, 32.0)];
-        let end = [v(1, 4, 160.0, 31.0)];
-        assert!(observe_follower(&start, &end, 1, 4).is_none(), "follower left the window");
-        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
-        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().ttc_start, 0.0);
-        assert_eq!(ttc(&v(2, 4, 80.0, 30.0), Some(&v(4, 4, 130.0, 30.0))), f64::MIN);
-    }
-
-    #[test]
-    fn a_vehicle_alongside_is_not_the_follower_and_a_follower_that_overtook_is_dropped() {
-        // Vehicle 6's front (97 m) is behind the ego's front (100 m) but ahead of its rear (95 m): alongside.
-        let start = [v(1, 3, 100.0, 30.0), v(6, 4, 97.0, 30.0), v(2, 4, 80.0, 32.0)];
-        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0), v(6, 4, 150.0, 30.0)];
-        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().v_start, 32.0, "vehicle 2, not 6");
-        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 170.0, 30.0)];
-        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower passed the ego");
-        let end = [v(1, 4, 160.0, 31.0), v(2, 5, 140.0, 30.0)];
-        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower changed lane");
-    }
 }

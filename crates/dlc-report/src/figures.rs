@@ -1,689 +1,128 @@
-//! The report's figures, drawn with plotters and written as both `<stem>.png` and `<stem>.svg`.
-//!
-//! Each figure has one generic drawing function used for both backends. Files are written atomically: drawn
-//! to a hidden temporary file in the same directory, then renamed. Text uses the system fonts through
-//! fontconfig (`sans-serif`); a font that cannot be loaded is reported as [`ReportError::Plot`]. Inputs without
-//! any point to draw give a figure that says "no data"; inconsistent inputs give an error.
+//! Which figures a report has: one confusion heat map per evaluated result, the training curves of the
+//! honestly selected models, the speed change histogram of the impact analysis and one example trajectory
+//! per direction, drawn into `<report>/figures/` by [`draw_figures`]. The drawing itself (plotters, PNG and
+//! SVG, the embedded font) is in [`draw`], whose functions are re-exported here.
 
-use std::ffi::OsString;
-use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::collections::BTreeSet;
+use std::path::Path;
 
-use plotters::coord::Shift;
-use plotters::coord::ranged1d::SegmentValue;
-use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, Pos, VPos};
+use dlc_highd::load::{SeriesColumn, load_recording};
+use dlc_label::schema::EventRecord;
+use dlc_store::Store;
 
-use crate::data::Curve;
-use crate::error::{ReportError, Result};
-use crate::metrics::{CLASS_NAMES, Confusion, N_CLASSES};
+use crate::collect::{err, events_by_id};
+use crate::data::{Curve, Figure, ReportData};
+use crate::error::Result;
 
-/// The two files of a figure.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct FigureFiles {
-    /// `<stem>.png`.
-    pub png: PathBuf,
-    /// `<stem>.svg`.
-    pub svg: PathBuf,
+mod draw;
+
+pub use draw::{
+    FigureFiles, TrajectoryExample, confusion_heatmap, speed_change_histogram, training_curves,
+    trajectory_example,
+};
+
+/// File stem (under `figures/`) of the confusion heat map of one result.
+pub fn confusion_stem(model: &str, selection: &str) -> String {
+    format!("confusion-{model}-{selection}")
 }
 
-/// A lane change drawn over time, with its labelled moments.
-#[derive(Clone, Debug, PartialEq)]
-pub struct TrajectoryExample {
-    /// Figure title.
-    pub title: String,
-    /// Time, s.
-    pub t: Vec<f64>,
-    /// Lateral position, m.
-    pub lateral: Vec<f64>,
-    /// Lateral velocity, m/s.
-    pub v_lat: Vec<f64>,
-    /// Labelled moments, e.g. `("t_decision", 3.2)`, drawn as vertical lines.
-    pub marks: Vec<(String, f64)>,
-}
-
-type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
-
-const FONT: &str = "sans-serif";
-
-/// A figure that can be drawn on any backend.
-trait Drawing {
-    /// Pixel size.
-    fn size(&self) -> (u32, u32);
-    /// Draws the figure on `root`.
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
-    where
-        DB::ErrorType: 'static;
-}
-
-/// `stem` with `.ext` appended (an existing dot in the stem is kept).
-fn with_ext(stem: &Path, ext: &str) -> PathBuf {
-    let mut s: OsString = stem.as_os_str().to_owned();
-    s.push(".");
-    s.push(ext);
-    PathBuf::from(s)
-}
-
-/// A hidden temporary name beside `target`, ending in `.ext` (the bitmap encoder picks the format by it).
-fn temp_beside(target: &Path, ext: &str) -> PathBuf {
-    let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let unique = COUNTER.fetch_add(1, Ordering::Relaxed);
-    target.with_file_name(format!(".{name}.{}-{unique}.tmp.{ext}", std::process::id()))
-}
-
-fn plot_error(path: &Path, e: impl std::fmt::Display) -> ReportError {
-    ReportError::Plot { path: path.to_path_buf(), message: e.to_string() }
-}
-
-/// Draws `fig` on `backend` (which writes to `tmp`) and renames `tmp` to `target`.
-fn write_one<DB: DrawingBackend>(fig: &impl Drawing, target: &Path, tmp: &Path, backend: DB) -> Result<()>
-where
-    DB::ErrorType: 'static,
-{
-    let drawn = {
-        let root = backend.into_drawing_area();
-        fig.draw(&root).and_then(|()| root.present().map_err(|e| Box::new(e) as Box<dyn std::error::Error>))
-    };
-    if let Err(e) = drawn {
-        let _ = std::fs::remove_file(tmp);
-        return Err(plot_error(target, e));
-    }
-    std::fs::rename(tmp, target).map_err(|source| {
-        let _ = std::fs::remove_file(tmp);
-        ReportError::Io { action: "renaming the figure to", path: target.to_path_buf(), source }
-    })
-}
-
-/// Writes `<stem>.png` and `<stem>.svg`, creating the directory if needed.
-fn write_both(stem: &Path, fig: &impl Drawing) -> Result<FigureFiles> {
-    if stem.file_name().is_none() {
-        return Err(ReportError::InvalidArgument(format!("figure stem {} has no file name", stem.display())));
-    }
-    if let Some(dir) = stem.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| ReportError::Io {
-            action: "creating the figure directory",
-            path: dir.to_path_buf(),
-            source,
-        })?;
-    }
-    let files = FigureFiles { png: with_ext(stem, "png"), svg: with_ext(stem, "svg") };
-    let size = fig.size();
-    let tmp = temp_beside(&files.png, "png");
-    write_one(fig, &files.png, &tmp, BitMapBackend::new(&tmp, size))?;
-    let tmp = temp_beside(&files.svg, "svg");
-    write_one(fig, &files.svg, &tmp, SVGBackend::new(&tmp, size))?;
-    Ok(files)
-}
-
-/// A white figure with the title and "no data".
-fn draw_no_data<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, title: &str) -> DrawResult
-where
-    DB::ErrorType: 'static,
-{
-    root.fill(&WHITE)?;
-    let area = root.titled(title, (FONT, 24))?;
-    let (w, h) = area.dim_in_pixel();
-    let style = TextStyle::from((FONT, 20)).color(&BLACK).pos(Pos::new(HPos::Center, VPos::Center));
-    area.draw(&Text::new("no data", (w as i32 / 2, h as i32 / 2), style))?;
-    Ok(())
-}
-
-/// Two drawing areas of one figure.
-type Panels<DB> = (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>);
-
-/// A white figure with a title, split into two panels (`(1, 2)` side by side, `(2, 1)` stacked).
-fn two_panels<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    title: &str,
-    layout: (usize, usize),
-) -> std::result::Result<Panels<DB>, Box<dyn std::error::Error>>
-where
-    DB::ErrorType: 'static,
-{
-    root.fill(&WHITE)?;
-    let mut panels = root.titled(title, (FONT, 24))?.split_evenly(layout).into_iter();
-    match (panels.next(), panels.next()) {
-        (Some(a), Some(b)) => Ok((a, b)),
-        _ => Err("plotters did not split the figure into two panels".into()),
-    }
-}
-
-/// Linear white-to-blue colour scale on `[0, 1]`.
-fn blues(v: f64) -> RGBColor {
-    let v = v.clamp(0.0, 1.0);
-    let lerp = |a: f64, b: f64| (a + (b - a) * v).round() as u8;
-    RGBColor(lerp(247.0, 8.0), lerp(251.0, 48.0), lerp(255.0, 107.0))
-}
-
-struct Heatmap<'a> {
-    title: &'a str,
-    confusion: &'a Confusion,
-}
-
-impl Drawing for Heatmap<'_> {
-    fn size(&self) -> (u32, u32) {
-        (640, 560)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        root.fill(&WHITE)?;
-        let shares = self.confusion.row_normalised();
-        let n = N_CLASSES as u32;
-        let mut chart = ChartBuilder::on(root)
-            .caption(self.title, (FONT, 24))
-            .margin(16)
-            .x_label_area_size(48)
-            .y_label_area_size(72)
-            .build_cartesian_2d((0..n - 1).into_segmented(), (0..n - 1).into_segmented())?;
-        // Real keep at the top: row `t` is drawn at y = 2 − t.
-        let class_label = |v: &SegmentValue<u32>, flip: bool| match v {
-            SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
-                let i = *i as usize;
-                let k = if flip { (N_CLASSES - 1).checked_sub(i) } else { Some(i) };
-                k.and_then(|k| CLASS_NAMES.get(k)).map_or_else(String::new, |s| s.to_string())
-            }
-            SegmentValue::Last => String::new(),
-        };
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("predicted")
-            .y_desc("real")
-            .x_label_formatter(&|v| class_label(v, false))
-            .y_label_formatter(&|v| class_label(v, true))
-            .label_style((FONT, 16))
-            .draw()?;
-        let mut cells = Vec::new();
-        let mut labels = Vec::new();
-        for (t, row) in shares.iter().enumerate() {
-            let y = n - 1 - t as u32;
-            for (p, &share) in row.iter().enumerate() {
-                let x = p as u32;
-                let (fill, text, ink) = if share.is_finite() {
-                    let ink: &'static RGBColor = if share > 0.5 { &WHITE } else { &BLACK };
-                    (blues(share), format!("{:.2}% ({})", 100.0 * share, self.confusion.counts[t][p]), ink)
-                } else {
-                    (RGBColor(220, 220, 220), "n/a".to_string(), &BLACK)
-                };
-                cells.push(Rectangle::new(
-                    [
-                        (SegmentValue::Exact(x), SegmentValue::Exact(y)),
-                        (SegmentValue::Exact(x + 1), SegmentValue::Exact(y + 1)),
-                    ],
-                    fill.filled(),
-                ));
-                let style = TextStyle::from((FONT, 18)).color(ink).pos(Pos::new(HPos::Center, VPos::Center));
-                labels.push(Text::new(text, (SegmentValue::CenterOf(x), SegmentValue::CenterOf(y)), style));
-            }
+/// Draws the report's figures into `<dir>/figures/` and returns them (paths relative to `dir`).
+pub fn draw_figures(dir: &Path, store_dir: &Path, data: &ReportData) -> Result<Vec<Figure>> {
+    let fig_dir = dir.join("figures");
+    let mut figures = Vec::new();
+    let mut seen = BTreeSet::new();
+    for m in &data.models {
+        let stem = confusion_stem(&m.name, &m.selection);
+        if !seen.insert(stem.clone()) {
+            continue;
         }
-        chart.draw_series(cells)?;
-        chart.draw_series(labels)?;
-        Ok(())
+        // The short name fits the figure's width; the caption carries the long one.
+        let title = format!("{} [{}]", m.name, m.selection);
+        confusion_heatmap(&fig_dir.join(&stem), &title, &m.metrics.confusion_matrix())?;
+        figures.push(Figure {
+            caption: format!(
+                "Row-normalised confusion matrix (test split): {} [{}]",
+                m.display, m.selection_label
+            ),
+            path: format!("figures/{stem}"),
+        });
     }
-}
-
-/// Heat map of the row-normalised confusion (row = real, column = predicted), percentages and counts in the
-/// cells; a class without cases is drawn grey with "n/a".
-pub fn confusion_heatmap(stem: &Path, title: &str, confusion: &Confusion) -> Result<FigureFiles> {
-    write_both(stem, &Heatmap { title, confusion })
-}
-
-/// `(min, max)` of finite values, widened when degenerate; `None` without values.
-fn value_range(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
-    let (lo, hi) = values
-        .filter(|v| v.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
-    if lo > hi {
-        return None;
-    }
-    let pad = if hi > lo { 0.05 * (hi - lo) } else { lo.abs().max(1.0) * 0.05 };
-    Some((lo - pad, hi + pad))
-}
-
-struct TrainingCurves<'a> {
-    models: &'a [(String, Vec<Curve>)],
-}
-
-const CURVES_TITLE: &str = "Training curves";
-
-/// Picks one quantity of a curve point.
-type Pick = fn(&Curve) -> Option<f64>;
-
-/// One line of a panel: label, model index (colour), dashed, points.
-type CurveLine = (String, usize, bool, Vec<(f64, f64)>);
-
-impl TrainingCurves<'_> {
-    /// Points `(epoch, value)` of one quantity of one model.
-    fn points(curves: &[Curve], pick: Pick) -> Vec<(f64, f64)> {
-        curves.iter().filter_map(|c| pick(c).filter(|v| v.is_finite()).map(|v| (c.epoch as f64, v))).collect()
-    }
-
-    /// One panel: a line per model and quantity.
-    fn panel<DB: DrawingBackend>(
-        &self,
-        area: &DrawingArea<DB, Shift>,
-        caption: &str,
-        y_desc: &str,
-        series: &[(&str, Pick)],
-        legend: SeriesLabelPosition,
-    ) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let lines: Vec<CurveLine> = self
-            .models
-            .iter()
-            .enumerate()
-            .flat_map(|(i, (name, curves))| {
-                series.iter().enumerate().map(move |(j, (what, pick))| {
-                    let label = if what.is_empty() { name.clone() } else { format!("{name} ({what})") };
-                    (label, i, j > 0, Self::points(curves, *pick))
-                })
-            })
-            .filter(|(_, _, _, pts)| !pts.is_empty())
-            .collect();
-        let xs = lines.iter().flat_map(|l| l.3.iter().map(|p| p.0));
-        let ys = lines.iter().flat_map(|l| l.3.iter().map(|p| p.1));
-        let (Some((x0, x1)), Some((y0, y1))) = (value_range(xs), value_range(ys)) else {
-            return draw_no_data(area, caption);
-        };
-        let mut chart = ChartBuilder::on(area)
-            .caption(caption, (FONT, 20))
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart.configure_mesh().x_desc("epoch").y_desc(y_desc).label_style((FONT, 14)).draw()?;
-        for (label, i, dashed, pts) in lines {
-            let color = Palette99::pick(i).to_rgba();
-            let style = color.stroke_width(2);
-            let drawn = if dashed {
-                chart.draw_series(DashedLineSeries::new(pts.clone(), 6, 4, style))?
-            } else {
-                chart.draw_series(LineSeries::new(pts.clone(), style))?
-            };
-            drawn
-                .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
-            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 2, color.filled())))?;
-        }
-        chart
-            .configure_series_labels()
-            .position(legend)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 13))
-            .draw()?;
-        Ok(())
-    }
-}
-
-impl Drawing for TrainingCurves<'_> {
-    fn size(&self) -> (u32, u32) {
-        (1200, 500)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let (loss, accuracy) = two_panels(root, CURVES_TITLE, (1, 2))?;
-        self.panel(
-            &loss,
-            "Training loss",
-            "loss",
-            &[("", |c| c.train_loss)],
-            SeriesLabelPosition::UpperRight,
-        )?;
-        self.panel(
-            &accuracy,
-            "Accuracy",
-            "accuracy",
-            &[("validation", |c| c.valid_accuracy), ("max test", |c| c.max_test_accuracy)],
-            SeriesLabelPosition::LowerRight,
-        )?;
-        Ok(())
-    }
-}
-
-/// Training loss (left panel) and validation accuracy (right panel, solid; the maximum test accuracy dashed
-/// when present) per epoch, one colour per model. Models or panels without points are left out; with no
-/// point at all the panel says "no data".
-pub fn training_curves(stem: &Path, models: &[(String, Vec<Curve>)]) -> Result<FigureFiles> {
-    write_both(stem, &TrainingCurves { models })
-}
-
-struct Trajectory<'a>(&'a TrajectoryExample);
-
-/// Dark, distinguishable colours of the marker lines.
-const MARK_COLORS: [RGBColor; 5] = [
-    RGBColor(200, 30, 30),
-    RGBColor(20, 130, 50),
-    RGBColor(120, 40, 160),
-    RGBColor(30, 30, 30),
-    RGBColor(180, 110, 0),
-];
-
-impl Trajectory<'_> {
-    fn panel<DB: DrawingBackend>(
-        &self,
-        area: &DrawingArea<DB, Shift>,
-        y_desc: &str,
-        values: &[f64],
-        color: RGBColor,
-    ) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let ex = self.0;
-        let pts: Vec<(f64, f64)> =
-            ex.t.iter()
-                .zip(values)
-                .filter(|(t, v)| t.is_finite() && v.is_finite())
-                .map(|(&t, &v)| (t, v))
-                .collect();
-        let marks = ex.marks.iter().map(|m| m.1);
-        let (Some((x0, x1)), Some((y0, y1))) =
-            (value_range(pts.iter().map(|p| p.0).chain(marks)), value_range(pts.iter().map(|p| p.1)))
-        else {
-            return draw_no_data(area, y_desc);
-        };
-        let mut chart = ChartBuilder::on(area)
-            .margin(12)
-            .x_label_area_size(40)
-            .y_label_area_size(64)
-            .build_cartesian_2d(x0..x1, y0..y1)?;
-        chart.configure_mesh().x_desc("t (s)").y_desc(y_desc).label_style((FONT, 14)).draw()?;
-        chart.draw_series(LineSeries::new(pts, color.stroke_width(2)))?;
-        for (i, (label, t)) in ex.marks.iter().enumerate().filter(|(_, m)| m.1.is_finite()) {
-            let mark_color = MARK_COLORS[i % MARK_COLORS.len()];
-            chart.draw_series(DashedLineSeries::new(
-                vec![(*t, y0), (*t, y1)],
-                5,
-                4,
-                mark_color.stroke_width(1),
-            ))?;
-            // stagger the labels so that close moments stay readable
-            let y = y1 - (y1 - y0) * (0.04 + 0.08 * (i % 4) as f64);
-            let style =
-                TextStyle::from((FONT, 14)).color(&mark_color).pos(Pos::new(HPos::Left, VPos::Center));
-            chart.draw_series(std::iter::once(Text::new(format!(" {label}"), (*t, y), style)))?;
-        }
-        Ok(())
-    }
-}
-
-impl Drawing for Trajectory<'_> {
-    fn size(&self) -> (u32, u32) {
-        (900, 640)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let ex = self.0;
-        if ex.t.is_empty() {
-            return draw_no_data(root, &ex.title);
-        }
-        let (top, bottom) = two_panels(root, &ex.title, (2, 1))?;
-        self.panel(&top, "lateral position (m)", &ex.lateral, BLUE)?;
-        self.panel(&bottom, "lateral velocity (m/s)", &ex.v_lat, RGBColor(200, 80, 0))?;
-        Ok(())
-    }
-}
-
-/// Lateral position (top) and lateral velocity (bottom) over time with a labelled dashed vertical line per
-/// mark. `t`, `lateral` and `v_lat` must have the same length; an empty `t` gives a "no data" figure.
-pub fn trajectory_example(stem: &Path, example: &TrajectoryExample) -> Result<FigureFiles> {
-    for (name, len) in [("lateral", example.lateral.len()), ("v_lat", example.v_lat.len())] {
-        if len != example.t.len() {
-            return Err(ReportError::LengthMismatch {
-                left_name: "t",
-                left: example.t.len(),
-                right_name: name,
-                right: len,
-            });
-        }
-    }
-    write_both(stem, &Trajectory(example))
-}
-
-/// Bin edges of the speed change histogram: 1 % wide from −10 % to +10 %.
-const HIST_LO: f64 = -0.10;
-const HIST_BIN: f64 = 0.01;
-const HIST_BINS: usize = 20;
-
-/// Share of the finite `rates` per bin; values outside `[−10 %, +10 %)` go to the edge bins.
-fn bin_shares(rates: &[f64]) -> Option<[f64; HIST_BINS]> {
-    let mut counts = [0u64; HIST_BINS];
-    let mut n = 0u64;
-    for &r in rates.iter().filter(|r| r.is_finite()) {
-        let bin = ((r - HIST_LO) / HIST_BIN).floor().clamp(0.0, (HIST_BINS - 1) as f64) as usize;
-        counts[bin] += 1;
-        n += 1;
-    }
-    (n > 0).then(|| counts.map(|c| c as f64 / n as f64))
-}
-
-struct SpeedHistogram<'a> {
-    tn: &'a [f64],
-    fp: &'a [f64],
-}
-
-const HISTOGRAM_TITLE: &str = "Speed change rate of the follower in the target lane";
-
-impl Drawing for SpeedHistogram<'_> {
-    fn size(&self) -> (u32, u32) {
-        (900, 520)
-    }
-
-    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
-    where
-        DB::ErrorType: 'static,
-    {
-        let series: Vec<(String, RGBColor, [f64; HIST_BINS])> = [
-            ("TN (predicted change)", self.tn, RGBColor(31, 119, 180)),
-            ("FP (predicted keep)", self.fp, RGBColor(214, 39, 40)),
-        ]
-        .into_iter()
-        .filter_map(|(name, rates, color)| {
-            let n = rates.iter().filter(|r| r.is_finite()).count();
-            bin_shares(rates).map(|s| (format!("{name}, n = {n}"), color, s))
-        })
+    let curves: Vec<(String, Vec<Curve>)> = data
+        .models
+        .iter()
+        .filter(|m| m.curves.len() > 1 && !m.uses_test)
+        .map(|m| (m.name.clone(), m.curves.clone()))
         .collect();
-        if series.is_empty() {
-            return draw_no_data(root, HISTOGRAM_TITLE);
-        }
-        root.fill(&WHITE)?;
-        let y_max = series.iter().flat_map(|s| s.2).fold(0.0f64, f64::max).max(0.01) * 1.1;
-        let (x0, x1) = (100.0 * HIST_LO, 100.0 * (HIST_LO + HIST_BIN * HIST_BINS as f64));
-        let mut chart = ChartBuilder::on(root)
-            .caption(HISTOGRAM_TITLE, (FONT, 22))
-            .margin(16)
-            .x_label_area_size(44)
-            .y_label_area_size(60)
-            .build_cartesian_2d(x0..x1, 0.0..y_max)?;
-        chart
-            .configure_mesh()
-            .x_desc("speed change rate (%), edge bins include the tails")
-            .y_desc("share of cases")
-            .label_style((FONT, 14))
-            .draw()?;
-        let width = 100.0 * HIST_BIN / series.len() as f64;
-        for (j, (label, color, shares)) in series.iter().enumerate() {
-            let color = *color;
-            let bars = shares.iter().enumerate().map(move |(b, &s)| {
-                let left = 100.0 * (HIST_LO + HIST_BIN * b as f64) + width * j as f64;
-                Rectangle::new([(left, 0.0), (left + width * 0.92, s)], color.mix(0.8).filled())
-            });
-            chart
-                .draw_series(bars)?
-                .label(label.as_str())
-                .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 14, y + 5)], color.filled()));
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()?;
-        Ok(())
+    if !curves.is_empty() {
+        training_curves(&fig_dir.join("training-curves"), &curves)?;
+        figures.push(Figure {
+            caption:
+                "Training loss and validation accuracy per epoch (dashed: max test accuracy over steps, \
+                      the authors' selection)"
+                    .into(),
+            path: "figures/training-curves".into(),
+        });
     }
+    if let Some(imp) = &data.impact {
+        speed_change_histogram(&fig_dir.join("speed-change-rate"), &imp.table.tn.rates, &imp.table.fp.rates)?;
+        figures.push(Figure {
+            caption: format!(
+                "Speed change rate of the follower in the target lane, TN vs FP cases of {} [{}]",
+                imp.model, imp.selection_label
+            ),
+            path: "figures/speed-change-rate".into(),
+        });
+    }
+    for (k, ex) in trajectory_examples(store_dir)?.into_iter().enumerate() {
+        let stem = format!("trajectory-{}", k + 1);
+        trajectory_example(&fig_dir.join(&stem), &ex)?;
+        figures.push(Figure { caption: ex.title.clone(), path: format!("figures/{stem}") });
+    }
+    Ok(figures)
 }
 
-/// Histogram of the speed change rates of TN and FP cases: share of each group's cases per 1 % bin from
-/// −10 % to +10 % (values beyond fall in the edge bins; non-finite values are dropped), two bars per bin.
-/// Both groups empty gives a "no data" figure.
-pub fn speed_change_histogram(stem: &Path, tn_rates: &[f64], fp_rates: &[f64]) -> Result<FigureFiles> {
-    write_both(stem, &SpeedHistogram { tn: tn_rates, fp: fp_rates })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const PNG_MAGIC: [u8; 8] = [0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
-
-    fn check(files: &FigureFiles, title: &str) {
-        let png = std::fs::read(&files.png).unwrap();
-        assert!(png.starts_with(&PNG_MAGIC), "{}", files.png.display());
-        assert!(png.len() > 1000);
-        let svg = std::fs::read_to_string(&files.svg).unwrap();
-        assert!(svg.contains("<svg"));
-        assert!(svg.contains(title), "title {title:?} missing from {}", files.svg.display());
-        // no temporary file left behind
-        let dir = files.png.parent().unwrap();
-        let leftovers: Vec<_> = std::fs::read_dir(dir)
-            .unwrap()
-            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-            .filter(|n| n.contains(".tmp."))
-            .collect();
-        assert!(leftovers.is_empty(), "{leftovers:?}");
+/// One example lane change per direction (the first DLC events of the first recording that has both), with
+/// t_decision, t_start, t_cross and t_end marked.
+fn trajectory_examples(store_dir: &Path) -> Result<Vec<TrajectoryExample>> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let events = events_by_id(&store)?;
+    let mut picked: Vec<&EventRecord> = Vec::new();
+    for dir in ["left", "right"] {
+        if let Some(e) = events
+            .values()
+            .find(|e| e.direction == dir && e.kind.eq_ignore_ascii_case("dlc") && e.case_status == "case")
+        {
+            picked.push(e);
+        }
     }
-
-    #[test]
-    fn heatmap_writes_png_and_svg() {
-        let dir = tempfile::tempdir().unwrap();
-        let c = Confusion { counts: [[989, 5, 6], [3, 97, 0], [0, 0, 0]] };
-        let files =
-            confusion_heatmap(&dir.path().join("figs/confusion_dsa_dlc"), "Confusion DSA-DLC", &c).unwrap();
-        assert_eq!(files.png, dir.path().join("figs/confusion_dsa_dlc.png"));
-        check(&files, "Confusion DSA-DLC");
-        let svg = std::fs::read_to_string(&files.svg).unwrap();
-        assert!(svg.contains("98.90% (989)") && svg.contains("n/a"));
-        // an empty confusion still draws (all cells n/a)
-        let files = confusion_heatmap(&dir.path().join("empty"), "Empty", &Confusion::default()).unwrap();
-        check(&files, "Empty");
-    }
-
-    #[test]
-    fn training_curves_write_png_and_svg() {
-        let dir = tempfile::tempdir().unwrap();
-        let curve = |e: usize, loss: f64, acc: f64, max: Option<f64>| Curve {
-            epoch: e,
-            train_loss: Some(loss),
-            valid_accuracy: Some(acc),
-            max_test_accuracy: max,
-        };
-        let models = vec![
-            (
-                "dsa_dlc".to_string(),
-                (1..=10).map(|e| curve(e, 1.0 / e as f64, 0.8 + 0.01 * e as f64, None)).collect(),
+    let mut out = Vec::new();
+    for e in picked {
+        let rec =
+            load_recording(&store, e.recording_id.max(0) as u32, &[SeriesColumn::L, SeriesColumn::VLat])
+                .map_err(|x| err(format!("recording {}", e.recording_id), x))?;
+        let Some(t) = rec.track(e.track_id) else { continue };
+        let margin = rec.frame_rate.round() as i32;
+        let (from, to) = (e.decision_frame.min(e.start_frame) - margin, e.end_frame + margin);
+        let rows: Vec<usize> = (0..t.len()).filter(|&i| t.frame[i] >= from && t.frame[i] <= to).collect();
+        if rows.len() < 2 {
+            continue;
+        }
+        let time = |f: i32| (f - 1) as f64 / rec.frame_rate;
+        out.push(TrajectoryExample {
+            title: format!(
+                "Lane change {} of vehicle {} (recording {}), lane {} → {}",
+                e.direction, e.track_id, e.recording_id, e.from_lane, e.to_lane
             ),
-            (
-                "dsa_dlc max test".to_string(),
-                (1..=10)
-                    .map(|e| curve(e, 0.9 / e as f64, 0.79 + 0.01 * e as f64, Some(0.9 + 0.005 * e as f64)))
-                    .collect(),
-            ),
-        ];
-        let files = training_curves(&dir.path().join("curves"), &models).unwrap();
-        check(&files, CURVES_TITLE);
-        let svg = std::fs::read_to_string(&files.svg).unwrap();
-        assert!(svg.contains("dsa_dlc max test (max test)"));
-        // no models, or models without points: "no data" panels
-        let files = training_curves(&dir.path().join("none"), &[]).unwrap();
-        check(&files, "no data");
-        let files =
-            training_curves(&dir.path().join("single"), &[("m".into(), vec![curve(1, 0.5, 0.9, None)])]);
-        check(&files.unwrap(), CURVES_TITLE);
-    }
-
-    #[test]
-    fn trajectory_example_writes_png_and_svg() {
-        let dir = tempfile::tempdir().unwrap();
-        let t: Vec<f64> = (0..200).map(|i| i as f64 * 0.04).collect();
-        let lateral: Vec<f64> = t.iter().map(|&t| 3.5 / (1.0 + (-(t - 4.0) * 2.0).exp())).collect();
-        let v_lat: Vec<f64> = lateral.windows(2).map(|w| (w[1] - w[0]) / 0.04).chain([0.0]).collect();
-        let ex = TrajectoryExample {
-            title: "Lane change of vehicle 42".into(),
-            t,
-            lateral,
-            v_lat,
+            t: rows.iter().map(|&i| time(t.frame[i])).collect(),
+            lateral: rows.iter().map(|&i| t.l[i]).collect(),
+            v_lat: rows.iter().map(|&i| t.v_lat[i]).collect(),
             marks: vec![
-                ("t_decision".into(), 2.2),
-                ("t_start".into(), 3.2),
-                ("t_cross".into(), 4.0),
-                ("t_end".into(), 5.6),
+                ("t_decision".into(), time(e.decision_frame)),
+                ("t_start".into(), time(e.start_frame)),
+                ("t_cross".into(), time(e.cross_frame)),
+                ("t_end".into(), time(e.end_frame)),
             ],
-        };
-        let files = trajectory_example(&dir.path().join("trajectory"), &ex).unwrap();
-        check(&files, "Lane change of vehicle 42");
-        assert!(std::fs::read_to_string(&files.svg).unwrap().contains("t_decision"));
-        let mut bad = ex.clone();
-        bad.v_lat.pop();
-        assert!(matches!(
-            trajectory_example(&dir.path().join("bad"), &bad),
-            Err(ReportError::LengthMismatch { right_name: "v_lat", .. })
-        ));
-        let empty = TrajectoryExample {
-            title: "Nothing".into(),
-            t: vec![],
-            lateral: vec![],
-            v_lat: vec![],
-            marks: vec![],
-        };
-        check(&trajectory_example(&dir.path().join("nothing"), &empty).unwrap(), "no data");
+        });
     }
-
-    #[test]
-    fn histogram_writes_png_and_svg() {
-        let dir = tempfile::tempdir().unwrap();
-        let tn = [-0.005, -0.015, -0.025, 0.01, 0.02, -0.2, 0.3, f64::NAN];
-        let fp = [-0.035, -0.045, 0.0];
-        let files = speed_change_histogram(&dir.path().join("speed"), &tn, &fp).unwrap();
-        check(&files, HISTOGRAM_TITLE);
-        let svg = std::fs::read_to_string(&files.svg).unwrap();
-        assert!(svg.contains("TN (predicted change), n = 7"));
-        let files = speed_change_histogram(&dir.path().join("speed_fp_only"), &[], &fp).unwrap();
-        check(&files, HISTOGRAM_TITLE);
-        let files = speed_change_histogram(&dir.path().join("speed_empty"), &[], &[]).unwrap();
-        check(&files, "no data");
-    }
-
-    #[test]
-    fn histogram_bins_shares_and_clamps_tails() {
-        let shares = bin_shares(&[-0.5, -0.095, 0.0, 0.005, 0.5]).unwrap();
-        assert_eq!(shares[0], 0.4); // −50 % and −9.5 %
-        assert_eq!(shares[10], 0.4); // 0 and 0.5 %
-        assert_eq!(shares[19], 0.2);
-        assert!((shares.iter().sum::<f64>() - 1.0).abs() < 1e-12);
-        assert!(bin_shares(&[f64::NAN]).is_none());
-    }
-
-    #[test]
-    fn unwritable_target_is_an_error_not_a_panic() {
-        let dir = tempfile::tempdir().unwrap();
-        let file = dir.path().join("a_file");
-        std::fs::write(&file, b"x").unwrap();
-        // the "directory" of the stem is a regular file
-        let err = confusion_heatmap(&file.join("fig"), "t", &Confusion::default()).unwrap_err();
-        assert!(matches!(err, ReportError::Io { .. } | ReportError::Plot { .. }), "{err}");
-    }
+    Ok(out)
 }

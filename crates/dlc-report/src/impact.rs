@@ -10,6 +10,9 @@
 //!   `TTC_end < 0` (no collision course), so `start > 0, end = 0` is positive and `start ≤ 0, end = 0` is none;
 //! - cases with a non-finite TTC are not classified and not counted in the safety denominator;
 //! - a share with an empty denominator is NaN.
+//!
+//! The follower itself is found by pure geometry on one frame ([`observe_follower`] over [`VehicleAt`]
+//! scenes); reading the scenes from the tracks is the caller's (`collect`).
 
 use serde::{Deserialize, Serialize};
 
@@ -169,6 +172,77 @@ impl ImpactTable {
     }
 }
 
+// ---- Finding the follower and its TTC in a scene (pure geometry on one frame) ----
+
+/// A vehicle at one frame, in the road frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleAt {
+    /// Track id.
+    pub id: i32,
+    /// highD laneId.
+    pub lane: i32,
+    /// Front position along travel, m.
+    pub s: f64,
+    /// Longitudinal speed, m/s.
+    pub v: f64,
+    /// Length, m.
+    pub length: f64,
+}
+
+/// The nearest vehicle in `lane` whose front is behind `s` (excluding `exclude`); pass the ego's rear as
+/// `s` so that vehicles alongside it do not count as its follower.
+pub fn follower_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
+    scene
+        .iter()
+        .filter(|v| v.lane == lane && v.id != exclude && v.s < s)
+        .max_by(|a, b| a.s.total_cmp(&b.s))
+        .copied()
+}
+
+/// The nearest vehicle in `lane` whose front is ahead of `s` (excluding `exclude`).
+pub fn leader_in_lane(scene: &[VehicleAt], lane: i32, s: f64, exclude: i32) -> Option<VehicleAt> {
+    scene
+        .iter()
+        .filter(|v| v.lane == lane && v.id != exclude && v.s > s)
+        .min_by(|a, b| a.s.total_cmp(&b.s))
+        .copied()
+}
+
+/// TTC of `follower` to `leader` (SPEC §10): bumper gap over closing speed; positive = closing, negative =
+/// opening, 0 = no leader; equal speeds give the most negative finite value (never colliding).
+pub fn ttc(follower: &VehicleAt, leader: Option<&VehicleAt>) -> f64 {
+    let Some(l) = leader else { return 0.0 };
+    let gap = l.s - l.length - follower.s;
+    let closing = follower.v - l.v;
+    if closing == 0.0 { f64::MIN } else { gap / closing }
+}
+
+/// The follower observation of one lane change: the follower in `to_lane` wholly behind the ego at `start`
+/// (front behind the ego's rear; a vehicle alongside is not a follower), its speed and TTC to its leader at
+/// `start`, and at `end` its speed and TTC to the ego. None when there is no follower at `start`, or at `end`
+/// it has left the window, left `to_lane` or is no longer behind the ego.
+pub fn observe_follower(
+    at_start: &[VehicleAt],
+    at_end: &[VehicleAt],
+    ego: i32,
+    to_lane: i32,
+) -> Option<FollowerObs> {
+    let ego_start = at_start.iter().find(|v| v.id == ego)?;
+    let f = follower_in_lane(at_start, to_lane, ego_start.s - ego_start.length, ego)?;
+    let leader = leader_in_lane(at_start, to_lane, f.s, f.id);
+    let f_end = at_end.iter().find(|v| v.id == f.id)?;
+    let ego_end = at_end.iter().find(|v| v.id == ego)?;
+    if f_end.lane != to_lane || f_end.s > ego_end.s - ego_end.length {
+        return None;
+    }
+    Some(FollowerObs {
+        v_start: f.v,
+        v_end: f_end.v,
+        ttc_start: ttc(&f, leader.as_ref()),
+        ttc_end: ttc(f_end, Some(ego_end)),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -264,5 +338,53 @@ mod tests {
         let back: ImpactTable = serde_json::from_str(&json).unwrap();
         assert!(back.fp.share_negative.is_nan());
         assert_eq!(back.tn.cases, 1);
+    }
+
+    fn v(id: i32, lane: i32, s: f64, speed: f64) -> VehicleAt {
+        VehicleAt { id, lane, s, v: speed, length: 5.0 }
+    }
+
+    #[test]
+    fn follower_is_the_nearest_vehicle_behind_in_the_target_lane() {
+        // Ego 1 in lane 3 at s = 100 changing to lane 4; in lane 4: 2 at 80 (nearest behind), 3 at 50 (further
+        // behind), 4 at 130 (ahead: the follower's leader); 5 in lane 3 behind the ego is not a candidate.
+        let start = [
+            v(1, 3, 100.0, 30.0),
+            v(2, 4, 80.0, 32.0),
+            v(3, 4, 50.0, 33.0),
+            v(4, 4, 130.0, 28.0),
+            v(5, 3, 90.0, 30.0),
+        ];
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
+        let obs = observe_follower(&start, &end, 1, 4).unwrap();
+        assert_eq!((obs.v_start, obs.v_end), (32.0, 30.0));
+        // Start: gap to 4 = 130 − 5 − 80 = 45 m, closing 32 − 28 = 4 m/s → 11.25 s.
+        assert!((obs.ttc_start - 11.25).abs() < 1e-12);
+        // End: leader is the ego: gap 160 − 5 − 140 = 15 m, closing 30 − 31 = −1 → −15 s (opening).
+        assert!((obs.ttc_end + 15.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn no_follower_or_follower_gone_gives_none_and_no_leader_gives_zero_ttc() {
+        let start = [v(1, 3, 100.0, 30.0), v(4, 4, 130.0, 28.0)];
+        assert!(observe_follower(&start, &start, 1, 4).is_none(), "only a leader in the target lane");
+        let start = [v(1, 3, 100.0, 30.0), v(2, 4, 80.0, 32.0)];
+        let end = [v(1, 4, 160.0, 31.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "follower left the window");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0)];
+        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().ttc_start, 0.0);
+        assert_eq!(ttc(&v(2, 4, 80.0, 30.0), Some(&v(4, 4, 130.0, 30.0))), f64::MIN);
+    }
+
+    #[test]
+    fn a_vehicle_alongside_is_not_the_follower_and_a_follower_that_overtook_is_dropped() {
+        // Vehicle 6's front (97 m) is behind the ego's front (100 m) but ahead of its rear (95 m): alongside.
+        let start = [v(1, 3, 100.0, 30.0), v(6, 4, 97.0, 30.0), v(2, 4, 80.0, 32.0)];
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 140.0, 30.0), v(6, 4, 150.0, 30.0)];
+        assert_eq!(observe_follower(&start, &end, 1, 4).unwrap().v_start, 32.0, "vehicle 2, not 6");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 4, 170.0, 30.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower passed the ego");
+        let end = [v(1, 4, 160.0, 31.0), v(2, 5, 140.0, 30.0)];
+        assert!(observe_follower(&start, &end, 1, 4).is_none(), "the follower changed lane");
     }
 }

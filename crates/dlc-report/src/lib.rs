@@ -4,10 +4,12 @@
 //! (predictions, cases, events, tracks, labelling report, model folders) into that data and writes the
 //! report directory.
 //! - [`metrics`]: confusion matrix, precision / recall / F1, bootstrap intervals, McNemar's test;
-//! - [`impact`]: the paper's lane-change impact analysis (speed change rate and TTC safety of the follower);
+//! - [`impact`]: the paper's lane-change impact analysis (speed change rate and TTC safety of the follower,
+//!   the follower found by pure geometry on one frame);
 //! - [`data`]: the plain data a report is rendered from;
-//! - [`render`]: the report as Markdown and as LaTeX tables;
-//! - [`figures`]: PNG and SVG figures drawn with plotters;
+//! - [`render`]: the report as Markdown ([`render::markdown`](mod@render::markdown)) and as LaTeX tables
+//!   ([`render::latex`](mod@render::latex));
+//! - [`figures`]: which figures a report has, drawn as PNG and SVG with plotters and an embedded font;
 //! - [`collect`]: gathers the data from the stores and writes `report.md`, `tables.tex`, `metrics.json`
 //!   and the figures.
 

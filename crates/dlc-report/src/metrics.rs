@@ -8,6 +8,8 @@
 //! - **recall** and **F1** of a class without support are NaN (F1 is 0 when precision + recall = 0);
 //! - **macro-F1** and **balanced accuracy** average over the classes with support > 0 only, so a class absent
 //!   from the test split neither counts as 0 nor as 1;
+//! - **LC recall** is the share of real lane changes (left or right) predicted as that same change; NaN
+//!   without lane changes;
 //! - NaN is written as JSON `null` and read back as NaN.
 
 use serde::{Deserialize, Serialize};
@@ -80,6 +82,12 @@ impl Confusion {
         ratio(self.correct(), self.total())
     }
 
+    /// Share of real lane changes (left or right) predicted with the right direction; NaN without any.
+    pub fn lc_recall(&self) -> f64 {
+        let support = self.support();
+        ratio(self.counts[1][1] + self.counts[2][2], support[1] + support[2])
+    }
+
     /// Cases per real class (row sums).
     pub fn support(&self) -> [u64; N_CLASSES] {
         self.counts.map(|row| row.iter().sum())
@@ -126,6 +134,9 @@ pub struct Metrics {
     /// Mean recall over classes with support.
     #[serde(with = "crate::nan_null")]
     pub balanced_accuracy: f64,
+    /// Recall of the lane changes ([`Confusion::lc_recall`]).
+    #[serde(with = "crate::nan_null")]
+    pub lc_recall: f64,
 }
 
 /// The per-class quantities of a confusion matrix, shared by [`Metrics`] and the bootstrap.
@@ -183,6 +194,7 @@ impl Metrics {
             support: c.support(),
             macro_f1: s.macro_f1,
             balanced_accuracy: s.balanced_accuracy,
+            lc_recall: c.lc_recall(),
         }
     }
 
@@ -250,6 +262,9 @@ pub struct BootstrapCi {
     /// Balanced accuracy.
     #[serde(with = "crate::nan_null")]
     pub balanced_accuracy: (f64, f64),
+    /// Recall of the lane changes.
+    #[serde(with = "crate::nan_null")]
+    pub lc_recall: (f64, f64),
     /// Precision per class.
     #[serde(with = "crate::nan_null")]
     pub precision: [(f64, f64); N_CLASSES],
@@ -286,8 +301,8 @@ fn percentile_interval(mut values: Vec<f64>) -> (f64, f64) {
 }
 
 /// Percentile-bootstrap 95 % intervals (2.5 % and 97.5 % quantiles, linear interpolation between order
-/// statistics, see [`quantile_sorted`]) of accuracy, macro-F1, balanced accuracy and per-class precision,
-/// recall and F1.
+/// statistics, see [`quantile_sorted`]) of accuracy, macro-F1, balanced accuracy, LC recall and per-class
+/// precision, recall and F1.
 ///
 /// Each resample draws `truth.len()` cases with replacement (uniform indices from a [`SplitMix64`] seeded
 /// with `seed`, so the result is the same on every machine) and accumulates only the 3×3 confusion counts.
@@ -307,6 +322,7 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
     let mut accuracy = Vec::with_capacity(resamples);
     let mut macro_f1 = Vec::with_capacity(resamples);
     let mut balanced = Vec::with_capacity(resamples);
+    let mut lc_recall = Vec::with_capacity(resamples);
     let mut precision: [Vec<f64>; N_CLASSES] = std::array::from_fn(|_| Vec::with_capacity(resamples));
     let mut recall: [Vec<f64>; N_CLASSES] = std::array::from_fn(|_| Vec::with_capacity(resamples));
     let mut f1: [Vec<f64>; N_CLASSES] = std::array::from_fn(|_| Vec::with_capacity(resamples));
@@ -321,6 +337,7 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
         accuracy.push(c.accuracy());
         macro_f1.push(s.macro_f1);
         balanced.push(s.balanced_accuracy);
+        lc_recall.push(c.lc_recall());
         for k in 0..N_CLASSES {
             precision[k].push(s.precision[k]);
             recall[k].push(s.recall[k]);
@@ -333,6 +350,7 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
         accuracy: percentile_interval(accuracy),
         macro_f1: percentile_interval(macro_f1),
         balanced_accuracy: percentile_interval(balanced),
+        lc_recall: percentile_interval(lc_recall),
         precision: precision.map(percentile_interval),
         recall: recall.map(percentile_interval),
         f1: f1.map(percentile_interval),
@@ -437,6 +455,8 @@ mod tests {
         assert!(close(m.balanced_accuracy, (0.75 + 2.0 / 3.0 + 2.0 / 3.0) / 3.0));
         assert_eq!(m.support, [4, 3, 3]);
         assert_eq!(m.n, 10);
+        // lane changes: left 2 of 3 and right 2 of 3 predicted with their direction
+        assert!(close(m.lc_recall, 4.0 / 6.0));
     }
 
     #[test]
@@ -495,6 +515,10 @@ mod tests {
             }
             assert!(close(m.macro_f1, f1s.iter().sum::<f64>() / f1s.len() as f64));
             assert!(close(m.balanced_accuracy, recalls.iter().sum::<f64>() / recalls.len() as f64));
+            let lc = truth.iter().filter(|&&t| t != 0).count();
+            let lc_hit = truth.iter().zip(&pred).filter(|&(&t, &p)| t != 0 && t == p).count();
+            let expected = if lc == 0 { f64::NAN } else { lc_hit as f64 / lc as f64 };
+            assert!(close(m.lc_recall, expected), "round {round}");
         }
     }
 
@@ -585,6 +609,7 @@ mod tests {
         assert!(inside(a.accuracy, m.accuracy), "{:?} {}", a.accuracy, m.accuracy);
         assert!(inside(a.macro_f1, m.macro_f1));
         assert!(inside(a.balanced_accuracy, m.balanced_accuracy));
+        assert!(inside(a.lc_recall, m.lc_recall), "{:?} {}", a.lc_recall, m.lc_recall);
         for k in 0..3 {
             assert!(inside(a.recall[k], m.recall[k]));
             assert!(inside(a.precision[k], m.precision[k]));

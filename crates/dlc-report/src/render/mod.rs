@@ -1,12 +1,20 @@
 //! The report as text: [`markdown`] for reading and [`latex`] for a paper (`tables.tex`, booktabs).
 //!
-//! Both renderings show, in order: the settings, the paper's "Comparison among different models" table
-//! (row-normalised confusion per model), per-class and summary metrics with bootstrap intervals, honest
-//! selection against `max_test_over_steps`, McNemar's tests, the impact tables, the labelling report (and the
-//! ground-truth comparison) and the figures. Every table names the protocol, the split and the selection
-//! rule; a result selected on the test split carries a † wherever it appears. Undefined numbers (NaN) are
+//! Both renderings open with one summary table, model × (accuracy, macro-F1, balanced accuracy, LC recall)
+//! with bootstrap intervals, the honest selection and the authors' `max_test_over_steps` (†) as two rows of
+//! the same model; Markdown adds one figure (the reference model's confusion heat map). Then the details, in
+//! order: the settings, the paper's "Comparison among different models" table (row-normalised confusion per
+//! model), per-class metrics, test cases / parameters / fit time, honest selection against
+//! `max_test_over_steps`, McNemar's tests, the impact tables, the labelling report (and the ground-truth
+//! comparison) and the figures. Every table names the protocol and the split; selection rules are short
+//! labels whose long description is one numbered footnote under the summary table; a result selected on the
+//! test split carries a † wherever it appears. Undefined numbers (NaN) are
 //! written "–" (Markdown) or "--" (LaTeX). The output depends only on the data (maps are ordered, numbers
 //! have a fixed number of decimals).
+
+//!
+//! This module holds what both formats share (number formatting, the rows of every table, the notes);
+//! [`markdown`](mod@markdown) and [`latex`](mod@latex) lay them out.
 
 use std::collections::BTreeSet;
 
@@ -15,6 +23,12 @@ use crate::metrics::{BootstrapCi, CLASS_NAMES, N_CLASSES};
 
 /// The input types, re-exported so that `render::ReportData` works too.
 pub use crate::data::*;
+
+pub mod latex;
+pub mod markdown;
+
+pub use latex::{latex, latex_escape};
+pub use markdown::markdown;
 
 /// The two output formats.
 #[derive(Clone, Copy, PartialEq, Eq)]
@@ -49,24 +63,6 @@ impl Format {
             Format::Latex => "$^\\dagger$",
         }
     }
-}
-
-/// Escapes LaTeX's special characters.
-pub fn latex_escape(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for ch in s.chars() {
-        match ch {
-            '\\' => out.push_str("\\textbackslash{}"),
-            '_' | '%' | '&' | '#' | '$' | '{' | '}' => {
-                out.push('\\');
-                out.push(ch);
-            }
-            '~' => out.push_str("\\textasciitilde{}"),
-            '^' => out.push_str("\\textasciicircum{}"),
-            _ => out.push(ch),
-        }
-    }
-    out
 }
 
 /// `x` with `decimals` decimals, without a sign on a value that rounds to zero; `None` for NaN / ±inf.
@@ -149,59 +145,43 @@ fn gap_pp(f: Format, honest: f64, max_test: f64) -> String {
     }
 }
 
-/// Column alignment.
-#[derive(Clone, Copy)]
-enum Align {
-    Left,
-    Right,
-}
-
-/// A Markdown pipe table.
-fn md_table(out: &mut String, header: &[&str], align: &[Align], rows: &[Vec<String>]) {
-    out.push_str(&format!("| {} |\n", header.join(" | ")));
-    let rule: Vec<&str> = align
-        .iter()
-        .map(|a| match a {
-            Align::Left => "---",
-            Align::Right => "---:",
-        })
-        .collect();
-    out.push_str(&format!("|{}|\n", rule.join("|")));
-    for row in rows {
-        out.push_str(&format!("| {} |\n", row.join(" | ")));
+/// The short label of a selection rule in tables (its long description is a footnote).
+fn short_selection(selection: &str) -> &str {
+    match selection {
+        "best_validation" => "best validation epoch",
+        "last_epoch" => "last epoch",
+        MAX_TEST_OVER_STEPS => "authors' max test",
+        other => other,
     }
-    out.push('\n');
 }
 
-/// A LaTeX row `a & b & c \\`.
-fn tex_row(cells: &[String]) -> String {
-    format!("{} \\\\\n", cells.join(" & "))
-}
-
-/// A floating booktabs table around `body` (rows already joined, with `\midrule`s where wanted).
-fn tex_table(
-    out: &mut String,
-    env: &str,
-    colspec: &str,
-    header: &[&str],
-    body: &str,
-    caption: &str,
-    label: &str,
-) {
-    out.push_str(&format!(
-        "\\begin{{{env}}}[htbp]\n\\centering\n\\begin{{tabular}}{{{colspec}}}\n\\toprule\n"
-    ));
-    out.push_str(&tex_row(&header.iter().map(|h| h.to_string()).collect::<Vec<_>>()));
-    out.push_str("\\midrule\n");
-    out.push_str(body);
-    out.push_str("\\bottomrule\n\\end{tabular}\n");
-    out.push_str(&format!("\\caption{{{caption}}}\n\\label{{{label}}}\n\\end{{{env}}}\n\n"));
+/// `n` in superscript digits (Markdown footnote marks).
+fn superscript(n: usize) -> String {
+    const DIGITS: [char; 10] = ['⁰', '¹', '²', '³', '⁴', '⁵', '⁶', '⁷', '⁸', '⁹'];
+    n.to_string().chars().map(|c| c.to_digit(10).map_or(c, |d| DIGITS[d as usize])).collect()
 }
 
 /// The rendering context shared by both formats.
 struct Ctx<'a> {
     data: &'a ReportData,
     f: Format,
+    /// Footnoted selection descriptions `(selection, long label)`, numbered from 1 in order of first use;
+    /// a label no longer than its short form gets none.
+    notes: Vec<(String, String)>,
+}
+
+impl<'a> Ctx<'a> {
+    fn new(data: &'a ReportData, f: Format) -> Ctx<'a> {
+        let mut notes: Vec<(String, String)> = Vec::new();
+        for m in &data.models {
+            let key = (m.selection.clone(), m.selection_label.clone());
+            let short = short_selection(&m.selection);
+            if !m.selection_label.eq_ignore_ascii_case(short) && !notes.contains(&key) {
+                notes.push(key);
+            }
+        }
+        Ctx { data, f, notes }
+    }
 }
 
 impl Ctx<'_> {
@@ -223,19 +203,49 @@ impl Ctx<'_> {
         }
         let sel = self.f.text(MAX_TEST_OVER_STEPS);
         match self.f {
-            Format::Markdown => format!(
-                "† selected on the test split (`{sel}`: the maximum test accuracy over training steps, as in \
-                 the authors' code); optimistic, not an honest estimate."
-            ),
-            Format::Latex => format!(
-                " $^\\dagger$ selected on the test split ({sel}: the maximum test accuracy over training \
-                 steps, as in the authors' code); optimistic, not an honest estimate."
-            ),
+            Format::Markdown => {
+                format!(
+                    "† selected on the test split (`{sel}`, the authors' code): optimistic, not an honest estimate."
+                )
+            }
+            Format::Latex => {
+                format!(
+                    " $^\\dagger$ selected on the test split ({sel}, the authors' code): optimistic, not an honest estimate."
+                )
+            }
         }
     }
 
+    /// The footnote mark of a selection rule (`¹`, `$^{1}$`), empty when it has no footnote.
+    fn mark(&self, selection: &str, label: &str) -> String {
+        match self.notes.iter().position(|(s, l)| s == selection && l == label) {
+            None => String::new(),
+            Some(i) => match self.f {
+                Format::Markdown => superscript(i + 1),
+                Format::Latex => format!("$^{{{}}}$", i + 1),
+            },
+        }
+    }
+
+    /// The selection rule of a result as shown in tables: its short label and footnote mark.
     fn selection(&self, m: &ModelResult) -> String {
-        self.f.text(&m.selection_label)
+        let short = self.f.text(short_selection(&m.selection));
+        format!("{short}{}", self.mark(&m.selection, &m.selection_label))
+    }
+
+    /// One line per footnoted selection rule: mark, long description.
+    fn selection_notes(&self) -> Vec<String> {
+        self.notes
+            .iter()
+            .map(|(s, l)| {
+                let mark = self.mark(s, l);
+                let text = self.f.text(l);
+                match self.f {
+                    Format::Markdown => format!("{mark} {}: {text}.", self.f.text(short_selection(s))),
+                    Format::Latex => format!("{mark}{}: {text}.", self.f.text(short_selection(s))),
+                }
+            })
+            .collect()
     }
 
     /// Bootstrap settings, e.g. "1000 resamples, seed 7".
@@ -307,6 +317,7 @@ impl Ctx<'_> {
         rows
     }
 
+    /// The summary table: model × (accuracy, macro-F1, balanced accuracy, LC recall) with intervals.
     fn summary_rows(&self) -> Vec<Vec<String>> {
         let f = self.f;
         self.data
@@ -317,15 +328,50 @@ impl Ctx<'_> {
                 vec![
                     f.model(m),
                     self.selection(m),
-                    m.metrics.n.to_string(),
                     f.ci(m.metrics.accuracy, ci.map(|c| c.accuracy)),
                     f.ci(m.metrics.macro_f1, ci.map(|c| c.macro_f1)),
                     f.ci(m.metrics.balanced_accuracy, ci.map(|c| c.balanced_accuracy)),
+                    f.ci(m.metrics.lc_recall, ci.map(|c| c.lc_recall)),
+                ]
+            })
+            .collect()
+    }
+
+    /// Test cases, parameters and fit time per result.
+    fn size_rows(&self) -> Vec<Vec<String>> {
+        let f = self.f;
+        self.data
+            .models
+            .iter()
+            .map(|m| {
+                vec![
+                    f.model(m),
+                    self.selection(m),
+                    m.metrics.n.to_string(),
                     m.params.to_string(),
                     f.num(m.fit_seconds, 1),
                 ]
             })
             .collect()
+    }
+
+    /// The explanation under the summary table: the metrics' conventions and the intervals.
+    fn summary_note(&self) -> String {
+        format!(
+            "Macro-F1 and balanced accuracy average over the classes present in the test split; LC recall is \
+             the share of real lane changes (left or right) predicted with the right direction; {}.",
+            self.bootstrap_note()
+        )
+    }
+
+    /// The figure shown under the summary table: the reference model's confusion heat map, else the first.
+    fn lead_figure(&self) -> Option<&Figure> {
+        let figures = &self.data.figures;
+        let reference =
+            self.data.reference_model().map(|m| crate::figures::confusion_stem(&m.name, &m.selection));
+        reference
+            .and_then(|stem| figures.iter().find(|fig| fig.path == format!("figures/{stem}")))
+            .or_else(|| figures.first())
     }
 
     fn honest_rows(&self) -> Vec<Vec<String>> {
@@ -403,11 +449,12 @@ impl Ctx<'_> {
             })
     }
 
-    /// The impact model's display name (with †) and whether it is flagged.
-    fn impact_model(&self, model: &str, selection_label: &str) -> (String, bool) {
+    /// The impact model's display name (with †), its selection as shown in tables, and whether it is
+    /// flagged.
+    fn impact_model(&self, model: &str, selection_label: &str) -> (String, String, bool) {
         match self.data.models.iter().find(|m| m.name == model && m.selection_label == selection_label) {
-            Some(m) => (self.f.model(m), m.flagged()),
-            None => (self.f.text(model), false),
+            Some(m) => (self.f.model(m), self.selection(m), m.flagged()),
+            None => (self.f.text(model), self.f.text(selection_label), false),
         }
     }
 
@@ -455,8 +502,9 @@ fn count_rows(f: Format, map: &std::collections::BTreeMap<String, u64>) -> Vec<V
 const CONFUSION_HEADER: [&str; 7] =
     ["Model", "Selection", "Real \\ Predicted", "Keep", "Left", "Right", "Overall accuracy"];
 const PER_CLASS_HEADER: [&str; 7] = ["Model", "Selection", "Class", "Support", "Precision", "Recall", "F1"];
-const SUMMARY_HEADER: [&str; 8] =
-    ["Model", "Selection", "n", "Accuracy", "Macro-F1", "Balanced accuracy", "Params", "Fit (s)"];
+const SUMMARY_HEADER: [&str; 6] =
+    ["Model", "Selection", "Accuracy", "Macro-F1", "Balanced accuracy", "LC recall"];
+const SIZE_HEADER: [&str; 5] = ["Model", "Selection", "Test cases", "Params", "Fit (s)"];
 const MCNEMAR_HEADER: [&str; 7] = ["Reference", "Other", "Selection", "b", "c", "χ²", "Exact p"];
 const SPEED_HEADER: [&str; 8] =
     ["Group", "Cases", "With follower", "Rated", "< 0", "< −1 %", "< −2 %", "< −3 %"];
@@ -467,326 +515,6 @@ const TRUTH_HEADER: [&str; 6] =
 /// The TN / FP explanation of the impact section.
 const IMPACT_GROUPS: &str = "TN = predicted change and actual change, FP = predicted keep but actual change \
                              (the paper's naming), lane-change cases of the test split";
-
-/// The report as Markdown.
-pub fn markdown(data: &ReportData) -> String {
-    use Align::{Left as L, Right as R};
-    let c = Ctx { data, f: Format::Markdown };
-    let f = c.f;
-    let scope = c.scope();
-    let mut out = format!("# Experiment report: {}\n\n", f.text(&data.experiment));
-    md_table(&mut out, &["Setting", "Value"], &[L, L], &c.settings_rows());
-
-    // The paper's table.
-    out.push_str("## Comparison among different models\n\n");
-    out.push_str(&format!(
-        "Test split, {scope}. Row-normalised percentages: row = real class, column = predicted class; \
-         selection rule per model.\n\n"
-    ));
-    let mut rows = Vec::new();
-    for m in &data.models {
-        for (k, cells) in c.confusion_rows(m).into_iter().enumerate() {
-            let first = k == 0;
-            let mut row = vec![
-                if first { f.model(m) } else { String::new() },
-                if first { c.selection(m) } else { String::new() },
-                ["Keep", "Left", "Right"][k].to_string(),
-            ];
-            row.extend(cells);
-            row.push(if first { f.pct(m.metrics.accuracy) } else { String::new() });
-            rows.push(row);
-        }
-    }
-    md_table(&mut out, &CONFUSION_HEADER, &[L, L, L, R, R, R, R], &rows);
-    push_note(&mut out, &c.dagger_note(data.models.iter()));
-
-    out.push_str("## Per-class metrics\n\n");
-    out.push_str(&format!("Test split, {scope}; {}.\n\n", c.bootstrap_note()));
-    md_table(&mut out, &PER_CLASS_HEADER, &[L, L, L, R, R, R, R], &c.per_class_rows());
-    md_table(&mut out, &SUMMARY_HEADER, &[L, L, R, R, R, R, R, R], &c.summary_rows());
-    out.push_str(
-        "Macro-F1 and balanced accuracy average over the classes present in the test split; \
-         precision of a class never predicted is 0.\n\n",
-    );
-    push_note(&mut out, &c.dagger_note(data.models.iter()));
-
-    let honest = c.honest_rows();
-    if !honest.is_empty() {
-        out.push_str("## Honest selection vs max_test_over_steps\n\n");
-        out.push_str(&format!(
-            "Test split, {scope}. The same model selected without the test split and by the maximum test \
-             accuracy over training steps (†); gap = max test − honest, in percentage points.\n\n"
-        ));
-        let header = [
-            "Model",
-            "Honest selection",
-            "Accuracy (honest)",
-            "Accuracy (max test †)",
-            "Gap (pp)",
-            "Macro-F1 (honest)",
-            "Macro-F1 (max test †)",
-            "Gap (pp)",
-        ];
-        md_table(&mut out, &header, &[L, L, R, R, R, R, R, R], &honest);
-    }
-
-    if !data.mcnemar.is_empty() {
-        out.push_str("## McNemar tests\n\n");
-        out.push_str(&format!(
-            "Test split, {scope}. Reference: {}. b = reference right and other wrong, c = reference wrong and \
-             other right; χ² with continuity correction; exact two-sided binomial p.\n\n",
-            c.reference_display()
-        ));
-        md_table(&mut out, &MCNEMAR_HEADER, &[L, L, L, R, R, R, R], &c.mcnemar_rows());
-        if c.mcnemar_flagged() {
-            push_note(&mut out, &c.dagger_note(data.models.iter().filter(|m| m.flagged()).take(1)));
-        }
-    }
-
-    if let Some(impact) = &data.impact {
-        let (model, flagged) = c.impact_model(&impact.model, &impact.selection_label);
-        out.push_str("## Lane-change impact on the follower in the target lane\n\n");
-        out.push_str(&format!(
-            "Model {model}, selection: {}; {scope}. {IMPACT_GROUPS}.\n\n",
-            f.text(&impact.selection_label)
-        ));
-        out.push_str("### Speed change rate\n\n");
-        out.push_str(
-            "Share of rated cases (follower present, v_start > 0) whose speed change rate \
-             (v_end − v_start)/v_start is below the threshold.\n\n",
-        );
-        let rows = vec![c.speed_row("TN", &impact.table.tn), c.speed_row("FP", &impact.table.fp)];
-        md_table(&mut out, &SPEED_HEADER, &[L, R, R, R, R, R, R, R], &rows);
-        out.push_str("### Safety (TTC of the follower)\n\n");
-        out.push_str(
-            "TTC_start > 0 and TTC_end ≤ 0: positive; TTC_start ≤ 0 and TTC_end > 0: negative; both ≤ 0: \
-             none; both > 0: sign of TTC_end − TTC_start. TTC_end = 0 (no leader) counts as no collision \
-             course.\n\n",
-        );
-        let rows = vec![c.safety_row("TN", &impact.table.tn), c.safety_row("FP", &impact.table.fp)];
-        md_table(&mut out, &SAFETY_HEADER, &[L, R, R, R, R], &rows);
-        if flagged {
-            push_note(&mut out, &c.dagger_note(data.models.iter().filter(|m| m.flagged()).take(1)));
-        }
-    }
-
-    let l = &data.labelling;
-    out.push_str("## Labelling\n\n");
-    out.push_str(&format!("Protocol {}, {} recordings.\n\n", f.text(&l.protocol), l.recordings));
-    md_table(&mut out, &["Events", "Count"], &[L, R], &count_rows(f, &l.events));
-    md_table(&mut out, &["Cases", "Count"], &[L, R], &count_rows(f, &l.cases));
-    md_table(&mut out, &["Dropped", "Count"], &[L, R], &count_rows(f, &l.drops));
-    out.push_str(&format!("t_start − t_cross: {}.\n\n", f.quantiles(&l.start_offset)));
-    if let Some(t) = &data.truth {
-        out.push_str("### Comparison with the ground truth\n\n");
-        md_table(&mut out, &TRUTH_HEADER, &[R, R, R, R, R, R], &c.truth_rows());
-        out.push_str(&format!("Absolute t_start error: {}.\n\n", f.quantiles(&t.start_error)));
-    }
-
-    if !data.figures.is_empty() {
-        out.push_str("## Figures\n\n");
-        for fig in &data.figures {
-            let caption = fig.caption.replace(['[', ']'], "");
-            out.push_str(&format!(
-                "![{caption}]({path}.png)\n\n*{caption}* ([SVG]({path}.svg))\n\n",
-                path = fig.path
-            ));
-        }
-    }
-    while out.ends_with("\n\n") {
-        out.pop();
-    }
-    out
-}
-
-fn push_note(out: &mut String, note: &str) {
-    if !note.is_empty() {
-        out.push_str(note);
-        out.push_str("\n\n");
-    }
-}
-
-/// `\multirow{3}{*}{text}`.
-fn multirow(text: &str) -> String {
-    format!("\\multirow{{3}}{{*}}{{{text}}}")
-}
-
-/// The report's tables as LaTeX (`tables.tex`, to `\input` into a document that loads booktabs and multirow).
-pub fn latex(data: &ReportData) -> String {
-    let c = Ctx { data, f: Format::Latex };
-    let f = c.f;
-    let scope = c.scope();
-    let mut out = String::from(
-        "% Tables of the dlc experiment report, generated by dlc-report; do not edit.\n\
-         % Requires \\usepackage{booktabs} and \\usepackage{multirow} (UTF-8 input for non-ASCII names).\n\n",
-    );
-    out.push_str(&format!("% Experiment: {}\n\n", f.text(&data.experiment)));
-    let body: String = c.settings_rows().iter().map(|r| tex_row(r)).collect();
-    tex_table(&mut out, "table", "ll", &["Setting", "Value"], &body, "Experiment settings.", "tab:settings");
-
-    // The paper's table.
-    let mut body = String::new();
-    for (i, m) in data.models.iter().enumerate() {
-        if i > 0 {
-            body.push_str("\\midrule\n");
-        }
-        for (k, cells) in c.confusion_rows(m).into_iter().enumerate() {
-            let first = k == 0;
-            let mut row = vec![
-                if first { multirow(&f.model(m)) } else { String::new() },
-                if first { multirow(&c.selection(m)) } else { String::new() },
-                ["Keep", "Left", "Right"][k].to_string(),
-            ];
-            row.extend(cells);
-            row.push(if first { multirow(&f.pct(m.metrics.accuracy)) } else { String::new() });
-            body.push_str(&tex_row(&row));
-        }
-    }
-    let caption = format!(
-        "Comparison among different models (test split, {scope}). Row-normalised percentages: row = real \
-         class, column = predicted class.{}",
-        c.dagger_note(data.models.iter())
-    );
-    let header = ["Model", "Selection", "Real", "Keep", "Left", "Right", "Overall accuracy"];
-    tex_table(&mut out, "table*", "lllrrrr", &header, &body, &caption, "tab:our_model");
-
-    let mut body = String::new();
-    for (i, chunk) in c.per_class_rows().chunks(N_CLASSES).enumerate() {
-        if i > 0 {
-            body.push_str("\\midrule\n");
-        }
-        for row in chunk {
-            body.push_str(&tex_row(row));
-        }
-    }
-    let caption = format!(
-        "Per-class metrics (test split, {scope}); {}.{}",
-        c.bootstrap_note(),
-        c.dagger_note(data.models.iter())
-    );
-    tex_table(&mut out, "table*", "lllrlll", &PER_CLASS_HEADER, &body, &caption, "tab:per_class");
-
-    let body: String = c.summary_rows().iter().map(|r| tex_row(r)).collect();
-    let caption = format!(
-        "Summary metrics (test split, {scope}); {}. Macro-F1 and balanced accuracy average over the classes \
-         present in the test split.{}",
-        c.bootstrap_note(),
-        c.dagger_note(data.models.iter())
-    );
-    tex_table(&mut out, "table*", "llrlllrr", &SUMMARY_HEADER, &body, &caption, "tab:summary");
-
-    let honest = c.honest_rows();
-    if !honest.is_empty() {
-        let body: String = honest.iter().map(|r| tex_row(r)).collect();
-        let header = [
-            "Model",
-            "Honest selection",
-            "Acc. (honest)",
-            "Acc. (max test$^\\dagger$)",
-            "Gap (pp)",
-            "Macro-F1 (honest)",
-            "Macro-F1 (max test$^\\dagger$)",
-            "Gap (pp)",
-        ];
-        let caption = format!(
-            "Honest selection against {} (test split, {scope}); gap = max test $-$ honest, in percentage \
-             points.{}",
-            f.text(MAX_TEST_OVER_STEPS),
-            c.dagger_note(data.models.iter().filter(|m| m.flagged()).take(1))
-        );
-        tex_table(&mut out, "table*", "llrrrrrr", &header, &body, &caption, "tab:honest_vs_max_test");
-    }
-
-    if !data.mcnemar.is_empty() {
-        let body: String = c.mcnemar_rows().iter().map(|r| tex_row(r)).collect();
-        let note = if c.mcnemar_flagged() {
-            c.dagger_note(data.models.iter().filter(|m| m.flagged()).take(1))
-        } else {
-            String::new()
-        };
-        let caption = format!(
-            "McNemar tests (test split, {scope}). Reference: {}. $b$ = reference right and other wrong, $c$ = \
-             reference wrong and other right; $\\chi^2$ with continuity correction; exact two-sided binomial \
-             $p$.{note}",
-            c.reference_display()
-        );
-        let header = ["Reference", "Other", "Selection", "$b$", "$c$", "$\\chi^2$", "Exact $p$"];
-        tex_table(&mut out, "table*", "lllrrrr", &header, &body, &caption, "tab:mcnemar");
-    }
-
-    if let Some(impact) = &data.impact {
-        let (model, flagged) = c.impact_model(&impact.model, &impact.selection_label);
-        let note = if flagged {
-            c.dagger_note(data.models.iter().filter(|m| m.flagged()).take(1))
-        } else {
-            String::new()
-        };
-        let who = format!("model {model}, selection: {}; {scope}", f.text(&impact.selection_label));
-        let body: String = [c.speed_row("TN", &impact.table.tn), c.speed_row("FP", &impact.table.fp)]
-            .iter()
-            .map(|r| tex_row(r))
-            .collect();
-        let caption = format!(
-            "Speed change rate $(v_{{end}} - v_{{start}})/v_{{start}}$ of the following vehicle in the target \
-             lane: share of rated cases (follower present, $v_{{start}} > 0$) below each threshold ({who}). \
-             {IMPACT_GROUPS}.{note}"
-        );
-        let header = ["Group", "Cases", "With follower", "Rated", "$<0$", "$<-1\\%$", "$<-2\\%$", "$<-3\\%$"];
-        tex_table(&mut out, "table", "lrrrrrrr", &header, &body, &caption, "tab:speed_change_rate");
-        let body: String = [c.safety_row("TN", &impact.table.tn), c.safety_row("FP", &impact.table.fp)]
-            .iter()
-            .map(|r| tex_row(r))
-            .collect();
-        let caption = format!(
-            "Safety impact on the following vehicle in the target lane from its TTC at $t_{{start}}$ and \
-             $t_{{end}}$ ({who}); $\\mathrm{{TTC}}_{{end}} = 0$ (no leader) counts as no collision course. \
-             {IMPACT_GROUPS}.{note}"
-        );
-        tex_table(&mut out, "table", "lrrrr", &SAFETY_HEADER, &body, &caption, "tab:ttc_change");
-    }
-
-    let l = &data.labelling;
-    let mut body = String::new();
-    for (title, map) in [("Events", &l.events), ("Cases", &l.cases), ("Dropped", &l.drops)] {
-        if !body.is_empty() {
-            body.push_str("\\midrule\n");
-        }
-        for row in count_rows(f, map) {
-            body.push_str(&tex_row(&[title.to_string(), row[0].clone(), row[1].clone()]));
-        }
-    }
-    let caption = format!(
-        "Labelling (protocol {}, {} recordings). $t_{{start}} - t_{{cross}}$: {}.",
-        f.text(&l.protocol),
-        l.recordings,
-        f.quantiles(&l.start_offset)
-    );
-    tex_table(&mut out, "table", "llr", &["", "Kind", "Count"], &body, &caption, "tab:labelling");
-    if let Some(t) = &data.truth {
-        let body: String = c.truth_rows().iter().map(|r| tex_row(r)).collect();
-        let caption = format!(
-            "Labelling against the ground truth; $|t_{{start}}$ error$|$: {}.",
-            f.quantiles(&t.start_error)
-        );
-        let header = ["Truth events", "Matched", "Recall", "Precision", "Kind acc.", "Direction acc."];
-        tex_table(&mut out, "table", "rrrrrr", &header, &body, &caption, "tab:truth");
-    }
-
-    if !data.figures.is_empty() {
-        out.push_str("% Figures (PNG and SVG beside this file):\n");
-        for fig in &data.figures {
-            out.push_str(&format!(
-                "% \\includegraphics[width=\\linewidth]{{{}.png}} % {}\n",
-                fig.path,
-                fig.caption.replace(['\n', '\r'], " ")
-            ));
-        }
-    }
-    while out.ends_with("\n\n") {
-        out.pop();
-    }
-    out
-}
 
 #[cfg(test)]
 mod tests {
@@ -838,6 +566,10 @@ mod tests {
         }
     }
 
+    /// A selection label as long as the authors' in a real report.
+    const LONG_LABEL: &str = "max_test_over_steps (authors' code: maximum test accuracy over training steps, \
+                              selected on the test split), test accuracy every 20 steps";
+
     fn fixture() -> ReportData {
         let follower =
             |v_start, v_end, ttc_start, ttc_end| Some(FollowerObs { v_start, v_end, ttc_start, ttc_end });
@@ -862,7 +594,7 @@ mod tests {
                     "dsa_dlc",
                     "DSA-DLC (with DS of ego and surrounding)",
                     "best_validation",
-                    "best validation",
+                    "best validation epoch",
                     [[989, 5, 6], [3, 97, 0], [3, 0, 97]],
                     true,
                 ),
@@ -870,7 +602,7 @@ mod tests {
                     "dsa_dlc",
                     "DSA-DLC (with DS of ego and surrounding)",
                     MAX_TEST_OVER_STEPS,
-                    "max test over steps",
+                    LONG_LABEL,
                     [[995, 2, 3], [1, 99, 0], [2, 0, 98]],
                     true,
                 ),
@@ -900,7 +632,7 @@ mod tests {
             ],
             impact: Some(ImpactSection {
                 model: "dsa_dlc".into(),
-                selection_label: "best validation".into(),
+                selection_label: "best validation epoch".into(),
                 table: ImpactTable::compute(&cases),
             }),
             labelling: LabellingSummary {
@@ -925,8 +657,11 @@ mod tests {
                 start_error: Some(Quantiles { n: 255, median: 0.12, p5: 0.0, p95: 0.64 }),
             }),
             figures: vec![
-                Figure { caption: "Confusion of DSA-DLC".into(), path: "figures/confusion_dsa_dlc".into() },
-                Figure { caption: "Training curves".into(), path: "figures/training_curves".into() },
+                Figure { caption: "Training curves".into(), path: "figures/training-curves".into() },
+                Figure {
+                    caption: "Confusion of DSA-DLC".into(),
+                    path: "figures/confusion-dsa_dlc-best_validation".into(),
+                },
             ],
         }
     }
@@ -951,7 +686,8 @@ mod tests {
         let md = markdown(&data);
         let lines: Vec<&str> = md.lines().collect();
         for m in &data.models {
-            let prefix = format!("| {} | {} | Keep |", Format::Markdown.model(m), m.selection_label);
+            let selection = Ctx::new(&data, Format::Markdown).selection(m);
+            let prefix = format!("| {} | {selection} | Keep |", Format::Markdown.model(m));
             let at = lines.iter().position(|l| l.starts_with(&prefix)).unwrap_or_else(|| panic!("{prefix}"));
             for k in 0..3 {
                 let cells: Vec<&str> = lines[at + k].trim_matches('|').split('|').collect();
@@ -975,6 +711,67 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The cells of a Markdown table row.
+    fn cells(line: &str) -> Vec<String> {
+        line.trim().trim_matches('|').split(" | ").map(|c| c.trim().to_string()).collect()
+    }
+
+    #[test]
+    fn the_first_screen_is_the_summary_table_then_one_figure() {
+        let data = fixture();
+        let md = markdown(&data);
+        let lines: Vec<&str> = md.lines().collect();
+        let settings = lines.iter().position(|l| *l == "## Settings").unwrap();
+        // The first table of the report is the summary, and nothing but its notes and one figure precede the
+        // details.
+        let first_table = lines.iter().position(|l| l.starts_with('|')).unwrap();
+        assert_eq!(cells(lines[first_table]), SUMMARY_HEADER, "{md}");
+        assert!(first_table < settings && !lines[..settings].iter().any(|l| l.starts_with("## ")));
+        let f = Format::Markdown;
+        for (i, m) in data.models.iter().enumerate() {
+            let row = cells(lines[first_table + 2 + i]);
+            let ci = m.ci.as_ref();
+            assert_eq!(row[0], f.model(m));
+            assert_eq!(row[2], f.ci(m.metrics.accuracy, ci.map(|c| c.accuracy)));
+            assert_eq!(row[3], f.ci(m.metrics.macro_f1, ci.map(|c| c.macro_f1)));
+            assert_eq!(row[4], f.ci(m.metrics.balanced_accuracy, ci.map(|c| c.balanced_accuracy)));
+            assert_eq!(row[5], f.ci(m.metrics.lc_recall, ci.map(|c| c.lc_recall)));
+        }
+        // The honest and the authors' selection of DSA-DLC: two adjacent rows with short labels, † on the
+        // authors' one only.
+        let (honest, authors) = (cells(lines[first_table + 2]), cells(lines[first_table + 3]));
+        assert_eq!(honest[1], "best validation epoch");
+        assert_eq!(authors[1], "authors' max test¹");
+        assert!(!honest[0].ends_with('†') && authors[0].ends_with('†'));
+        // LC recall of the honest DSA-DLC: (97 + 97) / 200, with an interval around it.
+        assert!(honest[5].starts_with("0.9700 ["), "{}", honest[5]);
+        // One figure before the details: the reference model's confusion, not the first figure of the list.
+        let images: Vec<&&str> = lines[..settings].iter().filter(|l| l.starts_with("![")).collect();
+        assert_eq!(images.len(), 1, "{md}");
+        assert!(images[0].contains("(figures/confusion-dsa_dlc-best_validation.png)"), "{}", images[0]);
+    }
+
+    #[test]
+    fn long_selection_labels_are_one_footnote_each() {
+        let data = fixture();
+        let md = markdown(&data);
+        // The authors' rule appears in the summary, confusion, per-class (×3), size and McNemar tables: its
+        // long label is written once, as footnote 1, and every table shows the short label with the mark.
+        assert_eq!(md.matches(LONG_LABEL).count(), 1, "{md}");
+        assert!(md.contains(&format!("¹ authors' max test: {LONG_LABEL}.")), "{md}");
+        assert!(md.matches("authors' max test¹").count() >= 7, "{md}");
+        // Labels no longer than their short form need no footnote: no other mark, no other note.
+        assert!(md.contains("| last epoch |") && md.contains("| best validation epoch |"), "{md}");
+        assert!(!md.lines().any(|l| l.starts_with("² ")) && !md.contains("test²"), "{md}");
+        let tex = latex(&data);
+        assert_eq!(tex.matches(&latex_escape(LONG_LABEL)).count(), 1, "{tex}");
+        // LaTeX opens with the same summary table.
+        let first = tex.find("\\begin{table").unwrap();
+        let at = |label: &str| tex[first..].find(label).unwrap_or_else(|| panic!("{label} missing"));
+        assert!(at("\\label{tab:summary}") < at("\\label{tab:settings}"), "{tex}");
+        assert!(tex.contains("authors' max test$^{1}$"), "{tex}");
     }
 
     #[test]
