@@ -87,11 +87,13 @@ impl Format {
     fn pct(self, x: f64) -> String {
         fixed(100.0 * x, 2).map_or_else(|| self.dash().to_string(), |s| format!("{s}{}", self.percent()))
     }
-    /// `0.9866 [0.9812, 0.9901]`, or the point alone without an interval.
+    /// `0.9866 [0.9812, 0.9901]`, or the point alone without an interval (and the dash alone for NaN).
     fn ci(self, x: f64, interval: Option<(f64, f64)>) -> String {
         match interval {
-            Some((lo, hi)) => format!("{} [{}, {}]", self.num(x, 4), self.num(lo, 4), self.num(hi, 4)),
-            None => self.num(x, 4),
+            Some((lo, hi)) if x.is_finite() => {
+                format!("{} [{}, {}]", self.num(x, 4), self.num(lo, 4), self.num(hi, 4))
+            }
+            _ => self.num(x, 4),
         }
     }
     /// A p-value: 4 decimals, scientific below 10⁻⁴.
@@ -796,6 +798,7 @@ mod tests {
         assert_eq!(Format::Latex.pct(0.5), "50.00\\%");
         assert_eq!(f.num(-0.0001, 2), "0.00");
         assert_eq!(f.ci(0.98664, Some((0.98123, 0.99011))), "0.9866 [0.9812, 0.9901]");
+        assert_eq!(f.ci(f64::NAN, Some((f64::NAN, f64::NAN))), "–", "an undefined value has no interval");
         assert_eq!(f.p_value(0.0385742), "0.0386");
         assert_eq!(f.p_value(1.234e-7), "1.23e-7");
         assert_eq!(Format::Latex.p_value(1.234e-7), "$1.23\\times 10^{-7}$");
