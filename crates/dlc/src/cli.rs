@@ -6,7 +6,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// Lane-change decision models on highD-format trajectory data.
 #[derive(Debug, Parser)]
-#[command(name = "dlc", version, about)]
+#[command(name = "dlc", version = crate::commands::version_text(), about, long_about = LONG_ABOUT)]
 pub struct Cli {
     /// No progress bars.
     #[arg(long, global = true)]
@@ -18,6 +18,15 @@ pub struct Cli {
     #[command(subcommand)]
     pub command: Command,
 }
+
+/// `dlc --help`: what dlc is and the order of the stages (`-h` shows the one-line Cargo description).
+const LONG_ABOUT: &str = "\
+dlc reproduces and checks lane-change decision models (DSA-DLC, its ablations and classic baselines) on
+highD-format trajectory data, real or simulated. Every stage reads and writes Parquet stores in one folder:
+
+  ingest | simulate  ->  label  ->  features  ->  train  ->  report      (or all of them: dlc run EXP.toml)
+
+Any store can be queried with `dlc sql`; `dlc bench` measures the stages.";
 
 /// Subcommands.
 #[derive(Debug, Subcommand)]

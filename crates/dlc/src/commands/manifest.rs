@@ -1,8 +1,8 @@
 //! The report's `manifest.json`: what produced it — the experiment config (as run, seeds applied, and the
-//! file's hash),
-//! the seed, the content hashes of every input recording, the store generations, the versions of dlc and
-//! of the crates that compute (read from the Cargo.lock the binary was built with), the git commit, the
-//! threads and the wall time of each stage.
+//! file's hash), the seed, the content hashes of every input recording, the store generations, the versions
+//! of dlc and of the crates that compute (read from the Cargo.lock the binary was built with), the git
+//! commit the binary was built from (`build.rs`), the threads and the wall time of each stage; and the text
+//! of `dlc --version`, from the same facts.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -46,24 +46,25 @@ pub fn crate_versions() -> BTreeMap<String, String> {
     out
 }
 
-/// The git commit of the working directory (with `-dirty` when it has uncommitted changes), or `unknown`.
-fn git_commit() -> String {
-    let run = |args: &[&str]| {
-        std::process::Command::new("git")
-            .args(args)
-            .output()
-            .ok()
-            .filter(|o| o.status.success())
-            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-    };
-    match run(&["rev-parse", "HEAD"]) {
-        Some(c) if !c.is_empty() => {
-            let dirty =
-                run(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-            if dirty { format!("{c}-dirty") } else { c }
-        }
-        _ => "unknown".to_string(),
-    }
+/// The git commit the binary was built from (`<sha>`, `<sha>-dirty` or `unknown`), recorded by `build.rs`:
+/// an installed binary names its own source, not the directory it runs in.
+pub const GIT_COMMIT: &str = env!("DLC_GIT_COMMIT");
+
+/// The text of `dlc --version`: dlc's version and build commit, then the versions of the data and model
+/// stacks compiled in (the same numbers `manifest.json` records).
+pub fn version_text() -> &'static str {
+    static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TEXT.get_or_init(|| {
+        let v = crate_versions();
+        let of = |name: &str| v.get(name).map_or("unknown", String::as_str);
+        format!(
+            "{} (commit {GIT_COMMIT})\narrow {}, datafusion {}, burn {}",
+            env!("CARGO_PKG_VERSION"),
+            of("arrow"),
+            of("datafusion"),
+            of("burn")
+        )
+    })
 }
 
 /// The manifest as pretty JSON bytes.
@@ -98,7 +99,7 @@ pub fn manifest(
         "store": store_dir.display().to_string(),
         "store_generations": generations,
         "versions": crate_versions(),
-        "git_commit": git_commit(),
+        "git_commit": GIT_COMMIT,
         "threads": rayon::current_num_threads(),
         "timings_s": timings.iter().map(|(k, v)| serde_json::json!({ "stage": k, "seconds": v })).collect::<Vec<_>>(),
     });
@@ -115,5 +116,18 @@ mod tests {
         assert_eq!(v.get("burn").map(String::as_str), Some("0.22.1"));
         assert!(v.get("datafusion").is_some_and(|d| d.starts_with("56.")), "{v:?}");
         assert!(v.contains_key("dlc") && v.contains_key("plotters"));
+    }
+
+    #[test]
+    fn version_text_names_the_build_commit_and_the_stack() {
+        let t = super::version_text();
+        assert!(t.contains(&format!("(commit {})", super::GIT_COMMIT)), "{t}");
+        let v = super::crate_versions();
+        for name in ["arrow", "datafusion", "burn"] {
+            assert!(t.contains(&format!("{name} {}", v[name])), "{t}");
+        }
+        // A build in this repository knows its commit: a 40-hex sha, possibly `-dirty`.
+        let sha = super::GIT_COMMIT.trim_end_matches("-dirty");
+        assert!(sha == "unknown" || (sha.len() == 40 && sha.bytes().all(|b| b.is_ascii_hexdigit())), "{sha}");
     }
 }

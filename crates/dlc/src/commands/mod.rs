@@ -15,6 +15,7 @@ use anyhow::Result;
 
 use crate::cli::{Cli, Command};
 
+pub use manifest::version_text;
 pub use train::EvalCases;
 
 /// Runs the parsed command line.
