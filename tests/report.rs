@@ -69,6 +69,11 @@ fn report_numbers_are_the_predictions_recomputed() {
     // The authors' selection is flagged wherever it appears and compared with the honest one.
     assert!(md.contains("max_test_over_steps") && md.contains('†'), "{md}");
     assert!(md.contains("Honest selection vs max_test_over_steps"));
+    // The first screen: the first table is the summary, with the honest and the authors' selection.
+    let first_table: Vec<&str> =
+        md.lines().skip_while(|l| !l.starts_with('|')).take_while(|l| l.starts_with('|')).collect();
+    assert!(first_table[0].contains("LC recall") && first_table.len() == 2 + 3, "{md}");
+    assert!(first_table.iter().any(|l| l.contains("authors' max test")), "{md}");
     let tex = std::fs::read_to_string(report.join("tables.tex")).unwrap();
     assert!(
         tex.contains("\\toprule")
@@ -94,6 +99,24 @@ fn report_numbers_are_the_predictions_recomputed() {
     assert_eq!(manifest["seed"], 5);
     assert_eq!(manifest["config"]["train"]["dsa"]["epochs"], 2);
     assert!(manifest["versions"]["burn"].is_string() && manifest["git_commit"].is_string());
+    // The manifest's commit is the one the binary was built from, as `dlc --version` prints it with the
+    // versions of the stack; in a git checkout it is the checkout's HEAD.
+    let version = ok(&["--version"]);
+    let commit = manifest["git_commit"].as_str().unwrap();
+    assert!(version.contains(&format!("(commit {commit})")), "{version}");
+    for name in ["arrow", "datafusion", "burn"] {
+        let v = manifest["versions"][name].as_str().unwrap();
+        assert!(version.contains(&format!("{name} {v}")), "{version}");
+    }
+    let head = std::process::Command::new("git")
+        .args(["-C", env!("CARGO_MANIFEST_DIR"), "rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    if let Some(head) = head {
+        assert_eq!(commit.trim_end_matches("-dirty"), head, "built from this checkout");
+    }
     assert!(manifest["inputs"]["recording 01"]["tracks"].as_str().unwrap().starts_with("xxh3-128:"));
     assert!(manifest["config_hash"].as_str().unwrap().starts_with("xxh3-128:"));
     // `dlc evaluate` reloads the saved model directories and reproduces the training run's predictions.

@@ -5,6 +5,7 @@
 
 mod ingest;
 mod label;
+mod python;
 mod report;
 mod run;
 mod simulate;
