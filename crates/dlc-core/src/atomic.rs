@@ -45,6 +45,22 @@ fn name_of(path: &Path) -> String {
     path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "file".into())
 }
 
+/// A hidden temporary path beside `path` (same folder, so the final rename is atomic):
+/// `.<name>.tmp-<nonce>.<ext>`, ending in `path`'s extension so that writers which pick a format by the
+/// file name (image encoders) still do.
+pub fn temp_path(path: &Path) -> PathBuf {
+    let ext = path.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    parent_of(path).join(format!(".{}.tmp-{}{ext}", name_of(path), nonce()))
+}
+
+/// Renames the finished temporary file `tmp` (from [`temp_path`]) onto `path`; on failure `tmp` is removed.
+pub fn persist(tmp: &Path, path: &Path) -> Result<(), IoError> {
+    std::fs::rename(tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(tmp);
+        io("rename into place", path)(e)
+    })
+}
+
 /// A file being written: bytes go to a hidden temporary sibling (`.<name>.tmp-<nonce>`), and
 /// [`AtomicFile::commit`] flushes, syncs and renames it onto the final path. Dropped without a commit, the
 /// temporary file is removed.
@@ -61,7 +77,7 @@ impl AtomicFile {
         let path = path.into();
         let parent = parent_of(&path);
         std::fs::create_dir_all(&parent).map_err(io("create directory", &parent))?;
-        let tmp = parent.join(format!(".{}.tmp-{}", name_of(&path), nonce()));
+        let tmp = temp_path(&path);
         let f = File::create(&tmp).map_err(io("create", &tmp))?;
         Ok(AtomicFile { tmp, path, w: Some(BufWriter::with_capacity(1 << 20, f)) })
     }
@@ -84,7 +100,7 @@ impl AtomicFile {
         })?;
         f.sync_all().map_err(io("sync", &self.tmp))?;
         drop(f);
-        std::fs::rename(&self.tmp, &self.path).map_err(io("rename into place", &self.path))
+        persist(&self.tmp, &self.path)
     }
 }
 

@@ -1,7 +1,6 @@
 //! `dlc`: the command line over the dlc libraries; each subcommand maps its flags onto a library call and prints
 //! the result.
 
-mod build_info;
 mod cli;
 mod commands;
 mod progress;

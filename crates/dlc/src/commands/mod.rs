@@ -15,6 +15,8 @@ use anyhow::Result;
 
 use crate::cli::{Cli, Command};
 
+pub use manifest::version_text;
+
 /// Runs the parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     if let Some(n) = cli.threads {

@@ -153,7 +153,7 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, quiet: bool) -> Result<()>
         let bars = TrainBars::new(quiet);
         let trained = timings.time("train", || {
             Ok(stages
-                .suspend(|| dlc_train::train(&store_dir, &train_cfg, &bars, crate::build_info::COMMIT))?)
+                .suspend(|| dlc_train::train(&store_dir, &train_cfg, &bars, super::manifest::GIT_COMMIT))?)
         })?;
         stages.suspend(|| super::train::print(&trained.summary.models));
     }

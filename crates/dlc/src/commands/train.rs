@@ -42,7 +42,7 @@ pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
         }
         None => TrainConfig::default(),
     };
-    let run = dlc_train::train(store, &cfg, &TrainBars::new(quiet), crate::build_info::COMMIT)?;
+    let run = dlc_train::train(store, &cfg, &TrainBars::new(quiet), super::manifest::GIT_COMMIT)?;
     print(&run.summary.models);
     Ok(())
 }
