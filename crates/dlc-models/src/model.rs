@@ -50,6 +50,22 @@ impl Selection {
         }
     }
 
+    /// The short label of tables and terminal summaries (the long [`Selection::label`] goes in one footnote).
+    pub fn short_label(self) -> &'static str {
+        match self {
+            Selection::BestValidation => "best validation epoch",
+            Selection::LastEpoch => "last epoch",
+            Selection::MaxTestOverSteps => "authors' max test",
+        }
+    }
+
+    /// The selection spelled `name` ([`Selection::name`]).
+    pub fn from_name(name: &str) -> Option<Selection> {
+        [Selection::BestValidation, Selection::LastEpoch, Selection::MaxTestOverSteps]
+            .into_iter()
+            .find(|s| s.name() == name)
+    }
+
     /// True when the test split took part in selection.
     pub fn uses_test(self) -> bool {
         matches!(self, Selection::MaxTestOverSteps)

@@ -92,12 +92,6 @@ fn model_curves(dir: &Path) -> Vec<Curve> {
         .collect()
 }
 
-fn selection_of(name: &str) -> Option<Selection> {
-    [Selection::BestValidation, Selection::LastEpoch, Selection::MaxTestOverSteps]
-        .into_iter()
-        .find(|s| s.name() == name)
-}
-
 /// Cases of the store by id.
 fn cases_by_id(store: &Store) -> Result<BTreeMap<i64, CaseRecord>> {
     let files = store.table_files(dlc_label::schema::CASES).map_err(|e| err("cases", e))?;
@@ -168,7 +162,7 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
         } else {
             None
         };
-        let selection = selection_of(&p.selection).unwrap_or_default();
+        let selection = Selection::from_name(&p.selection).unwrap_or_default();
         let row = row_of(p).ok_or_else(|| {
             ReportError::Source(format!(
                 "{}: the test predictions of {} [{}] are not in {} (evaluated from another model folder? \

@@ -149,11 +149,9 @@ fn gap_pp(f: Format, honest: f64, max_test: f64) -> String {
 
 /// The short label of a selection rule in tables (its long description is a footnote).
 fn short_selection(selection: &str) -> &str {
-    match selection {
-        "best_validation" => "best validation epoch",
-        "last_epoch" => "last epoch",
-        MAX_TEST_OVER_STEPS => "authors' max test",
-        other => other,
+    match dlc_models::Selection::from_name(selection) {
+        Some(s) => s.short_label(),
+        None => selection,
     }
 }
 
