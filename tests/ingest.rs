@@ -180,3 +180,394 @@ fn road_frame_columns_follow_the_spec_in_both_directions() {
         assert_eq!(r[1] == "true", r[0] == "2", "only lane 2 is an acceleration lane: {r:?}");
     }
 }
+
+/// One defect of the corruption corpus: which file of recording 1 to change, how, and what the error must
+/// name (the file with its line and, where one field is at fault, its column).
+struct Defect {
+    name: &'static str,
+    file: &'static str,
+    edit: fn(&str) -> String,
+    needles: &'static [&'static str],
+}
+
+fn lines_of(text: &str) -> Vec<String> {
+    text.lines().map(str::to_string).collect()
+}
+
+fn join(lines: &[String]) -> String {
+    lines.join("\n") + "\n"
+}
+
+/// Replaces field `col` (0-based) of 1-based line `line`.
+fn field(text: &str, line: usize, col: usize, value: &str) -> String {
+    let mut l = lines_of(text);
+    let mut f: Vec<String> = l[line - 1].split(',').map(str::to_string).collect();
+    f[col] = value.to_string();
+    l[line - 1] = f.join(",");
+    join(&l)
+}
+
+fn drop_line(text: &str, line: usize) -> String {
+    let mut l = lines_of(text);
+    l.remove(line - 1);
+    join(&l)
+}
+
+const TR: &str = "01_tracks.csv";
+const TM: &str = "01_tracksMeta.csv";
+const RM: &str = "01_recordingMeta.csv";
+
+/// The corpus: one defect per variant on the fixture's recording 1 (tracks 1 and 2 on lines 2–201 and
+/// 202–401 of the tracks file, track 3 on 402–551; tracksMeta lines 2–4).
+const CORPUS: &[Defect] = &[
+    Defect {
+        name: "header lacks a column",
+        file: TR,
+        edit: |t| t.replacen("xVelocity", "xVel", 1),
+        needles: &["01_tracks.csv:1:", "no column `xVelocity`"],
+    },
+    Defect {
+        name: "row with a field missing",
+        file: TR,
+        edit: |t| {
+            let mut l = lines_of(t);
+            l[4] = l[4].rsplit_once(',').unwrap().0.to_string();
+            join(&l)
+        },
+        needles: &["01_tracks.csv:5:", "expected 25 fields", "found 24"],
+    },
+    Defect {
+        name: "text in an integer",
+        file: TR,
+        edit: |t| field(t, 7, 0, "7x"),
+        needles: &["01_tracks.csv:7:1:", "column frame"],
+    },
+    Defect {
+        name: "NaN",
+        file: TR,
+        edit: |t| field(t, 9, 3, "NaN"),
+        needles: &["01_tracks.csv:9:4:", "column y"],
+    },
+    Defect {
+        name: "32-bit overflow",
+        file: TR,
+        edit: |t| field(t, 12, 16, "4294967298"),
+        needles: &["01_tracks.csv:12:17:", "within 32 bits"],
+    },
+    Defect {
+        name: "duplicated frame",
+        file: TR,
+        edit: |t| {
+            let mut l = lines_of(t);
+            l[10] = l[9].clone();
+            join(&l)
+        },
+        needles: &["01_tracks.csv:11:1", "occurs twice"],
+    },
+    Defect {
+        name: "frame outside the span",
+        file: TR,
+        edit: |t| field(t, 3, 0, "900"),
+        needles: &["01_tracks.csv:3:1", "frame 900"],
+    },
+    Defect {
+        name: "unknown track",
+        file: TR,
+        edit: |t| field(t, 4, 1, "77"),
+        needles: &["01_tracks.csv:4:2", "track 77"],
+    },
+    Defect {
+        name: "absent neighbour",
+        file: TR,
+        edit: |t| field(t, 3, 16, "3"),
+        needles: &["01_tracks.csv:3:17", "precedingId"],
+    },
+    Defect {
+        name: "lane outside the carriageway",
+        file: TR,
+        edit: |t| field(t, 6, 24, "9"),
+        needles: &["01_tracks.csv:6:25", "laneId"],
+    },
+    Defect {
+        name: "lane of the other direction",
+        file: TR,
+        edit: |t| field(t, 6, 24, "2"),
+        needles: &["01_tracks.csv:6:25", "direction_mismatch"],
+    },
+    Defect {
+        name: "gap in frames",
+        file: TR,
+        edit: |t| drop_line(t, 51),
+        needles: &["01_tracks.csv:51:1", "frame 50 is missing"],
+    },
+    Defect {
+        name: "last row of a track missing",
+        file: TR,
+        edit: |t| drop_line(t, 401),
+        needles: &["01_tracks.csv:400:1", "track 2, frame 200", "frame 200 is missing"],
+    },
+    Defect {
+        name: "truncated at a line boundary",
+        file: TR,
+        edit: |t| join(&lines_of(t)[..301]),
+        needles: &["01_tracks.csv:301:1", "track 2, frame 101 is missing"],
+    },
+    Defect {
+        name: "truncated inside a line",
+        file: TR,
+        edit: |t| t[..t.len() - 30].to_string(),
+        needles: &["01_tracks.csv:551:", "expected 25 fields"],
+    },
+    Defect {
+        name: "truncated after a whole track",
+        file: TR,
+        edit: |t| join(&lines_of(t)[..401]),
+        needles: &["01_tracksMeta.csv:4:1", "track 3", "has no rows"],
+    },
+    Defect {
+        name: "header only",
+        file: TR,
+        edit: |t| join(&lines_of(t)[..1]),
+        needles: &["01_tracks.csv:2:", "found none"],
+    },
+    Defect {
+        name: "empty tracks file",
+        file: TR,
+        edit: |_| String::new(),
+        needles: &["01_tracks.csv: file is empty"],
+    },
+    Defect {
+        name: "line over 1 MiB",
+        file: TR,
+        edit: |t| field(t, 8, 2, &"1".repeat((1 << 20) + 1)),
+        needles: &["01_tracks.csv:8: line longer than 1048576 bytes"],
+    },
+    Defect {
+        name: "class not Car or Truck",
+        file: TM,
+        edit: |t| field(t, 2, 6, "car"),
+        needles: &["01_tracksMeta.csv:2:7", "Car or Truck"],
+    },
+    Defect {
+        name: "drivingDirection 3",
+        file: TM,
+        edit: |t| field(t, 4, 7, "3"),
+        needles: &["01_tracksMeta.csv:4:8", "drivingDirection 1 or 2"],
+    },
+    Defect {
+        name: "numFrames against the span",
+        file: TM,
+        edit: |t| field(t, 3, 5, "199"),
+        needles: &["01_tracksMeta.csv:3:6", "found 199"],
+    },
+    Defect {
+        name: "numLaneChanges",
+        file: TM,
+        edit: |t| field(t, 3, 15, "0"),
+        needles: &["01_tracksMeta.csv:3:16", "numLaneChanges = 0"],
+    },
+    Defect {
+        name: "duplicate track id",
+        file: TM,
+        edit: |t| field(t, 3, 0, "1"),
+        needles: &["01_tracksMeta.csv:3:1", "listed more than once"],
+    },
+    Defect {
+        name: "track without rows",
+        file: TM,
+        edit: |t| {
+            let mut l = lines_of(t);
+            let r = l[1].replacen("1,", "9,", 1);
+            l.push(r);
+            join(&l)
+        },
+        needles: &["01_tracksMeta.csv:5:1", "track 9", "has no rows"],
+    },
+    Defect {
+        name: "impossible frame span",
+        file: TM,
+        edit: |t| field(&field(t, 2, 4, "2000000000"), 2, 5, "2000000000"),
+        needles: &["01_tracksMeta.csv:2:5", "claims 2000000000 frames"],
+    },
+    Defect {
+        name: "frameRate 0",
+        file: RM,
+        edit: |t| field(t, 2, 1, "0"),
+        needles: &["01_recordingMeta.csv:2:2", "frame rate > 0"],
+    },
+    Defect {
+        name: "recording id of another file",
+        file: RM,
+        edit: |t| field(t, 2, 0, "7"),
+        needles: &["01_recordingMeta.csv:2:1", "expected id 1"],
+    },
+    Defect {
+        name: "markings not ascending",
+        file: RM,
+        edit: |t| field(t, 2, 13, "15.5;8.0;11.75"),
+        needles: &["01_recordingMeta.csv:2:14", "ascending"],
+    },
+    Defect {
+        name: "two data rows",
+        file: RM,
+        edit: |t| {
+            let mut l = lines_of(t);
+            l.push(l[1].clone());
+            join(&l)
+        },
+        needles: &["01_recordingMeta.csv:3:", "found a second one"],
+    },
+    Defect {
+        name: "no data row",
+        file: RM,
+        edit: |t| join(&lines_of(t)[..1]),
+        needles: &["01_recordingMeta.csv:2:", "found none"],
+    },
+];
+
+#[test]
+fn corruption_corpus_each_defect_names_its_file_and_line_and_commits_nothing() {
+    let d = tempfile::tempdir().unwrap();
+    let clean = d.path().join("clean");
+    write_fixture(&clean);
+    assert!(CORPUS.len() >= 30, "{} variants", CORPUS.len());
+    for (k, defect) in CORPUS.iter().enumerate() {
+        let data = d.path().join(format!("data{k}"));
+        write_fixture(&data);
+        let path = data.join(defect.file);
+        let text = std::fs::read_to_string(clean.join(defect.file)).unwrap();
+        let edited = (defect.edit)(&text);
+        assert_ne!(edited, text, "{}: the edit changes the file", defect.name);
+        std::fs::write(&path, edited).unwrap();
+        let store = d.path().join(format!("store{k}"));
+        let out = fails(&["ingest", s(&data), "--store", s(&store), "--recordings", "1"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{}: {err}", defect.name);
+        for n in defect.needles {
+            assert!(err.contains(n), "{}: error should contain {n:?}: {err}", defect.name);
+        }
+        assert_eq!(err.lines().count(), 1, "{}: one line: {err}", defect.name);
+        assert!(err.len() < 1000, "{}: short: {err}", defect.name);
+        assert!(
+            !store.exists(),
+            "{}: a rejected ingest left the store folder {}",
+            defect.name,
+            store.display()
+        );
+    }
+}
+
+#[test]
+fn a_binary_file_is_echoed_escaped_and_cut() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("data");
+    write_fixture(&data);
+    let junk: Vec<u8> = (0..4000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    std::fs::write(data.join("01_tracks.csv"), &junk).unwrap();
+    let store = d.path().join("store");
+    let out = fails(&["ingest", s(&data), "--store", s(&store), "--recordings", "1"]);
+    let err = String::from_utf8(out.stderr).expect("the error is valid UTF-8");
+    assert!(err.contains("01_tracks.csv"), "{err}");
+    assert!(!err.trim_end().chars().any(char::is_control), "no raw control characters: {err:?}");
+    assert!(err.len() < 600, "{} bytes: {err:?}", err.len());
+    assert!(!store.exists());
+}
+
+#[test]
+fn an_impossible_frame_span_fails_cleanly_under_a_memory_limit() {
+    // 16 tracks claiming 2·10⁹ frames each: today's bitmap alone would be 4 GB.
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("data");
+    write_fixture(&data);
+    let p = data.join("01_tracksMeta.csv");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut l = lines_of(&text);
+    let row: Vec<String> = l[1].split(',').map(str::to_string).collect();
+    l.truncate(1);
+    for id in 1..=16 {
+        let mut r = row.clone();
+        r[0] = id.to_string();
+        r[4] = "2000000000".into();
+        r[5] = "2000000000".into();
+        l.push(r.join(","));
+    }
+    std::fs::write(&p, join(&l)).unwrap();
+    let store = d.path().join("store");
+    // 1 GiB of address space (the binary, its threads and their arenas fit in well under half of it).
+    let out = std::process::Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
+        .arg(env!("CARGO_BIN_EXE_dlc"))
+        .args(["--quiet", "ingest", s(&data), "--store", s(&store), "--recordings", "1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "a clean error, not an abort: {err}");
+    assert!(err.contains("01_tracksMeta.csv:2:5") && err.contains("claims 2000000000 frames"), "{err}");
+    assert!(!store.exists());
+}
+
+#[test]
+fn numeric_options_out_of_range_are_errors_naming_the_flag_or_key() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("data");
+    write_fixture(&data);
+    let store = d.path().join("store");
+    let out = fails(&["ingest", s(&data), "--store", s(&store), "--zstd-level", "99"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--zstd-level: must be in 1..=22, found 99"), "{err}");
+    assert!(!store.exists());
+    let out = fails(&["ingest", s(&data), "--store", s(&store), "--max-warnings", "5"]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--max-warnings: applies only in lenient mode"));
+    let exp = d.path().join("exp.toml");
+    std::fs::write(
+        &exp,
+        format!(
+            "name = \"x\"\nseed = 1\n[data]\nsource = \"highd\"\ndir = \"{}\"\n[ingest]\nstore = \"{}\"\nzstd_level = 99\n",
+            s(&data),
+            s(&store)
+        ),
+    )
+    .unwrap();
+    let out = fails(&["run", s(&exp), "--dry-run"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("[ingest]") && err.contains("ingest.zstd_level: must be in 1..=22, found 99"),
+        "{err}"
+    );
+    assert!(!store.exists());
+}
+
+#[test]
+fn lenient_ingest_stops_past_max_warnings_with_a_summary_by_kind() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("data");
+    write_fixture(&data);
+    // Every row of recording 1 in a lane outside its carriageway: 550 warnings, default ceiling 6.
+    let p = data.join("01_tracks.csv");
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut l = lines_of(&text);
+    for line in l.iter_mut().skip(1) {
+        let (head, _) = line.rsplit_once(',').unwrap();
+        *line = format!("{head},9");
+    }
+    std::fs::write(&p, join(&l)).unwrap();
+    let store = d.path().join("store");
+    let out = fails(&["ingest", s(&data), "--store", s(&store), "--recordings", "1", "--lenient"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("more than 6 consistency warnings in lenient mode"), "{err}");
+    assert!(err.contains("lane_out_of_range: 7"), "{err}");
+    assert!(!store.exists());
+    let out = ok(&[
+        "ingest",
+        s(&data),
+        "--store",
+        s(&store),
+        "--recordings",
+        "1",
+        "--lenient",
+        "--max-warnings",
+        "10000",
+    ]);
+    assert!(out.contains("550 warnings (lane_out_of_range: 550)"), "{out}");
+}

@@ -59,3 +59,33 @@ fn labels_match_the_simulators_ground_truth() {
     ]));
     assert_eq!(bad[0][0], "0");
 }
+
+#[test]
+fn a_truth_folder_without_ground_truth_is_an_error_naming_it() {
+    let (d, data, store) = crate::util::ingested_fixture();
+    let missing = d.path().join("no-such-dir");
+    let out = crate::util::fails(&["label", "--store", s(&store), "--truth", s(&missing)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("ground truth folder {}", missing.display())), "{err}");
+    // The fixture folder has recordings but no NN_laneChanges.csv.
+    let out = crate::util::fails(&["label", "--store", s(&store), "--truth", s(&data)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("ground truth folder {}", data.display())), "{err}");
+    assert!(err.contains("01_laneChanges.csv"), "{err}");
+    assert!(!store.join("labelling.json").exists(), "no labelling report for a failed run");
+}
+
+#[test]
+fn a_damaged_store_file_is_reported_with_each_cause_once() {
+    let (_d, _data, store) = crate::util::ingested_fixture();
+    let m: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap()).unwrap();
+    let files = m["tables"]["tracks"]["partitions"]["01"]["files"].as_array().unwrap();
+    let part = store.join(files[0].as_str().unwrap());
+    let bytes = std::fs::read(&part).unwrap();
+    std::fs::write(&part, &bytes[..bytes.len() / 2]).unwrap();
+    let out = crate::util::fails(&["label", "--store", s(&store)]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(part.file_name().unwrap().to_str().unwrap()), "names the file: {err}");
+    assert!(err.matches("Parquet error").count() <= 1, "each cause once: {err}");
+}

@@ -33,6 +33,25 @@ pub enum IssueKind {
 }
 
 impl IssueKind {
+    /// Every kind, in order.
+    pub const ALL: [IssueKind; 10] = [
+        IssueKind::NumFrames,
+        IssueKind::RowCount,
+        IssueKind::NonContiguousFrames,
+        IssueKind::UnknownTrack,
+        IssueKind::DuplicateTrack,
+        IssueKind::NeighbourAbsent,
+        IssueKind::LaneOutOfRange,
+        IssueKind::NumLaneChanges,
+        IssueKind::RecordingId,
+        IssueKind::DirectionMismatch,
+    ];
+
+    /// Position in [`IssueKind::ALL`].
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
     /// Stable snake_case name.
     pub fn name(self) -> &'static str {
         match self {
@@ -145,6 +164,43 @@ pub enum HighdError {
         /// The text found.
         found: String,
     },
+    /// Something wrong at one line (and maybe column) that is not a single field's value: a line over the
+    /// length limit, an impossible frame span, a tracks file without rows.
+    #[error("{}: {message}", location(file, *line, *column))]
+    At {
+        /// The file.
+        file: PathBuf,
+        /// 1-based line.
+        line: u64,
+        /// 1-based column number, when one field is at fault.
+        column: Option<usize>,
+        /// What is wrong.
+        message: String,
+    },
+    /// Lenient mode met more consistency issues than its ceiling allows.
+    #[error(
+        "{file}: recording {recording}: more than {limit} consistency warnings in lenient mode ({summary}); the first: {first} (the ceiling is --max-warnings, by default 1 % of the rows tracksMeta claims)"
+    )]
+    TooManyWarnings {
+        /// The file being read when the ceiling was passed.
+        file: PathBuf,
+        /// Recording id.
+        recording: u32,
+        /// The ceiling.
+        limit: u64,
+        /// Counts by kind so far, e.g. `row_count: 3, lane_out_of_range: 9`.
+        summary: String,
+        /// The first issue of the file part that passed the ceiling.
+        first: Box<Issue>,
+    },
+    /// An option has a value outside its range.
+    #[error("{key}: {message}")]
+    Option {
+        /// The option's key (`zstd_level`, `max_warnings`); callers name it as a flag or config key.
+        key: &'static str,
+        /// What is wrong.
+        message: String,
+    },
     /// A file is structurally wrong (empty, no data row, ...).
     #[error("{file}: {message}")]
     Format {
@@ -191,6 +247,13 @@ pub enum HighdError {
     /// The run was cancelled because another recording failed.
     #[error("cancelled")]
     Cancelled,
+}
+
+fn location(file: &std::path::Path, line: u64, column: Option<usize>) -> String {
+    match column {
+        Some(c) => format!("{}:{line}:{c}", file.display()),
+        None => format!("{}:{line}", file.display()),
+    }
 }
 
 /// Result with [`HighdError`].

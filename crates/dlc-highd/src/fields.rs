@@ -1,24 +1,64 @@
 //! Splitting CSV lines into fields and parsing typed values with a precise location for errors.
 //!
 //! highD files are plain comma-separated values without quoting; a line ends in `\n` (an optional `\r`
-//! before it is removed).
+//! before it is removed). No line may be longer than [`MAX_LINE`] bytes (a highD row is about 200), so buffers
+//! stay bounded whatever the input; field offsets are `usize` and cannot wrap. Raw input echoed in an error
+//! message goes through [`echo`]: control characters escaped, cut to a few dozen characters.
 
 use std::path::Path;
 
 use crate::error::{HighdError, Result};
 
-/// Splits `line` (without its newline) into field ranges, reusing `out`.
-pub fn split_fields(line: &[u8], out: &mut Vec<(u32, u32)>) {
+/// The longest line accepted in any highD file (1 MiB, far above any real row: tracks rows are about 200 bytes,
+/// a recordingMeta row with its lane markings well under 1 KiB).
+pub const MAX_LINE: usize = 1 << 20;
+
+/// Characters of raw input echoed in an error message before it is cut.
+pub const ECHO_CHARS: usize = 80;
+
+/// Splits `line` (without its newline) into field ranges `start..end`, reusing `out`.
+pub fn split_fields(line: &[u8], out: &mut Vec<(usize, usize)>) {
     // A plain loop beats memchr here: fields are a few bytes long, so its per-call setup dominates.
     out.clear();
-    let mut start = 0u32;
+    let mut start = 0usize;
     for (pos, &b) in line.iter().enumerate() {
         if b == b',' {
-            out.push((start, pos as u32));
-            start = pos as u32 + 1;
+            out.push((start, pos));
+            start = pos + 1;
         }
     }
-    out.push((start, line.len() as u32));
+    out.push((start, line.len()));
+}
+
+/// Raw input made fit for an error message: invalid UTF-8 replaced, control and other non-printing characters
+/// escaped (`\u{1}`, `\n`), cut after `max` characters with a note of the full length in bytes.
+pub fn echo(bytes: &[u8], max: usize) -> String {
+    let text = String::from_utf8_lossy(bytes);
+    let mut out = String::new();
+    for (n, c) in text.chars().enumerate() {
+        if n == max {
+            out.push_str(&format!("… ({} bytes in all)", bytes.len()));
+            break;
+        }
+        if c.is_control() || c == '"' || c == '\\' {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+/// The error for a line longer than [`MAX_LINE`].
+pub fn line_too_long(file: &Path, line: u64) -> HighdError {
+    HighdError::At {
+        file: file.to_path_buf(),
+        line,
+        column: None,
+        message: format!(
+            "line longer than {MAX_LINE} bytes, the longest accepted (a highD row is a few hundred bytes)"
+        ),
+    }
 }
 
 /// Removes a trailing `\r`.
@@ -51,7 +91,7 @@ impl FieldAt<'_> {
             column: self.column + 1,
             name: self.name,
             expected,
-            found: String::from_utf8_lossy(found).chars().take(80).collect(),
+            found: echo(found, ECHO_CHARS),
         }
     }
 }
@@ -158,7 +198,7 @@ pub fn header_index<const N: usize>(
             fields.iter().position(|f| *f == name.as_bytes()).ok_or_else(|| HighdError::MissingColumn {
                 file: file.to_path_buf(),
                 column: name,
-                found: String::from_utf8_lossy(header).chars().take(300).collect(),
+                found: echo(header, 2 * ECHO_CHARS),
             })?;
     }
     Ok((idx, fields.len()))
@@ -208,6 +248,48 @@ mod tests {
         assert!(parse_f64(b"-", at()).is_err());
         assert!(parse_f64(b".", at()).is_err());
         assert!(parse_f64(b"1.2.3", at()).is_err());
+    }
+
+    #[test]
+    fn echo_escapes_control_characters_and_cuts() {
+        assert_eq!(echo(b"a\x00b\x1b[31m\n\"", 80), "a\\0b\\u{1b}[31m\\n\\\"");
+        let long = echo(&[b'x'; 500], 10);
+        assert_eq!(long, "xxxxxxxxxx… (500 bytes in all)");
+        assert_eq!(echo(b"\xff\xfeok", 80), "\u{fffd}\u{fffd}ok");
+    }
+
+    proptest::proptest! {
+        /// Fuzzing the field splitter and the number parsers on arbitrary bytes: the ranges tile the line
+        /// around its commas, and the parsers never panic and agree with the standard library.
+        #[test]
+        fn split_and_parse_arbitrary_bytes(line in proptest::collection::vec(
+            proptest::prop_oneof![proptest::num::u8::ANY, proptest::sample::select(b",.-+e0123456789".to_vec())],
+            0..200,
+        )) {
+            let mut out = Vec::new();
+            split_fields(&line, &mut out);
+            proptest::prop_assert_eq!(out.len(), line.iter().filter(|&&b| b == b',').count() + 1);
+            let mut pos = 0;
+            for &(a, b) in &out {
+                proptest::prop_assert_eq!(a, pos);
+                proptest::prop_assert!(b >= a && b <= line.len());
+                proptest::prop_assert!(!line[a..b].contains(&b','));
+                pos = b + 1;
+            }
+            proptest::prop_assert_eq!(pos, line.len() + 1);
+            for &(a, b) in &out {
+                let f = &line[a..b];
+                let text = std::str::from_utf8(f).ok();
+                match parse_int(f, at()) {
+                    Ok(v) => proptest::prop_assert_eq!(Some(v), text.and_then(|t| t.parse::<i64>().ok())),
+                    Err(e) => proptest::prop_assert!(!e.to_string().chars().any(char::is_control)),
+                }
+                if let Ok(v) = parse_f64(f, at()) {
+                    let want = text.and_then(|t| t.parse::<f64>().ok());
+                    proptest::prop_assert_eq!(Some(v.to_bits()), want.map(f64::to_bits), "{:?}", text);
+                }
+            }
+        }
     }
 
     #[test]

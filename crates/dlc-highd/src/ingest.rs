@@ -1,5 +1,7 @@
 //! `dlc ingest`: highD folder → `recordings`, `tracks_meta` and `tracks` stores, one atomic commit per
-//! recording, skipping recordings whose three source files are unchanged (by content hash).
+//! recording, skipping recordings whose three source files are unchanged (by content hash). A rejected
+//! recording leaves nothing behind: its temporary files are removed, and a store folder this run created is
+//! removed again when nothing was committed to it.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -22,7 +24,7 @@ use crate::error::{HighdError, IssueKind, Result};
 use crate::hash::hash_file;
 use crate::meta::{RecordingMeta, TrackMeta, parse_recording_meta, parse_tracks_meta, read_small};
 use crate::select::RecordingFiles;
-use crate::tracks::{IssueSink, TracksJob, read_tracks};
+use crate::tracks::{IssueSink, Mode, TracksJob, WarningBudget, read_tracks};
 
 /// Options of an ingest run.
 #[derive(Debug, Clone)]
@@ -31,13 +33,49 @@ pub struct IngestOptions {
     pub lenient: bool,
     /// Re-ingest recordings even when their sources are unchanged.
     pub force: bool,
-    /// zstd level of the Parquet files.
+    /// zstd level of the Parquet files ([`IngestOptions::ZSTD_LEVELS`]).
     pub zstd_level: i32,
+    /// In lenient mode, the most warnings one recording may raise before ingest stops; `None`: 1 % of the
+    /// rows its tracksMeta claims.
+    pub max_warnings: Option<u64>,
 }
 
 impl Default for IngestOptions {
     fn default() -> Self {
-        IngestOptions { lenient: false, force: false, zstd_level: 1 }
+        IngestOptions { lenient: false, force: false, zstd_level: 1, max_warnings: None }
+    }
+}
+
+impl IngestOptions {
+    /// The zstd levels accepted.
+    pub const ZSTD_LEVELS: std::ops::RangeInclusive<i32> = 1..=22;
+
+    /// Range-checks every numeric option; the error names the key (`zstd_level`, ...), which callers print as
+    /// their flag or config key.
+    pub fn check(&self) -> Result<()> {
+        if !Self::ZSTD_LEVELS.contains(&self.zstd_level) {
+            return Err(HighdError::Option {
+                key: "zstd_level",
+                message: format!(
+                    "must be in {}..={}, found {}",
+                    Self::ZSTD_LEVELS.start(),
+                    Self::ZSTD_LEVELS.end(),
+                    self.zstd_level
+                ),
+            });
+        }
+        if self.max_warnings.is_some() && !self.lenient {
+            return Err(HighdError::Option {
+                key: "max_warnings",
+                message: "applies only in lenient mode (strict mode stops at the first issue)".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The warning ceiling of a recording whose tracksMeta claims `rows` rows.
+    pub fn warning_limit(&self, rows: u64) -> u64 {
+        self.max_warnings.unwrap_or(rows.div_ceil(100))
     }
 }
 
@@ -132,6 +170,25 @@ pub fn ingest(
     opts: &IngestOptions,
     on_bytes: &(dyn Fn(u64) + Sync),
 ) -> Result<IngestReport> {
+    opts.check()?;
+    let started = Instant::now();
+    let created = !store_dir.exists();
+    let result = ingest_into(recordings, store_dir, opts, on_bytes);
+    if result.is_err() && created && !store_dir.join(dlc_store::manifest::MANIFEST_FILE).exists() {
+        // Nothing was committed to the folder this run created: leave no trace of it.
+        let _ = std::fs::remove_dir_all(store_dir);
+    }
+    let mut report = result?;
+    report.seconds = started.elapsed().as_secs_f64();
+    Ok(report)
+}
+
+fn ingest_into(
+    recordings: &[RecordingFiles],
+    store_dir: &Path,
+    opts: &IngestOptions,
+    on_bytes: &(dyn Fn(u64) + Sync),
+) -> Result<IngestReport> {
     let started = Instant::now();
     let store = Mutex::new(Store::open(store_dir)?);
     let abort = AtomicBool::new(false);
@@ -198,9 +255,12 @@ fn ingest_one(
     let rm_bytes = read_small(&rec.recording_meta)?;
     let meta = parse_recording_meta(&rec.recording_meta, &rm_bytes, rec.id, &mut issues)?;
     let tm_bytes = read_small(&rec.tracks_meta)?;
-    let tracks_meta = parse_tracks_meta(&rec.tracks_meta, &tm_bytes, rec.id, &mut issues)?;
+    let (tracks_meta, meta_columns) = parse_tracks_meta(&rec.tracks_meta, &tm_bytes, rec.id, &mut issues)?;
+    let claimed_rows: u64 = tracks_meta.iter().map(|m| m.num_frames.max(0) as u64).sum();
+    let budget = WarningBudget::new(opts.warning_limit(claimed_rows));
+    let mode = if opts.lenient { Mode::Lenient(&budget) } else { Mode::Strict };
     for i in issues {
-        sink.push(i, opts.lenient)?;
+        sink.push(i, mode)?;
     }
     on_bytes((rm_bytes.len() + tm_bytes.len()) as u64);
     let layout = meta.lane_layout();
@@ -209,18 +269,22 @@ fn ingest_one(
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
         (s.tmp_path("recordings"), s.tmp_path("tracks_meta"), s.root().to_path_buf())
     };
+    let mut tmp = TmpFiles(vec![tmp_recordings.clone(), tmp_meta.clone()]);
     let job = TracksJob {
         path: &rec.tracks,
         recording: rec.id,
         metas: &tracks_meta,
         layout: &layout,
         frame_rate: meta.frame_rate as f64,
-        lenient: opts.lenient,
+        meta_path: &rec.tracks_meta,
+        meta_columns: &meta_columns,
+        mode,
         zstd_level: opts.zstd_level,
         abort,
         on_bytes,
     };
     let out = read_tracks(&job, &root)?;
+    tmp.0.extend(out.parts.iter().map(|(p, _)| p.clone()));
     let mut sink_all = sink;
     sink_all.merge(out.issues, 0);
 
@@ -256,6 +320,7 @@ fn ingest_one(
         commit(tables::RECORDINGS, vec![p_r], 1),
     ];
     store.lock().map_err(|_| HighdError::Cancelled)?.commit(commits)?;
+    tmp.0.clear();
     Ok(RecordingReport {
         id: rec.id,
         status: RecordingStatus::Ingested,
@@ -265,6 +330,17 @@ fn ingest_one(
         warning_examples: sink_all.examples.iter().map(ToString::to_string).collect(),
         seconds: started.elapsed().as_secs_f64(),
     })
+}
+
+/// Temporary files of one recording, removed when it fails before its commit.
+struct TmpFiles(Vec<std::path::PathBuf>);
+
+impl Drop for TmpFiles {
+    fn drop(&mut self) {
+        for p in &self.0 {
+            let _ = std::fs::remove_file(p);
+        }
+    }
 }
 
 /// Schema of the `recordings` store.

@@ -1,11 +1,13 @@
 //! `NN_recordingMeta.csv` and `NN_tracksMeta.csv`: parsing and the checks that need only these files.
+//! Both are read whole, so their size is capped ([`MAX_META_BYTES`]) and their lines by [`MAX_LINE`].
 
 use std::path::Path;
 
 use crate::columns::{RECORDING_META, TRACKS_META};
 use crate::error::{HighdError, Issue, IssueKind, Result, io};
 use crate::fields::{
-    FieldAt, header_index, parse_f64, parse_f64_list, parse_i32, parse_str, split_fields, trim_cr,
+    FieldAt, MAX_LINE, header_index, line_too_long, parse_f64, parse_f64_list, parse_i32, parse_str,
+    split_fields, trim_cr,
 };
 use crate::lanes::LaneLayout;
 
@@ -54,6 +56,8 @@ impl RecordingMeta {
 /// One row of tracksMeta.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct TrackMeta {
+    /// 1-based line of this row in tracksMeta (errors about the track's claims name it).
+    pub line: u64,
     /// Track id.
     pub id: i32,
     /// bbox width = vehicle length (m).
@@ -88,9 +92,31 @@ pub struct TrackMeta {
     pub num_lane_changes: i32,
 }
 
-/// Reads a whole (small) file.
+/// The largest metadata file read (highD's biggest tracksMeta is well under 1 MB).
+pub const MAX_META_BYTES: u64 = 64 << 20;
+
+/// Reads a whole (small) file: at most [`MAX_META_BYTES`], no line longer than [`MAX_LINE`].
 pub(crate) fn read_small(path: &Path) -> Result<Vec<u8>> {
-    std::fs::read(path).map_err(io("read", path))
+    use std::io::Read;
+    let f = std::fs::File::open(path).map_err(io("open", path))?;
+    let mut bytes = Vec::new();
+    f.take(MAX_META_BYTES + 1).read_to_end(&mut bytes).map_err(io("read", path))?;
+    if bytes.len() as u64 > MAX_META_BYTES {
+        return Err(HighdError::Format {
+            file: path.into(),
+            message: format!(
+                "larger than {MAX_META_BYTES} bytes, the most a metadata file may hold (is this a tracks file?)"
+            ),
+        });
+    }
+    let mut start = 0usize;
+    for (n, end) in memchr::memchr_iter(b'\n', &bytes).chain(std::iter::once(bytes.len())).enumerate() {
+        if end - start > MAX_LINE {
+            return Err(line_too_long(path, n as u64 + 1));
+        }
+        start = end + 1;
+    }
+    Ok(bytes)
 }
 
 /// Iterates over `(1-based line number, line)` of the data rows, skipping empty trailing lines.
@@ -123,15 +149,19 @@ pub fn parse_recording_meta(
     let (idx, width) = header_index(path, header(bytes), &RECORDING_META)?;
     let mut rows = data_lines(bytes);
     let Some((line, row)) = rows.next() else {
-        return Err(HighdError::Format {
+        return Err(HighdError::At {
             file: path.into(),
-            message: "no data row after the header (expected exactly one)".into(),
+            line: 2,
+            column: None,
+            message: "expected one data row after the header, found none".into(),
         });
     };
     if let Some((extra, _)) = rows.next() {
-        return Err(HighdError::Format {
+        return Err(HighdError::At {
             file: path.into(),
-            message: format!("line {extra}: more than one data row (expected exactly one)"),
+            line: extra,
+            column: None,
+            message: "expected exactly one data row, found a second one".into(),
         });
     }
     let mut f = Vec::new();
@@ -205,13 +235,14 @@ pub fn parse_recording_meta(
     Ok(meta)
 }
 
-/// Parses `NN_tracksMeta.csv`, checking classes, directions, `numFrames` and duplicate ids.
+/// Parses `NN_tracksMeta.csv`, checking classes, directions, `numFrames` and duplicate ids. Returns the rows
+/// and the position of each [`TRACKS_META`] column in the file's header.
 pub fn parse_tracks_meta(
     path: &Path,
     bytes: &[u8],
     recording: u32,
     issues: &mut Vec<Issue>,
-) -> Result<Vec<TrackMeta>> {
+) -> Result<(Vec<TrackMeta>, [usize; 16])> {
     if bytes.is_empty() {
         return Err(HighdError::Format {
             file: path.into(),
@@ -229,7 +260,7 @@ pub fn parse_tracks_meta(
         }
         let field = |k: usize| {
             let (a, b) = f[idx[k]];
-            (&row[a as usize..b as usize], FieldAt { file: path, line, column: idx[k], name: TRACKS_META[k] })
+            (&row[a..b], FieldAt { file: path, line, column: idx[k], name: TRACKS_META[k] })
         };
         let int = |k: usize| {
             let (v, at) = field(k);
@@ -252,6 +283,7 @@ pub fn parse_tracks_meta(
             _ => return Err(dir_at.error("drivingDirection 1 or 2", dir_bytes)),
         };
         let t = TrackMeta {
+            line,
             id: int(0)?,
             width: float(1)?,
             height: float(2)?,
@@ -300,5 +332,5 @@ pub fn parse_tracks_meta(
         }
         out.push(t);
     }
-    Ok(out)
+    Ok((out, idx))
 }

@@ -5,13 +5,18 @@
 //! range in fixed-size blocks and writes its own part file, so the parts in range order hold the rows in file
 //! order, memory stays bounded by the block size whatever the file size, and both cores are busy.
 //! Frame contiguity and duplicates are checked with one bit per (track, frame) of tracksMeta's frame span, set
-//! atomically by the workers, so rows need not be grouped or sorted.
+//! atomically by the workers, so rows need not be grouped or sorted. Those spans are claims: before anything is
+//! allocated for them their sum is bounded by the rows the file can hold ([`MIN_ROW_BYTES`] per row), and an
+//! impossible span is rejected at its tracksMeta line. Lines are bounded by [`MAX_LINE`]; a failed read removes
+//! the part files it wrote.
 
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+
+use crate::columns::TRACKS_META;
 
 use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int32Array};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
@@ -23,7 +28,9 @@ use crate::columns::{
     TRACKS_NEIGHBOURS,
 };
 use crate::error::{HighdError, Issue, IssueKind, Result, io};
-use crate::fields::{FieldAt, header_index, parse_f64, parse_i32, split_fields, trim_cr};
+use crate::fields::{
+    FieldAt, MAX_LINE, header_index, line_too_long, parse_f64, parse_i32, split_fields, trim_cr,
+};
 use crate::lanes::LaneLayout;
 use crate::meta::TrackMeta;
 use crate::road::{ImageRow, frame_time, to_road_frame};
@@ -34,6 +41,9 @@ const BLOCK: usize = 8 << 20;
 const BATCH_ROWS: usize = 65_536;
 /// Ranges are not cut smaller than this.
 const MIN_RANGE: u64 = 4 << 20;
+/// The shortest possible tracks row: 25 one-character fields, 24 commas and a newline. A file of `n` body
+/// bytes holds at most `n / MIN_ROW_BYTES + 1` rows.
+pub const MIN_ROW_BYTES: u64 = 50;
 
 /// Schema of the `tracks` store: `recording_id`, the 25 raw columns, the road frame, lane facts.
 pub fn tracks_schema() -> SchemaRef {
@@ -104,8 +114,12 @@ pub struct TracksJob<'a> {
     pub layout: &'a LaneLayout,
     /// Frames per second.
     pub frame_rate: f64,
-    /// Downgrade consistency issues to warnings.
-    pub lenient: bool,
+    /// The tracksMeta file (track-level claims are reported at its lines).
+    pub meta_path: &'a Path,
+    /// Positions of the tracksMeta columns in its header ([`TRACKS_META`] order).
+    pub meta_columns: &'a [usize; 16],
+    /// Strict, or lenient with a warning ceiling.
+    pub mode: Mode<'a>,
     /// Parquet zstd level.
     pub zstd_level: i32,
     /// Set by any failing worker to stop the others.
@@ -114,10 +128,15 @@ pub struct TracksJob<'a> {
     pub on_bytes: &'a (dyn Fn(u64) + Sync),
 }
 
-/// A run of consecutive rows of one track inside one range, for the laneId-switch count.
+/// A run of consecutive rows of one track inside one range, for the laneId-switch count and for naming the
+/// lines of track-level errors.
 #[derive(Debug, Clone)]
 struct Segment {
     track: usize,
+    first_line: u64,
+    last_line: u64,
+    /// The first line whose frame skips ahead, and the frame expected there.
+    gap: Option<(u64, i32)>,
     first_frame: i32,
     first_lane: i32,
     last_frame: i32,
@@ -135,6 +154,53 @@ struct RangeOutput {
     issues: IssueSink,
 }
 
+/// Strict mode (a consistency issue is an error) or lenient mode (counted warnings up to a ceiling).
+#[derive(Debug, Clone, Copy)]
+pub enum Mode<'a> {
+    /// Every issue is an error.
+    Strict,
+    /// Issues are warnings until the budget is spent.
+    Lenient(&'a WarningBudget),
+}
+
+/// The ceiling on one recording's warnings in lenient mode, shared by the workers.
+#[derive(Debug)]
+pub struct WarningBudget {
+    limit: u64,
+    total: AtomicU64,
+    counts: [AtomicU64; IssueKind::ALL.len()],
+}
+
+impl WarningBudget {
+    /// A budget of `limit` warnings.
+    pub fn new(limit: u64) -> WarningBudget {
+        WarningBudget { limit, total: AtomicU64::new(0), counts: Default::default() }
+    }
+
+    /// The ceiling.
+    pub fn limit(&self) -> u64 {
+        self.limit
+    }
+
+    /// Counts one warning; false once the ceiling is passed.
+    fn take(&self, kind: IssueKind) -> bool {
+        self.counts[kind.index()].fetch_add(1, Ordering::Relaxed);
+        self.total.fetch_add(1, Ordering::Relaxed) < self.limit
+    }
+
+    /// Counts by kind so far, e.g. `row_count: 3, lane_out_of_range: 9`.
+    pub fn summary(&self) -> String {
+        let parts: Vec<String> = IssueKind::ALL
+            .iter()
+            .filter_map(|k| {
+                let n = self.counts[k.index()].load(Ordering::Relaxed);
+                (n > 0).then(|| format!("{}: {n}", k.name()))
+            })
+            .collect();
+        parts.join(", ")
+    }
+}
+
 /// Counts issues by kind and keeps the first few as examples.
 #[derive(Debug, Default, Clone)]
 pub struct IssueSink {
@@ -148,12 +214,24 @@ impl IssueSink {
     /// Examples kept.
     pub const EXAMPLES: usize = 20;
 
-    /// Records an issue: an error in strict mode, a counted warning in lenient mode.
-    pub fn push(&mut self, issue: Issue, lenient: bool) -> Result<()> {
-        if !lenient {
+    /// Records an issue: an error in strict mode, a counted warning in lenient mode until the budget is spent.
+    pub fn push(&mut self, issue: Issue, mode: Mode<'_>) -> Result<()> {
+        let Mode::Lenient(budget) = mode else {
             return Err(HighdError::Inconsistent(Box::new(issue)));
-        }
+        };
         *self.counts.entry(issue.kind).or_default() += 1;
+        let within = budget.take(issue.kind);
+        if !within {
+            let file = issue.file.clone();
+            let first = self.examples.first().cloned().unwrap_or(issue);
+            return Err(HighdError::TooManyWarnings {
+                file,
+                recording: first.recording,
+                limit: budget.limit(),
+                summary: budget.summary(),
+                first: Box::new(first),
+            });
+        }
         if self.examples.len() < Self::EXAMPLES {
             self.examples.push(issue);
         }
@@ -207,7 +285,7 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
         }
         return Err(HighdError::Format {
             file: job.path.into(),
-            message: "no newline after the header row".into(),
+            message: format!("no newline in the first {} bytes (expected a header row)", head.len()),
         });
     };
     let (col_idx, width) = header_index(job.path, &head[..nl], &TRACKS)?;
@@ -218,12 +296,8 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     let ranges = split_ranges(job.path, body_start, len, n_ranges)?;
 
     let index = TrackIndex::new(job.metas);
-    let mut bit_offset = Vec::with_capacity(job.metas.len() + 1);
-    let mut total_bits = 0u64;
-    for m in job.metas {
-        bit_offset.push(total_bits);
-        total_bits += span(m);
-    }
+    let bit_offset = bound_spans(job, len - body_start)?;
+    let total_bits = bit_offset.last().copied().unwrap_or(0);
     let bits: Vec<AtomicU64> = (0..total_bits.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
     let shared = Shared { job, index: &index, bit_offset: &bit_offset, bits: &bits, col_idx, width };
 
@@ -256,6 +330,9 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
         }
     }
     if let Some((i, e)) = first_err {
+        for o in &outputs {
+            remove_part(o);
+        }
         let base = count_lines_before(job.path, ranges[i].0)?;
         return Err(shift_line(e, base));
     }
@@ -267,15 +344,71 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     let mut segments = Vec::new();
     for o in outputs {
         issues.merge(o.issues, line_base);
-        line_base += o.lines;
         if let Some((p, n)) = o.part {
             rows += n;
             parts.push((p, n));
         }
-        segments.extend(o.segments);
+        segments.extend(o.segments.into_iter().map(|mut s| {
+            s.first_line += line_base;
+            s.last_line += line_base;
+            if let Some((l, _)) = &mut s.gap {
+                *l += line_base;
+            }
+            s
+        }));
+        line_base += o.lines;
     }
-    check_tracks(&shared, &segments, &mut issues)?;
+    if let Err(e) = check_tracks(&shared, &segments, &mut issues) {
+        for (p, _) in &parts {
+            let _ = std::fs::remove_file(p);
+        }
+        return Err(e);
+    }
     Ok(TracksOutput { parts, rows, issues })
+}
+
+fn remove_part(o: &RangeOutput) {
+    if let Some((p, _)) = &o.part {
+        let _ = std::fs::remove_file(p);
+    }
+}
+
+/// Each track's first bit in the frame bitmap, plus the total at the end; an error at the tracksMeta line of
+/// the first track whose span (alone or added to those before it) is more than the file can hold.
+fn bound_spans(job: &TracksJob<'_>, body_bytes: u64) -> Result<Vec<u64>> {
+    let max_rows = body_bytes / MIN_ROW_BYTES + 1;
+    let mut offsets = Vec::with_capacity(job.metas.len() + 1);
+    let mut total = 0u64;
+    for m in job.metas {
+        offsets.push(total);
+        let n = span(m);
+        total += n;
+        if total > max_rows {
+            let file_name = job
+                .path
+                .file_name()
+                .map_or_else(|| job.path.display().to_string(), |f| f.to_string_lossy().into_owned());
+            let message = if n > max_rows {
+                format!(
+                    "column finalFrame: track {}: initialFrame..finalFrame = {}..{} claims {n} frames, but {file_name} ({body_bytes} bytes of rows) can hold at most {max_rows} rows",
+                    m.id, m.initial_frame, m.final_frame
+                )
+            } else {
+                format!(
+                    "column finalFrame: track {}: the frame spans of the tracks up to this one add up to {total} frames, but {file_name} ({body_bytes} bytes of rows) can hold at most {max_rows} rows",
+                    m.id
+                )
+            };
+            return Err(HighdError::At {
+                file: job.meta_path.to_path_buf(),
+                line: m.line,
+                column: Some(job.meta_columns[4] + 1),
+                message,
+            });
+        }
+    }
+    offsets.push(total);
+    Ok(offsets)
 }
 
 fn span(m: &TrackMeta) -> u64 {
@@ -347,6 +480,13 @@ fn shift_line(e: HighdError, base: u64) -> HighdError {
             issue.line = issue.line.map(|l| l + base);
             HighdError::Inconsistent(issue)
         }
+        HighdError::At { file, line, column, message } => {
+            HighdError::At { file, line: line + base, column, message }
+        }
+        HighdError::TooManyWarnings { file, recording, limit, summary, mut first } => {
+            first.line = first.line.map(|l| l + base);
+            HighdError::TooManyWarnings { file, recording, limit, summary, first }
+        }
         other => other,
     }
 }
@@ -408,7 +548,26 @@ const fn slot_of(i: usize) -> (bool, usize) {
     (false, usize::MAX)
 }
 
+/// Reads one range; on failure removes the part file it was writing.
 fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<RangeOutput> {
+    let mut part = None;
+    let r = read_range(sh, store, start, end, &mut part);
+    if r.is_err()
+        && let Some(p) = part
+    {
+        let _ = std::fs::remove_file(p);
+    }
+    r
+}
+
+/// `part` is set to the part file's path as soon as it is created.
+fn read_range(
+    sh: &Shared<'_>,
+    store: &Path,
+    start: u64,
+    end: u64,
+    part: &mut Option<PathBuf>,
+) -> Result<RangeOutput> {
     let job = sh.job;
     let path = job.path;
     let mut f = File::open(path).map_err(io("open", path))?;
@@ -426,9 +585,7 @@ fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<
         if job.abort.load(Ordering::Relaxed) {
             return Err(HighdError::Cancelled);
         }
-        if filled == buf.len() {
-            buf.resize(buf.len() * 2, 0);
-        }
+        // The buffer (BLOCK > MAX_LINE) never grows: a line that does not fit is over the limit.
         let got = reader.read(&mut buf[filled..]).map_err(io("read", path))?;
         filled += got;
         let eof = got == 0;
@@ -437,6 +594,7 @@ fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<
         } else {
             match memchr::memrchr(b'\n', &buf[..filled]) {
                 Some(i) => i + 1,
+                None if filled > MAX_LINE => return Err(line_too_long(path, out.lines + 1)),
                 None => continue,
             }
         };
@@ -444,26 +602,32 @@ fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<
         let mut s = 0usize;
         while s < chunk.len() {
             let e = memchr::memchr(b'\n', &chunk[s..]).map_or(chunk.len(), |i| s + i);
-            let line = trim_cr(&chunk[s..e]);
             out.lines += 1;
+            if e - s > MAX_LINE {
+                return Err(line_too_long(path, out.lines));
+            }
+            let line = trim_cr(&chunk[s..e]);
             s = e + 1;
             if line.is_empty() {
                 continue;
             }
             parse_row(sh, line, out.lines, &mut fields, &mut cols, &mut seg, &mut out)?;
             if cols.len() >= BATCH_ROWS {
-                flush(&mut cols, &mut writer, store, job, &schema)?;
+                flush(&mut cols, &mut writer, part, store, job, &schema)?;
             }
         }
         (job.on_bytes)(upto as u64);
         buf.copy_within(upto..filled, 0);
         filled -= upto;
+        if filled > MAX_LINE {
+            return Err(line_too_long(path, out.lines + 1));
+        }
         if eof {
             break;
         }
     }
     if cols.len() > 0 {
-        flush(&mut cols, &mut writer, store, job, &schema)?;
+        flush(&mut cols, &mut writer, part, store, job, &schema)?;
     }
     if let Some(s) = seg.take() {
         out.segments.push(s);
@@ -475,6 +639,7 @@ fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<
 fn flush(
     cols: &mut Columns,
     writer: &mut Option<PartWriter>,
+    part: &mut Option<PathBuf>,
     store: &Path,
     job: &TracksJob<'_>,
     schema: &SchemaRef,
@@ -482,7 +647,9 @@ fn flush(
     let batch = cols.take_batch(job.recording as i32, schema)?;
     if writer.is_none() {
         let props = dlc_store::writer_properties(job.zstd_level);
-        *writer = Some(PartWriter::create(dlc_store::tmp_file(store, "tracks"), Arc::clone(schema), props)?);
+        let path = dlc_store::tmp_file(store, "tracks");
+        *part = Some(path.clone());
+        *writer = Some(PartWriter::create(path, Arc::clone(schema), props)?);
     }
     if let Some(w) = writer.as_mut() {
         w.write(&batch)?;
@@ -495,7 +662,7 @@ fn parse_row(
     sh: &Shared<'_>,
     line: &[u8],
     line_no: u64,
-    fields: &mut Vec<(u32, u32)>,
+    fields: &mut Vec<(usize, usize)>,
     cols: &mut Columns,
     seg: &mut Option<Segment>,
     out: &mut RangeOutput,
@@ -515,7 +682,7 @@ fn parse_row(
     for (i, name) in TRACKS.iter().enumerate() {
         let c = sh.col_idx[i];
         let (a, b) = fields[c];
-        let v = &line[a as usize..b as usize];
+        let v = &line[a..b];
         let at = FieldAt { file: job.path, line: line_no, column: c, name };
         match slot_of(i) {
             (true, k) => ints[k] = parse_i32(v, at)?,
@@ -539,7 +706,7 @@ fn parse_row(
         // Without tracksMeta the row has no driving direction: it is dropped (counted) in lenient mode.
         return out.issues.push(
             issue(IssueKind::UnknownTrack, 1, format!("track id {id} is not listed in tracksMeta")),
-            job.lenient,
+            job.mode,
         );
     };
     let m = &job.metas[t];
@@ -554,7 +721,7 @@ fn parse_row(
                     m.initial_frame, m.final_frame
                 ),
             ),
-            job.lenient,
+            job.mode,
         )?;
     } else {
         let bit = sh.bit_offset[t] + off as u64;
@@ -562,7 +729,7 @@ fn parse_row(
         if prev & (1 << (bit % 64)) != 0 {
             out.issues.push(
                 issue(IssueKind::NonContiguousFrames, 0, format!("frame {frame} of track {id} occurs twice")),
-                job.lenient,
+                job.mode,
             )?;
         }
     }
@@ -591,7 +758,7 @@ fn parse_row(
                     c,
                     format!("expected the id of a track present in frame {frame}, found {n}, which {why}"),
                 ),
-                job.lenient,
+                job.mode,
             )?;
         }
     }
@@ -611,7 +778,7 @@ fn parse_row(
                 24,
                 format!("expected a laneId in {lo}..{hi} (driving direction {dir}), found {lane}"),
             ),
-            job.lenient,
+            job.mode,
         )?;
     }
     let img = ImageRow {
@@ -646,9 +813,13 @@ fn parse_row(
                 }
             } else {
                 s.ordered = false;
+                if frame > s.last_frame + 1 && s.gap.is_none() {
+                    s.gap = Some((line_no, s.last_frame + 1));
+                }
             }
             s.last_frame = frame;
             s.last_lane = lane;
+            s.last_line = line_no;
             s.rows += 1;
         }
         _ => {
@@ -657,6 +828,9 @@ fn parse_row(
             }
             *seg = Some(Segment {
                 track: t,
+                first_line: line_no,
+                last_line: line_no,
+                gap: None,
                 first_frame: frame,
                 first_lane: lane,
                 last_frame: frame,
@@ -670,16 +844,28 @@ fn parse_row(
     Ok(())
 }
 
-/// Track-level checks once every row is read: row counts, missing frames, numLaneChanges.
+/// Track-level checks once every row is read, each naming a line: a track without rows and a wrong
+/// numFrames or numLaneChanges at the claim's tracksMeta line; a missing frame at the tracks line where it
+/// should be. A tracks file without any row is an error at its line 2.
 fn check_tracks(sh: &Shared<'_>, segments: &[Segment], issues: &mut IssueSink) -> Result<()> {
     let job = sh.job;
     let n = job.metas.len();
+    if segments.is_empty() && n > 0 {
+        return Err(HighdError::At {
+            file: job.path.to_path_buf(),
+            line: 2,
+            column: None,
+            message: format!("expected rows after the header (tracksMeta lists {n} tracks), found none"),
+        });
+    }
     let mut rows = vec![0u64; n];
+    let mut of_track: Vec<Vec<usize>> = vec![Vec::new(); n];
     // Lane-change count per track, None once its rows are not one ordered chain.
     let mut chain: Vec<Option<(i32, i32, i32)>> = vec![None; n]; // (last_frame, last_lane, switches)
     let mut broken = vec![false; n];
-    for s in segments {
+    for (k, s) in segments.iter().enumerate() {
         rows[s.track] += s.rows;
+        of_track[s.track].push(k);
         if !s.ordered {
             broken[s.track] = true;
         }
@@ -692,58 +878,116 @@ fn check_tracks(sh: &Shared<'_>, segments: &[Segment], issues: &mut IssueSink) -
             _ => broken[s.track] = true,
         }
     }
+    let meta_name = |k: usize| (job.meta_columns[k] + 1, TRACKS_META[k].to_string());
     for (t, m) in job.metas.iter().enumerate() {
-        let issue = |kind, message: String| Issue {
+        let claim = |kind, col: usize, message: String| Issue {
             kind,
-            file: job.path.into(),
-            line: None,
-            column: None,
+            file: job.meta_path.into(),
+            line: Some(m.line),
+            column: Some(meta_name(col)),
             recording: job.recording,
             track: Some(m.id as i64),
             frame: None,
             message,
         };
-        if rows[t] != m.num_frames.max(0) as u64 {
+        let segs: Vec<&Segment> = of_track[t].iter().map(|&k| &segments[k]).collect();
+        let Some(first) = segs.first() else {
             issues.push(
-                issue(
+                claim(
                     IssueKind::RowCount,
-                    format!("expected numFrames = {} rows (tracksMeta), found {}", m.num_frames, rows[t]),
+                    0,
+                    format!(
+                        "track {} (frames {}..{}) has no rows in {}",
+                        m.id,
+                        m.initial_frame,
+                        m.final_frame,
+                        job.path.display()
+                    ),
                 ),
-                job.lenient,
+                job.mode,
             )?;
-        }
+            continue;
+        };
         let total = span(m);
         let base = sh.bit_offset[t];
         if let Some(missing) = (0..total).find(|k| {
             let bit = base + k;
             sh.bits[(bit / 64) as usize].load(Ordering::Relaxed) & (1 << (bit % 64)) == 0
         }) {
+            let frame = (m.initial_frame as i64 + missing as i64) as i32;
+            let (line, where_) = locate_missing(&segs, frame);
             issues.push(
-                issue(
-                    IssueKind::NonContiguousFrames,
+                Issue {
+                    kind: IssueKind::NonContiguousFrames,
+                    file: job.path.into(),
+                    line: Some(line),
+                    column: Some((sh.col_idx[0] + 1, TRACKS[0].to_string())),
+                    recording: job.recording,
+                    track: Some(m.id as i64),
+                    frame: Some(frame as i64),
+                    message: format!(
+                        "expected every frame of {}..{} (tracksMeta line {}), frame {frame} is missing {where_}",
+                        m.initial_frame, m.final_frame, m.line
+                    ),
+                },
+                job.mode,
+            )?;
+        }
+        if rows[t] != m.num_frames.max(0) as u64 {
+            issues.push(
+                claim(
+                    IssueKind::RowCount,
+                    5,
                     format!(
-                        "expected every frame of {}..{}, frame {} is missing",
-                        m.initial_frame,
-                        m.final_frame,
-                        m.initial_frame as i64 + missing as i64
+                        "expected numFrames = {} rows, found {} in {} (the track's first row is line {})",
+                        m.num_frames,
+                        rows[t],
+                        job.path.display(),
+                        first.first_line
                     ),
                 ),
-                job.lenient,
+                job.mode,
             )?;
         }
         if let (false, Some((_, _, switches))) = (broken[t], chain[t])
             && switches != m.num_lane_changes
         {
             issues.push(
-                issue(
+                claim(
                     IssueKind::NumLaneChanges,
-                    format!("expected numLaneChanges = {} (tracksMeta), found {switches} laneId switches in the tracks file", m.num_lane_changes),
+                    15,
+                    format!(
+                        "expected numLaneChanges = {}, found {switches} laneId switches in {} (lines {}..{})",
+                        m.num_lane_changes,
+                        job.path.display(),
+                        first.first_line,
+                        segs.last().map_or(first.last_line, |s| s.last_line)
+                    ),
                 ),
-                job.lenient,
+                job.mode,
             )?;
         }
     }
     Ok(())
+}
+
+/// The tracks line where `frame` of a track (its segments in file order, at least one) should be, and how
+/// to say where it is.
+fn locate_missing(segs: &[&Segment], frame: i32) -> (u64, &'static str) {
+    if let Some(line) = segs.iter().find_map(|s| s.gap.filter(|g| g.1 == frame).map(|g| g.0)) {
+        return (line, "before this line");
+    }
+    for w in segs.windows(2) {
+        if w[0].last_frame == frame - 1 && w[1].first_frame > frame {
+            return (w[1].first_line, "before this line");
+        }
+    }
+    match (segs.first(), segs.last()) {
+        (Some(f), _) if f.first_frame > frame => (f.first_line, "before this line, the track's first row"),
+        (_, Some(l)) if l.last_frame < frame => (l.last_line, "after this line, the track's last row"),
+        (Some(f), _) => (f.first_line, "(the track's first row is this line)"),
+        _ => (0, ""),
+    }
 }
 
 /// Sets the number of worker threads used by ingest (rayon's global pool); call once, before any work.

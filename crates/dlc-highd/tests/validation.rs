@@ -1,5 +1,7 @@
 //! One test per validation error kind of the highD reader, each asserting the file, line and column (or
-//! track/frame) the message names; plus lenient mode and the multi-range line numbering.
+//! track/frame) the message names; plus lenient mode and its ceiling, the multi-range line numbering, the
+//! bounds on claimed spans and line lengths, option checks, and property tests ("fuzzing") of the reader over
+//! random bytes, mutated lines and truncations.
 
 #![allow(clippy::unwrap_used)]
 
@@ -9,10 +11,13 @@ use dlc_highd::fixture::{FixtureRecording, two_recordings};
 use dlc_highd::{IngestOptions, discover, ingest};
 
 fn run(dir: &Path, lenient: bool) -> Result<dlc_highd::IngestReport, String> {
+    run_with(dir, &IngestOptions { lenient, ..Default::default() })
+}
+
+fn run_with(dir: &Path, opts: &IngestOptions) -> Result<dlc_highd::IngestReport, String> {
     let recs = discover(dir, None).map_err(|e| e.to_string())?;
     let store = dir.join("store");
-    ingest(&recs, &store, &IngestOptions { lenient, ..Default::default() }, &|_| {})
-        .map_err(|e| e.to_string())
+    ingest(&recs, &store, opts, &|_| {}).map_err(|e| e.to_string())
 }
 
 /// Writes the fixture, with `edit` applied to (recordingMeta, tracksMeta, tracks) of recording 1.
@@ -103,15 +108,162 @@ fn num_frames_inconsistent_with_first_and_last_frame() {
 }
 
 #[test]
-fn row_count_differs_from_num_frames() {
-    // Drop the last row of track 1 (line 201) and shorten its span: rows 199 vs numFrames 200.
-    let (d, _) = with_edit(|_, tm, tr| {
+fn a_missing_last_row_names_the_frame_and_the_line_before_it() {
+    // Drop the last row of track 1 (line 201, frame 200): the gap is named before the row count.
+    let (d, _) = with_edit(|_, _, tr| {
         let mut lines: Vec<&str> = tr.lines().collect();
         lines.remove(200);
         *tr = lines.join("\n") + "\n";
-        let _ = tm;
     });
-    expect_err(d.path(), &["01_tracks.csv", "track 1", "expected numFrames = 200 rows", "found 199"]);
+    expect_err(
+        d.path(),
+        &["01_tracks.csv:200:1", "track 1, frame 200", "frame 200 is missing after this line"],
+    );
+}
+
+#[test]
+fn a_gap_names_the_missing_frame_and_the_line_where_it_is() {
+    // Line 51 holds frame 50 of track 1; without it, line 51 holds frame 51.
+    let (d, _) = with_edit(|_, _, tr| {
+        let mut lines: Vec<&str> = tr.lines().collect();
+        lines.remove(50);
+        *tr = lines.join("\n") + "\n";
+    });
+    expect_err(
+        d.path(),
+        &["01_tracks.csv:51:1", "track 1, frame 50", "frame 50 is missing before this line"],
+    );
+}
+
+#[test]
+fn a_truncated_tracks_file_names_the_first_track_left_without_rows() {
+    // Cut after track 1 (lines 2..=201): track 2 is the first tracksMeta row (line 3) with no rows.
+    let (d, _) = with_edit(|_, _, tr| {
+        *tr = tr.lines().take(201).map(|l| format!("{l}\n")).collect();
+    });
+    expect_err(d.path(), &["01_tracksMeta.csv:3:1", "track 2", "has no rows in", "01_tracks.csv"]);
+}
+
+#[test]
+fn a_header_only_tracks_file_is_an_error_at_line_2() {
+    let (d, _) = with_edit(|_, _, tr| *tr = tr.lines().next().unwrap().to_string() + "\n");
+    expect_err(d.path(), &["01_tracks.csv:2: expected rows after the header (tracksMeta lists 3 tracks)"]);
+}
+
+#[test]
+fn a_track_listed_in_tracks_meta_without_rows_names_its_line() {
+    let (d, _) = with_edit(|_, tm, _| {
+        let row = tm.lines().nth(1).unwrap().replacen("1,", "9,", 1);
+        tm.push_str(&row);
+        tm.push('\n');
+    });
+    expect_err(d.path(), &["01_tracksMeta.csv:5:1", "track 9", "has no rows"]);
+}
+
+#[test]
+fn an_impossible_frame_span_is_rejected_at_its_claim_before_any_allocation() {
+    // 2·10⁹ frames would be a 250 MB bitmap; the file can hold a few thousand rows.
+    let (d, _) = with_edit(|_, tm, _| {
+        set_field(tm, 2, 4, "2000000000");
+        set_field(tm, 2, 5, "2000000000");
+    });
+    expect_err(
+        d.path(),
+        &["01_tracksMeta.csv:2:5", "track 1", "claims 2000000000 frames", "can hold at most"],
+    );
+    // Spans that are each possible but together are not: the line where the sum passes the bound.
+    let (d, _) = with_edit(|_, tm, _| {
+        for line in 2..=4 {
+            set_field(tm, line, 4, "1200");
+            set_field(tm, line, 5, "1200");
+        }
+    });
+    expect_err(d.path(), &["01_tracksMeta.csv:3:5", "track 2", "add up to 2400 frames"]);
+}
+
+#[test]
+fn a_line_over_the_limit_is_rejected_with_its_number_and_one_at_the_limit_is_parsed() {
+    let limit = dlc_highd::fields::MAX_LINE;
+    let (d, _) = with_edit(|_, _, tr| {
+        let mut lines: Vec<String> = tr.lines().map(str::to_string).collect();
+        let pad = limit + 1 - lines[4].len();
+        let mut f: Vec<String> = lines[4].split(',').map(str::to_string).collect();
+        f[2].push_str(&"0".repeat(pad));
+        lines[4] = f.join(",");
+        assert_eq!(lines[4].len(), limit + 1);
+        *tr = lines.join("\n") + "\n";
+    });
+    expect_err(d.path(), &["01_tracks.csv:5: line longer than 1048576 bytes"]);
+    // Exactly at the limit the line is read and its field judged (and echoed cut short).
+    let (d, _) = with_edit(|_, _, tr| {
+        let mut lines: Vec<String> = tr.lines().map(str::to_string).collect();
+        let pad = limit - lines[4].len();
+        let mut f: Vec<String> = lines[4].split(',').map(str::to_string).collect();
+        f[2] = format!("1{}", "0".repeat(f[2].len() + pad - 1));
+        lines[4] = f.join(",");
+        assert_eq!(lines[4].len(), limit);
+        *tr = lines.join("\n") + "\n";
+    });
+    let e = expect_err(d.path(), &["01_tracks.csv:5:3:", "expected a finite number", "bytes in all"]);
+    assert!(e.len() < 500, "the echoed field is cut: {} bytes", e.len());
+    // A line without any newline that overflows the limit (no unbounded buffer growth).
+    let (d, _) = with_edit(|_, _, tr| tr.push_str(&"7".repeat(3 * limit)));
+    expect_err(d.path(), &["01_tracks.csv:552: line longer than"]);
+}
+
+#[test]
+fn numeric_options_are_range_checked_by_key() {
+    let bad = IngestOptions { zstd_level: 99, ..Default::default() };
+    let e = bad.check().unwrap_err();
+    assert!(matches!(e, dlc_highd::HighdError::Option { key: "zstd_level", .. }), "{e}");
+    assert!(e.to_string().contains("must be in 1..=22, found 99"), "{e}");
+    assert!(IngestOptions { zstd_level: 0, ..Default::default() }.check().is_err());
+    assert!(IngestOptions { zstd_level: 22, ..Default::default() }.check().is_ok());
+    let strict_ceiling = IngestOptions { max_warnings: Some(3), ..Default::default() };
+    assert!(matches!(strict_ceiling.check(), Err(dlc_highd::HighdError::Option { key: "max_warnings", .. })));
+    // ingest itself refuses, before creating the store.
+    let (d, _) = with_edit(|_, _, _| {});
+    assert!(run_with(d.path(), &bad).unwrap_err().contains("zstd_level"));
+    assert!(!d.path().join("store").exists());
+}
+
+#[test]
+fn lenient_mode_stops_past_its_ceiling_with_a_summary_by_kind() {
+    // Every row of track 1 (200 of 550 rows) in a lane outside its carriageway.
+    let (d, _) = with_edit(|_, _, tr| {
+        for line in 2..=201 {
+            set_field(tr, line, 24, "9");
+        }
+    });
+    let e = run(d.path(), true).unwrap_err();
+    assert!(e.contains("01_tracks.csv: recording 1: more than 6 consistency warnings"), "{e}");
+    assert!(e.contains("lane_out_of_range: 7"), "{e}");
+    assert!(e.contains("the first: ") && e.contains("01_tracks.csv:2:25"), "{e}");
+    assert!(!d.path().join("store").exists(), "nothing left behind");
+    let opts = IngestOptions { lenient: true, max_warnings: Some(1000), ..Default::default() };
+    let rep = run_with(d.path(), &opts).unwrap();
+    assert_eq!(rep.recordings[0].warnings.get(&dlc_highd::IssueKind::LaneOutOfRange), Some(&200));
+}
+
+#[test]
+fn a_rejected_recording_leaves_no_store_folder_and_no_temp_files() {
+    // The error is found in the tracks file after the part files were started.
+    let (d, _) = with_edit(|_, _, tr| set_field(tr, 540, 3, "NaN"));
+    assert!(run(d.path(), false).unwrap_err().contains("01_tracks.csv:540:4"));
+    assert!(!d.path().join("store").exists());
+    // An existing store keeps its folder but gets no temp files.
+    let (d, _) = with_edit(|_, _, _| {});
+    run(d.path(), false).unwrap();
+    // A track-level error comes after the tracks part file is complete.
+    let r = two_recordings().remove(0);
+    let mut tm = r.tracks_meta_csv();
+    set_field(&mut tm, 3, 15, "0");
+    r.write_texts(d.path(), &r.recording_meta_csv(), &tm, &r.tracks_csv()).unwrap();
+    let opts = IngestOptions { force: true, ..Default::default() };
+    assert!(run_with(d.path(), &opts).is_err());
+    let tmp: Vec<_> =
+        std::fs::read_dir(d.path().join("store/.tmp")).map(|r| r.flatten().collect()).unwrap_or_default();
+    assert!(tmp.is_empty(), "{tmp:?}");
 }
 
 #[test]
@@ -173,7 +325,16 @@ fn frame_rate_must_be_positive() {
 #[test]
 fn num_lane_changes_must_match_lane_switches() {
     let (d, _) = with_edit(|_, tm, _| set_field(tm, 3, 15, "0"));
-    expect_err(d.path(), &["01_tracks.csv", "track 2", "numLaneChanges = 0", "found 1 laneId switches"]);
+    expect_err(
+        d.path(),
+        &[
+            "01_tracksMeta.csv:3:16",
+            "track 2",
+            "numLaneChanges = 0",
+            "found 1 laneId switches in",
+            "lines 202..401",
+        ],
+    );
 }
 
 #[test]
@@ -228,4 +389,100 @@ fn line_numbers_are_exact_when_the_file_is_read_in_parallel_ranges() {
     r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &tr).unwrap();
     let e = run(dir.path(), false).unwrap_err();
     assert!(e.contains(&format!("01_tracks.csv:{target}:8:")), "{e}");
+}
+
+/// Property tests of the tracks reader over hostile input: whole files of random bytes, valid files with a
+/// few bytes replaced, inserted or deleted, and valid files cut short. Whatever the input, ingest must not
+/// panic; an error names the file (and a line inside it), is short and free of control characters, and
+/// leaves no store behind; a success has written exactly the rows the file holds. `PROPTEST_CASES` sets the
+/// cases per property (default 100; the long run by hand uses many more).
+mod fuzz {
+    use super::*;
+    use proptest::prelude::*;
+    use proptest::test_runner::TestCaseError;
+
+    fn cases() -> u32 {
+        std::env::var("PROPTEST_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(100)
+    }
+
+    /// Recording 1 of the fixture with `tracks` as its tracks file: the rows written, or the error text.
+    fn ingest_tracks(tracks: &[u8]) -> Result<Result<u64, String>, TestCaseError> {
+        let dir = tempfile::tempdir().unwrap();
+        let r = two_recordings().remove(0);
+        r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), "").unwrap();
+        std::fs::write(dir.path().join("01_tracks.csv"), tracks).unwrap();
+        let out = run(dir.path(), false);
+        match &out {
+            Err(e) => {
+                prop_assert!(e.contains("01_tracks.csv") || e.contains("01_tracksMeta.csv"), "{}", e);
+                prop_assert!(!e.chars().any(char::is_control), "control characters echoed: {:?}", e);
+                prop_assert!(e.len() < 1200, "error of {} bytes: {:?}", e.len(), e);
+                if let Some(Ok(line)) = e
+                    .split("01_tracks.csv:")
+                    .nth(1)
+                    .map(|rest| rest.split(|c: char| !c.is_ascii_digit()).next().unwrap_or("").parse::<u64>())
+                {
+                    let lines = tracks.iter().filter(|&&b| b == b'\n').count() as u64 + 1;
+                    prop_assert!((1..=lines).contains(&line), "line {} of {}: {}", line, lines, e);
+                }
+                prop_assert!(!dir.path().join("store").exists(), "rejected input left a store: {}", e);
+            }
+            Ok(rep) => {
+                let rows =
+                    tracks.split(|&b| b == b'\n').skip(1).filter(|l| !l.is_empty() && *l != b"\r").count()
+                        as u64;
+                prop_assert_eq!(rep.recordings[0].rows, rows);
+            }
+        }
+        Ok(out.map(|rep| rep.recordings[0].rows))
+    }
+
+    fn valid_tracks() -> Vec<u8> {
+        two_recordings().remove(0).tracks_csv().into_bytes()
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(cases()))]
+
+        #[test]
+        fn random_bytes(body in proptest::collection::vec(any::<u8>(), 0..3000), with_header in any::<bool>()) {
+            let mut bytes = Vec::new();
+            if with_header {
+                bytes.extend_from_slice(dlc_highd::columns::TRACKS.join(",").as_bytes());
+                bytes.push(b'\n');
+            }
+            bytes.extend_from_slice(&body);
+            ingest_tracks(&bytes)?;
+        }
+
+        #[test]
+        fn mutated_lines(edits in proptest::collection::vec((any::<prop::sample::Index>(), 0u8..3, any::<u8>()), 1..6)) {
+            let mut bytes = valid_tracks();
+            for (at, kind, b) in edits {
+                let i = at.index(bytes.len());
+                match kind {
+                    0 => bytes[i] = b,
+                    1 => bytes.insert(i, b),
+                    _ => { bytes.remove(i); }
+                }
+            }
+            ingest_tracks(&bytes)?;
+        }
+
+        #[test]
+        fn mutated_fields(line in 2usize..552, col in 0usize..25, value in "[-+.,0-9eE]{0,12}|[ -~]{0,6}") {
+            let mut text = two_recordings().remove(0).tracks_csv();
+            set_field(&mut text, line, col, &value);
+            ingest_tracks(text.as_bytes())?;
+        }
+
+        #[test]
+        fn truncations(at in any::<prop::sample::Index>()) {
+            let bytes = valid_tracks();
+            let cut = at.index(bytes.len() + 1);
+            let out = ingest_tracks(&bytes[..cut])?;
+            // Only dropping the final newline keeps every row; anything shorter loses or cuts a row.
+            prop_assert_eq!(out.is_ok(), cut + 1 >= bytes.len(), "cut at {} of {}: {:?}", cut, bytes.len(), out);
+        }
+    }
 }

@@ -35,6 +35,14 @@ pub enum LabelError {
         /// What is wrong.
         message: String,
     },
+    /// The ground-truth folder is missing or holds no ground-truth file of the labelled recordings.
+    #[error("ground truth folder {dir}: {message}")]
+    TruthFolder {
+        /// The folder.
+        dir: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// A filesystem operation failed.
     #[error("{op} {path}: {source}")]
     Io {

@@ -165,6 +165,9 @@ pub fn label_store(
         let json = serde_json::to_string(cfg).unwrap_or_default();
         (ids, format!("xxh3-64:{:016x}", xxhash_rust::xxh3::xxh3_64(json.as_bytes())))
     };
+    if let Some(dir) = truth_dir {
+        crate::truth::check_truth_dir(dir, &ids)?;
+    }
     let results = ids
         .par_iter()
         .map(|&id| -> Result<(u32, bool, RecordingLabels)> {

@@ -28,9 +28,32 @@ pub struct TruthChange {
     pub reason: String,
 }
 
+/// Checks that `dir` is a folder holding the ground truth (`NN_laneChanges.csv`) of at least one of
+/// `recordings`, so a mistyped `--truth` is an error instead of a comparison with nothing.
+pub fn check_truth_dir(dir: &Path, recordings: &[u32]) -> Result<()> {
+    let bad = |message: String| LabelError::TruthFolder { dir: dir.to_path_buf(), message };
+    match std::fs::metadata(dir) {
+        Ok(m) if m.is_dir() => {}
+        Ok(_) => return Err(bad("is not a folder".into())),
+        Err(e) => return Err(bad(e.to_string())),
+    }
+    if recordings.is_empty() || recordings.iter().any(|id| dir.join(truth_file_name(*id)).is_file()) {
+        return Ok(());
+    }
+    let first = recordings.first().map(|id| truth_file_name(*id)).unwrap_or_default();
+    Err(bad(format!(
+        "holds no ground-truth file of the {} labelled recordings (expected e.g. {first}, written by `dlc simulate`)",
+        recordings.len()
+    )))
+}
+
+fn truth_file_name(recording: u32) -> String {
+    format!("{recording:02}_laneChanges.csv")
+}
+
 /// Reads `NN_laneChanges.csv` of `recording` from `dir` (None if the file does not exist).
 pub fn read_truth(dir: &Path, recording: u32) -> Result<Option<Vec<TruthChange>>> {
-    let path = dir.join(format!("{recording:02}_laneChanges.csv"));
+    let path = dir.join(truth_file_name(recording));
     let text = match std::fs::read_to_string(&path) {
         Ok(t) => t,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),

@@ -116,9 +116,13 @@ pub struct IngestArgs {
     /// Re-ingest recordings whose sources are unchanged.
     #[arg(long)]
     pub force: bool,
-    /// zstd compression level of the Parquet files.
+    /// zstd compression level of the Parquet files (1–22).
     #[arg(long, default_value_t = 1)]
     pub zstd_level: i32,
+    /// With --lenient: stop once a recording raises more warnings than this (default: 1 % of the rows its
+    /// tracksMeta claims).
+    #[arg(long)]
+    pub max_warnings: Option<u64>,
 }
 
 /// Protocols.

@@ -54,6 +54,18 @@ fn default_level() -> i32 {
     1
 }
 
+impl IngestSection {
+    /// The ingest options this section sets.
+    pub fn options(&self) -> dlc_highd::IngestOptions {
+        dlc_highd::IngestOptions {
+            lenient: self.lenient,
+            force: false,
+            zstd_level: self.zstd_level,
+            ..Default::default()
+        }
+    }
+}
+
 /// A whole experiment file.
 #[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
@@ -119,6 +131,8 @@ impl Experiment {
         if let Some(sel) = &exp.data.recordings {
             dlc_highd::parse_selection(sel)?;
         }
+        crate::commands::ingest::check_options(&exp.ingest.options(), |key| format!("ingest.{key}"))
+            .with_context(|| format!("{}: [ingest]", path.display()))?;
         exp.labelling.validate().with_context(|| format!("{}: [labelling]", path.display()))?;
         exp.features.validate().with_context(|| format!("{}: [features]", path.display()))?;
         exp.train.validate().with_context(|| format!("{}: [train]", path.display()))?;
@@ -242,11 +256,7 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
     let report = timings.time("ingest", || {
         let total: u64 = recs.iter().map(|r| r.total_bytes()).sum();
         let pb = stages.bytes(total, "ingest");
-        let opts = dlc_highd::IngestOptions {
-            lenient: exp.ingest.lenient,
-            force: false,
-            zstd_level: exp.ingest.zstd_level,
-        };
+        let opts = exp.ingest.options();
         let report = dlc_highd::ingest(&recs, &store_dir, &opts, &|n| pb.inc(n))?;
         pb.finish_and_clear();
         Ok(report)
