@@ -142,6 +142,10 @@ fn parse_simple_decimal(bytes: &[u8]) -> Option<f64> {
     for &b in rest {
         match b {
             b'0'..=b'9' => {
+                // Past 15 digits the slow path takes over (and the u64 mantissa would overflow past 19).
+                if digits == 15 {
+                    return None;
+                }
                 mantissa = mantissa * 10 + u64::from(b - b'0');
                 digits += 1;
                 frac_digits += u32::from(seen_dot);
@@ -245,6 +249,9 @@ mod tests {
             let want: f64 = t.parse().unwrap();
             assert_eq!(parse_f64(t.as_bytes(), at()).unwrap().to_bits(), want.to_bits(), "{t}");
         }
+        let long = "1".repeat(300);
+        assert_eq!(parse_f64(long.as_bytes(), at()).unwrap(), long.parse::<f64>().unwrap());
+        assert!(parse_f64(format!("1{}", "0".repeat(400)).as_bytes(), at()).is_err(), "1e400 is not finite");
         assert!(parse_f64(b"-", at()).is_err());
         assert!(parse_f64(b".", at()).is_err());
         assert!(parse_f64(b"1.2.3", at()).is_err());

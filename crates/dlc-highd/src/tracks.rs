@@ -44,6 +44,11 @@ const MIN_RANGE: u64 = 4 << 20;
 /// The shortest possible tracks row: 25 one-character fields, 24 commas and a newline. A file of `n` body
 /// bytes holds at most `n / MIN_ROW_BYTES + 1` rows.
 pub const MIN_ROW_BYTES: u64 = 50;
+/// Frame spans (bits of the frame bitmap) allowed beyond what the file can hold, so that a truncated file is
+/// reported as missing rows rather than as impossible claims: 2 MiB of bitmap.
+const SPAN_SLACK: u64 = 1 << 24;
+/// Frame spans allowed per row the file can hold: the bitmap stays under a sixth of the file's size.
+const SPANS_PER_ROW: u64 = 64;
 
 /// Schema of the `tracks` store: `recording_id`, the 25 raw columns, the road frame, lane facts.
 pub fn tracks_schema() -> SchemaRef {
@@ -374,21 +379,24 @@ fn remove_part(o: &RangeOutput) {
 }
 
 /// Each track's first bit in the frame bitmap, plus the total at the end; an error at the tracksMeta line of
-/// the first track whose span (alone or added to those before it) is more than the file can hold.
+/// the first track whose span, alone or added to those before it, is far more than the file can hold
+/// (`SPANS_PER_ROW` per possible row plus `SPAN_SLACK`): the bitmap is bounded by the file's size, not by
+/// the claims.
 fn bound_spans(job: &TracksJob<'_>, body_bytes: u64) -> Result<Vec<u64>> {
     let max_rows = body_bytes / MIN_ROW_BYTES + 1;
+    let limit = max_rows * SPANS_PER_ROW + SPAN_SLACK;
     let mut offsets = Vec::with_capacity(job.metas.len() + 1);
     let mut total = 0u64;
     for m in job.metas {
         offsets.push(total);
         let n = span(m);
         total += n;
-        if total > max_rows {
+        if total > limit {
             let file_name = job
                 .path
                 .file_name()
                 .map_or_else(|| job.path.display().to_string(), |f| f.to_string_lossy().into_owned());
-            let message = if n > max_rows {
+            let message = if n > limit {
                 format!(
                     "column finalFrame: track {}: initialFrame..finalFrame = {}..{} claims {n} frames, but {file_name} ({body_bytes} bytes of rows) can hold at most {max_rows} rows",
                     m.id, m.initial_frame, m.final_frame

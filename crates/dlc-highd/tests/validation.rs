@@ -173,12 +173,12 @@ fn an_impossible_frame_span_is_rejected_at_its_claim_before_any_allocation() {
     );
     // Spans that are each possible but together are not: the line where the sum passes the bound.
     let (d, _) = with_edit(|_, tm, _| {
-        for line in 2..=4 {
-            set_field(tm, line, 4, "1200");
-            set_field(tm, line, 5, "1200");
+        for (line, first) in [(2, 1), (3, 1), (4, 20)] {
+            set_field(tm, line, 4, "10000000");
+            set_field(tm, line, 5, &(10_000_000 - first + 1).to_string());
         }
     });
-    expect_err(d.path(), &["01_tracksMeta.csv:3:5", "track 2", "add up to 2400 frames"]);
+    expect_err(d.path(), &["01_tracksMeta.csv:3:5", "track 2", "add up to 20000000 frames"]);
 }
 
 #[test]
@@ -452,7 +452,7 @@ mod fuzz {
                 bytes.push(b'\n');
             }
             bytes.extend_from_slice(&body);
-            ingest_tracks(&bytes)?;
+            let _ = ingest_tracks(&bytes)?;
         }
 
         #[test]
@@ -466,14 +466,14 @@ mod fuzz {
                     _ => { bytes.remove(i); }
                 }
             }
-            ingest_tracks(&bytes)?;
+            let _ = ingest_tracks(&bytes)?;
         }
 
         #[test]
-        fn mutated_fields(line in 2usize..552, col in 0usize..25, value in "[-+.,0-9eE]{0,12}|[ -~]{0,6}") {
+        fn mutated_fields(line in 2usize..552, col in 0usize..25, value in "[-+.,0-9eE]{0,12}|[0-9]{14,40}|[ -~]{0,6}") {
             let mut text = two_recordings().remove(0).tracks_csv();
             set_field(&mut text, line, col, &value);
-            ingest_tracks(text.as_bytes())?;
+            let _ = ingest_tracks(text.as_bytes())?;
         }
 
         #[test]
