@@ -310,7 +310,7 @@ const CORPUS: &[Defect] = &[
         name: "truncated at a line boundary",
         file: TR,
         edit: |t| join(&lines_of(t)[..301]),
-        needles: &["01_tracks.csv:301:1", "track 2, frame 101 is missing"],
+        needles: &["01_tracks.csv:301:1", "track 2, frame 101", "frame 101 is missing after this line"],
     },
     Defect {
         name: "truncated inside a line",
@@ -569,5 +569,5 @@ fn lenient_ingest_stops_past_max_warnings_with_a_summary_by_kind() {
         "--max-warnings",
         "10000",
     ]);
-    assert!(out.contains("550 warnings (lane_out_of_range: 550)"), "{out}");
+    assert!(out.contains("552 warnings (lane_out_of_range: 550, num_lane_changes: 2)"), "{out}");
 }
