@@ -171,16 +171,13 @@ pub fn ingest(
     on_bytes: &(dyn Fn(u64) + Sync),
 ) -> Result<IngestReport> {
     opts.check()?;
-    let started = Instant::now();
     let created = !store_dir.exists();
     let result = ingest_into(recordings, store_dir, opts, on_bytes);
     if result.is_err() && created && !store_dir.join(dlc_store::manifest::MANIFEST_FILE).exists() {
         // Nothing was committed to the folder this run created: leave no trace of it.
         let _ = std::fs::remove_dir_all(store_dir);
     }
-    let mut report = result?;
-    report.seconds = started.elapsed().as_secs_f64();
-    Ok(report)
+    result
 }
 
 fn ingest_into(

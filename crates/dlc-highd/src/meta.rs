@@ -171,7 +171,7 @@ pub fn parse_recording_meta(
     }
     let field = |k: usize| {
         let (a, b) = f[idx[k]];
-        (&row[a as usize..b as usize], FieldAt { file: path, line, column: idx[k], name: RECORDING_META[k] })
+        (&row[a..b], FieldAt { file: path, line, column: idx[k], name: RECORDING_META[k] })
     };
     let int = |k: usize| {
         let (v, at) = field(k);

@@ -6,8 +6,8 @@
 //! order, memory stays bounded by the block size whatever the file size, and both cores are busy.
 //! Frame contiguity and duplicates are checked with one bit per (track, frame) of tracksMeta's frame span, set
 //! atomically by the workers, so rows need not be grouped or sorted. Those spans are claims: before anything is
-//! allocated for them their sum is bounded by the rows the file can hold ([`MIN_ROW_BYTES`] per row), and an
-//! impossible span is rejected at its tracksMeta line. Lines are bounded by [`MAX_LINE`]; a failed read removes
+//! allocated for them their sum is bounded by a multiple of the rows the file can hold ([`MIN_ROW_BYTES`] per
+//! row), and an impossible span is rejected at its tracksMeta line. Lines are bounded by [`MAX_LINE`]; a failed read removes
 //! the part files it wrote.
 
 use std::fs::File;
