@@ -389,6 +389,20 @@ fn line_numbers_are_exact_when_the_file_is_read_in_parallel_ranges() {
     r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &tr).unwrap();
     let e = run(dir.path(), false).unwrap_err();
     assert!(e.contains(&format!("01_tracks.csv:{target}:8:")), "{e}");
+    // Track-level errors too: a gap far into the file, and a claim naming the track's whole line span.
+    let full = r.tracks_csv();
+    let mut lines: Vec<&str> = full.lines().collect();
+    lines.remove(target - 1);
+    let tr = lines.join("\n") + "\n";
+    r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &tr).unwrap();
+    let e = run(dir.path(), false).unwrap_err();
+    let missing = target - 1; // line N holds frame N - 1
+    assert!(e.contains(&format!("01_tracks.csv:{target}:1: recording 1, track 1, frame {missing}")), "{e}");
+    let mut tm = r.tracks_meta_csv();
+    set_field(&mut tm, 2, 15, "3");
+    r.write_texts(dir.path(), &r.recording_meta_csv(), &tm, &r.tracks_csv()).unwrap();
+    let e = run(dir.path(), false).unwrap_err();
+    assert!(e.contains("01_tracksMeta.csv:2:16") && e.contains("(lines 2..100001)"), "{e}");
 }
 
 /// Property tests of the tracks reader over hostile input: whole files of random bytes, valid files with a
