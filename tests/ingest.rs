@@ -249,6 +249,12 @@ const CORPUS: &[Defect] = &[
         needles: &["01_tracks.csv:9:4:", "column y"],
     },
     Defect {
+        name: "terminal escape in a field",
+        file: TR,
+        edit: |t| field(t, 10, 2, "1\u{1b}[2J\u{7}"),
+        needles: &["01_tracks.csv:10:3:", "column x", "1\\u{1b}[2J\\u{7}"],
+    },
+    Defect {
         name: "32-bit overflow",
         file: TR,
         edit: |t| field(t, 12, 16, "4294967298"),
@@ -447,6 +453,11 @@ fn corruption_corpus_each_defect_names_its_file_and_line_and_commits_nothing() {
             assert!(err.contains(n), "{}: error should contain {n:?}: {err}", defect.name);
         }
         assert_eq!(err.lines().count(), 1, "{}: one line: {err}", defect.name);
+        assert!(
+            !err.trim_end().chars().any(char::is_control),
+            "{}: raw control characters: {err:?}",
+            defect.name
+        );
         assert!(err.len() < 1000, "{}: short: {err}", defect.name);
         assert!(
             !store.exists(),
@@ -462,12 +473,14 @@ fn a_binary_file_is_echoed_escaped_and_cut() {
     let d = tempfile::tempdir().unwrap();
     let data = d.path().join("data");
     write_fixture(&data);
-    let junk: Vec<u8> = (0..4000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8).collect();
+    // An executable's first bytes, then noise.
+    let mut junk = b"\x7fELF\x02\x01\x01\0\0\0\0\0\0\0\0\0\x03\0>\0".to_vec();
+    junk.extend((0..4000u32).map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8));
     std::fs::write(data.join("01_tracks.csv"), &junk).unwrap();
     let store = d.path().join("store");
     let out = fails(&["ingest", s(&data), "--store", s(&store), "--recordings", "1"]);
     let err = String::from_utf8(out.stderr).expect("the error is valid UTF-8");
-    assert!(err.contains("01_tracks.csv"), "{err}");
+    assert!(err.contains("01_tracks.csv:1: expected the highD CSV header, found binary data"), "{err}");
     assert!(!err.trim_end().chars().any(char::is_control), "no raw control characters: {err:?}");
     assert!(err.len() < 600, "{} bytes: {err:?}", err.len());
     assert!(!store.exists());

@@ -195,6 +195,17 @@ pub fn header_index<const N: usize>(
 ) -> Result<([usize; N], usize)> {
     let header = trim_cr(header);
     let header = header.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(header);
+    if let Some(pos) = header.iter().position(|&b| b == 0) {
+        return Err(HighdError::At {
+            file: file.to_path_buf(),
+            line: 1,
+            column: None,
+            message: format!(
+                "expected the highD CSV header, found binary data (a NUL byte at offset {pos}): {}",
+                echo(&header[..pos.min(ECHO_CHARS)], ECHO_CHARS / 2)
+            ),
+        });
+    }
     let fields: Vec<&[u8]> = header.split(|&b| b == b',').collect();
     let mut idx = [0usize; N];
     for (slot, name) in idx.iter_mut().zip(names.iter()) {
