@@ -549,6 +549,11 @@ fn numeric_options_out_of_range_are_errors_naming_the_flag_or_key() {
         "{err}"
     );
     assert!(!store.exists());
+    let text = std::fs::read_to_string(&exp).unwrap().replace("zstd_level = 99", "max_warnings = 5");
+    std::fs::write(&exp, text).unwrap();
+    let out = fails(&["run", s(&exp), "--dry-run"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("ingest.max_warnings: applies only in lenient mode"), "{err}");
 }
 
 #[test]

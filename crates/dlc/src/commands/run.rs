@@ -48,6 +48,9 @@ pub struct IngestSection {
     /// zstd level.
     #[serde(default = "default_level")]
     pub zstd_level: i32,
+    /// With `lenient`: the most warnings per recording (default 1 % of the rows its tracksMeta claims).
+    #[serde(default)]
+    pub max_warnings: Option<u64>,
 }
 
 fn default_level() -> i32 {
@@ -61,7 +64,7 @@ impl IngestSection {
             lenient: self.lenient,
             force: false,
             zstd_level: self.zstd_level,
-            ..Default::default()
+            max_warnings: self.max_warnings,
         }
     }
 }
