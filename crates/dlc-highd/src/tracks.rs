@@ -156,6 +156,8 @@ struct RangeOutput {
     part: Option<(PathBuf, u64)>,
     segments: Vec<Segment>,
     lines: u64,
+    /// Non-empty lines (rows, whether kept or not).
+    rows_seen: u64,
     issues: IssueSink,
 }
 
@@ -347,8 +349,10 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     let mut parts = Vec::new();
     let mut rows = 0;
     let mut segments = Vec::new();
+    let mut rows_seen = 0;
     for o in outputs {
         issues.merge(o.issues, line_base);
+        rows_seen += o.rows_seen;
         if let Some((p, n)) = o.part {
             rows += n;
             parts.push((p, n));
@@ -363,7 +367,7 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
         }));
         line_base += o.lines;
     }
-    if let Err(e) = check_tracks(&shared, &segments, &mut issues) {
+    if let Err(e) = check_tracks(&shared, &segments, rows_seen, &mut issues) {
         for (p, _) in &parts {
             let _ = std::fs::remove_file(p);
         }
@@ -582,7 +586,13 @@ fn read_range(
     f.seek(SeekFrom::Start(start)).map_err(io("seek", path))?;
     let mut reader = f.take(end - start);
     let schema = tracks_schema();
-    let mut out = RangeOutput { part: None, segments: Vec::new(), lines: 0, issues: IssueSink::default() };
+    let mut out = RangeOutput {
+        part: None,
+        segments: Vec::new(),
+        lines: 0,
+        rows_seen: 0,
+        issues: IssueSink::default(),
+    };
     let mut writer: Option<PartWriter> = None;
     let mut cols = Columns::default();
     let mut buf = vec![0u8; BLOCK];
@@ -619,6 +629,7 @@ fn read_range(
             if line.is_empty() {
                 continue;
             }
+            out.rows_seen += 1;
             parse_row(sh, line, out.lines, &mut fields, &mut cols, &mut seg, &mut out)?;
             if cols.len() >= BATCH_ROWS {
                 flush(&mut cols, &mut writer, part, store, job, &schema)?;
@@ -855,10 +866,10 @@ fn parse_row(
 /// Track-level checks once every row is read, each naming a line: a track without rows and a wrong
 /// numFrames or numLaneChanges at the claim's tracksMeta line; a missing frame at the tracks line where it
 /// should be. A tracks file without any row is an error at its line 2.
-fn check_tracks(sh: &Shared<'_>, segments: &[Segment], issues: &mut IssueSink) -> Result<()> {
+fn check_tracks(sh: &Shared<'_>, segments: &[Segment], rows_seen: u64, issues: &mut IssueSink) -> Result<()> {
     let job = sh.job;
     let n = job.metas.len();
-    if segments.is_empty() && n > 0 {
+    if rows_seen == 0 && n > 0 {
         return Err(HighdError::At {
             file: job.path.to_path_buf(),
             line: 2,
