@@ -164,6 +164,9 @@ pub fn label_store(
         }
         ids
     };
+    if let Some(dir) = truth_dir {
+        crate::truth::check_truth_dir(dir, &ids)?;
+    }
     let results = ids
         .par_iter()
         .map(|&id| -> Result<(u32, String, RecordingLabels)> {

@@ -57,6 +57,21 @@ pub struct IngestSection {
     /// zstd level of the Parquet files (default: the ingest default).
     #[serde(default = "default_zstd_level")]
     pub zstd_level: i32,
+    /// With `lenient`: the most warnings per recording (default 1 % of the rows its tracksMeta claims).
+    #[serde(default)]
+    pub max_warnings: Option<u64>,
+}
+
+impl IngestSection {
+    /// The ingest options this section sets.
+    pub fn options(&self) -> dlc_highd::IngestOptions {
+        dlc_highd::IngestOptions {
+            lenient: self.lenient,
+            force: false,
+            zstd_level: self.zstd_level,
+            max_warnings: self.max_warnings,
+        }
+    }
 }
 
 fn default_zstd_level() -> i32 {
@@ -64,14 +79,13 @@ fn default_zstd_level() -> i32 {
 }
 
 impl Check for IngestSection {
+    /// The range checks of ingest itself ([`dlc_highd::IngestOptions::check`]), in one place.
     fn check(&self) -> Vec<ConfigIssue> {
-        let mut i = Issues::default();
-        i.require(
-            (1..=22).contains(&self.zstd_level),
-            "zstd_level",
-            format!("must be in 1..=22, found {}", self.zstd_level),
-        );
-        i.into_vec()
+        match self.options().check() {
+            Ok(()) => Vec::new(),
+            Err(dlc_highd::HighdError::Option { key, message }) => vec![ConfigIssue::new(key, message)],
+            Err(e) => vec![ConfigIssue::new("", e.to_string())],
+        }
     }
 }
 

@@ -104,11 +104,7 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, quiet: bool) -> Result<()>
     let report = timings.time("ingest", || {
         let total: u64 = recs.iter().map(|r| r.total_bytes()).sum();
         let pb = stages.bytes(total, "ingest");
-        let opts = dlc_highd::IngestOptions {
-            lenient: exp.ingest.lenient,
-            force: false,
-            zstd_level: exp.ingest.zstd_level,
-        };
+        let opts = exp.ingest.options();
         let report = dlc_highd::ingest(&recs, &store_dir, &opts, &|n| pb.inc(n))?;
         pb.finish_and_clear();
         Ok(report)
