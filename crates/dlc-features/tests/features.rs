@@ -393,15 +393,3 @@ fn errors_name_what_is_wrong() {
     let e = compute_features(&fx.store, &bad, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("features.t_h"), "{e}");
 }
-
-#[test]
-fn features_table_is_queryable_with_sql() {
-    let fx = fixture();
-    compute_features(&fx.store, &FeaturesConfig::default(), &|_| {}).unwrap();
-    let store = Store::open_read(&fx.store).unwrap();
-    let rt = tokio::runtime::Runtime::new().unwrap();
-    let q = "SELECT count(*) AS n, sum(label) AS l, min(track_id) AS t FROM features";
-    let batches = rt.block_on(dlc_store::run_sql(&store, q)).unwrap();
-    let text = dlc_store::format_batches(&batches, dlc_store::OutputFormat::Csv).unwrap();
-    assert!(text.contains(&format!("2,1,{}", fx.scenes[0].e.min(fx.scenes[1].e))), "{text}");
-}

@@ -34,9 +34,14 @@ pub enum StoreError {
     /// Arrow failed (formatting, schema mismatch).
     #[error("arrow: {0}")]
     Arrow(#[from] arrow::error::ArrowError),
-    /// DataFusion failed to plan or run a query.
-    #[error("sql: {0}")]
-    Sql(#[from] datafusion::error::DataFusionError),
+    /// Another process holds the store's write lock.
+    #[error("store {} is being written by {holder}; wait for it to finish, or pass --wait", store.display())]
+    Busy {
+        /// The store directory.
+        store: PathBuf,
+        /// Who holds the lock (`process N (started T: command)`).
+        holder: String,
+    },
     /// The store holds no table of that name.
     #[error("store {store} has no table `{table}` (tables present: {present})")]
     NoSuchTable {
@@ -47,6 +52,14 @@ pub enum StoreError {
         /// The tables that exist.
         present: String,
     },
+}
+
+impl StoreError {
+    /// True when a file the manifest named is gone (a writer deleted it after a later commit): a reader
+    /// should re-read the manifest and try once more.
+    pub fn is_vanished_file(&self) -> bool {
+        matches!(self, StoreError::Io { source, .. } if source.kind() == std::io::ErrorKind::NotFound)
+    }
 }
 
 /// Result with [`StoreError`].

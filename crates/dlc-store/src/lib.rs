@@ -4,23 +4,29 @@
 //! ```text
 //! <store>/manifest.json            the commit point: which files make up each table, with their inputs' hashes
 //! <store>/<table>/<key>.g<N>.part-<i>.parquet
-//! <store>/.tmp/                    files being written; never read
+//! <store>/.tmp/<pid>-…             files being written by process <pid>; never read
+//! <store>/.lock                    the write lock (see [`lock`]): one writing process at a time
 //! ```
 //! A table (`tracks`, `tracks_meta`, `recordings`, `events`, ...) is a set of **partitions** (one per recording
 //! where the data is per recording). Writers put new files under `.tmp/`, then [`Store::commit`] renames them to
 //! fresh generation-numbered names and atomically replaces `manifest.json` (write + rename). A run killed at any
 //! point leaves the previous manifest, and therefore the previous store, intact; unreferenced files are removed
-//! by the next [`Store::open`] for writing. Readers (SQL, later stages) only read files the manifest names.
+//! by the next [`Store::open`] for writing. Readers (SQL, later stages) only read files the manifest names, and
+//! never lock; files replaced by a commit stay on disk until a later writer retires them. SQL over a store
+//! lives in the `dlc-sql` crate (DataFusion), so that this crate and the stages built on it do not wait for
+//! DataFusion to compile.
 
 pub mod error;
+pub mod lock;
 pub mod manifest;
 pub mod parquet_io;
-pub mod sql;
 
 pub use error::{Result, StoreError};
-pub use manifest::{Manifest, Partition, PartitionCommit, Store, TableManifest, tmp_file, write_atomic};
+pub use lock::{OnBusy, StoreLock};
+pub use manifest::{
+    Manifest, Partition, PartitionCommit, RetiredFile, Store, TableManifest, tmp_file, write_atomic,
+};
 pub use parquet_io::{
     PartWriter, parquet_schema, read_parquet_columns, read_parquet_file, write_parquet_file,
     writer_properties,
 };
-pub use sql::{OutputFormat, format_batches, run_sql};

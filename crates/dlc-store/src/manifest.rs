@@ -1,12 +1,20 @@
 //! The store manifest: which files make up each table's partitions, and the atomic commit that changes it.
+//!
+//! Concurrency: a [`Store`] opened for writing holds the store's [`StoreLock`], so one process writes at a
+//! time. Readers ([`Store::open_read`]) never lock and see only committed manifests; files a commit replaces
+//! are not deleted at once (a reader may still be reading them) but listed as *retired* in the manifest and
+//! deleted by a later writer once a newer commit exists and [`RETIRED_GRACE`] has passed. Temporary files
+//! are named after the writing process (`.tmp/<pid>-…`); the lock holder removes other processes' leftovers.
 
 use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Result, StoreError, io};
+use crate::lock::{OnBusy, StoreLock};
 
 /// Name of the manifest file at the store root.
 pub const MANIFEST_FILE: &str = "manifest.json";
@@ -14,6 +22,9 @@ pub const MANIFEST_FILE: &str = "manifest.json";
 pub const TMP_DIR: &str = ".tmp";
 /// Version of the manifest layout.
 pub const FORMAT_VERSION: u32 = 1;
+/// How long a file replaced by a commit stays on disk at least (for readers still reading it), in addition to
+/// the rule that a newer commit must exist before it is deleted.
+pub const RETIRED_GRACE: Duration = Duration::from_secs(60);
 
 /// One partition of a table (for per-recording tables, one recording).
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -48,12 +59,31 @@ pub struct Manifest {
     pub next_generation: u64,
     /// Tables by name.
     pub tables: BTreeMap<String, TableManifest>,
+    /// Files replaced by a commit and not yet deleted (readers of an older manifest may still read them).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub retired: Vec<RetiredFile>,
 }
 
 impl Default for Manifest {
     fn default() -> Self {
-        Self { format_version: FORMAT_VERSION, next_generation: 1, tables: BTreeMap::new() }
+        Self {
+            format_version: FORMAT_VERSION,
+            next_generation: 1,
+            tables: BTreeMap::new(),
+            retired: Vec::new(),
+        }
     }
+}
+
+/// A file no longer part of the store, kept for readers of older manifests until a writer deletes it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct RetiredFile {
+    /// Path relative to the store root.
+    pub file: String,
+    /// Generation of the commit that replaced it.
+    pub generation: u64,
+    /// When that commit happened (milliseconds since the Unix epoch).
+    pub at_ms: u64,
 }
 
 /// A partition to commit: files already written under the store's tmp folder.
@@ -78,17 +108,33 @@ pub struct PartitionCommit {
 pub struct Store {
     root: PathBuf,
     manifest: Manifest,
+    /// The write lock, for stores opened for writing.
+    lock: Option<StoreLock>,
 }
 
 impl Store {
-    /// Opens (creating if needed) a store for writing, and removes files left by an interrupted run.
+    /// Opens (creating if needed) a store for writing: takes its write lock (failing at once when another
+    /// process holds it; see [`Store::open_with`]), and removes files left by interrupted runs.
     pub fn open(root: impl AsRef<Path>) -> Result<Store> {
+        Self::open_with(root, OnBusy::Fail)
+    }
+
+    /// [`Store::open`], choosing what happens when another process is writing the store.
+    pub fn open_with(root: impl AsRef<Path>, on_busy: OnBusy<'_>) -> Result<Store> {
         let root = root.as_ref().to_path_buf();
-        fs::create_dir_all(&root).map_err(io("create store directory", &root))?;
-        let store = Self::read_manifest(root)?;
+        let lock = StoreLock::acquire_creating(&root, on_busy)?;
+        // Read after locking: no other writer can commit from here on.
+        let mut store = Self::read_manifest(root)?;
+        store.lock = Some(lock);
         store.remove_unreferenced()?;
         fs::create_dir_all(store.tmp_dir()).map_err(io("create", store.tmp_dir()))?;
+        store.delete_retired(now_ms())?;
         Ok(store)
+    }
+
+    /// The write lock of a store opened for writing (clone it to keep the store locked beyond this value).
+    pub fn write_lock(&self) -> Option<&StoreLock> {
+        self.lock.as_ref()
     }
 
     /// Opens an existing store read-only (no clean-up); errors if there is no manifest.
@@ -121,7 +167,12 @@ impl Store {
                 ),
             });
         }
-        Ok(Store { root, manifest })
+        Ok(Store { root, manifest, lock: None })
+    }
+
+    /// Re-reads the manifest of a read-only store (after a file it named has vanished: a writer deleted it).
+    pub fn reopen_read(&self) -> Result<Store> {
+        Self::open_read(&self.root)
     }
 
     /// The store directory.
@@ -180,7 +231,7 @@ impl Store {
     }
 
     /// Atomically publishes partitions: renames their files into place under a new generation and replaces the
-    /// manifest. Replaced files of older generations are deleted afterwards.
+    /// manifest. Replaced files of older generations are retired (deleted by a later writer).
     pub fn commit(&mut self, commits: Vec<PartitionCommit>) -> Result<()> {
         self.commit_replacing(&[], commits)
     }
@@ -188,6 +239,7 @@ impl Store {
     /// Like [`Store::commit`], but the tables named in `replace` lose every partition not in `commits`, in
     /// the same manifest write (a table is rewritten as a whole or not at all).
     pub fn commit_replacing(&mut self, replace: &[&str], commits: Vec<PartitionCommit>) -> Result<()> {
+        self.check_writable()?;
         let mut keys = std::collections::BTreeSet::new();
         for c in &commits {
             if !keys.insert((c.table.as_str(), c.key.as_str())) {
@@ -222,28 +274,66 @@ impl Store {
                 replaced.extend(old.files);
             }
         }
+        self.publish(next, generation, replaced)
+    }
+
+    /// Removes a whole table from the manifest (its files are retired, deleted by a later writer).
+    pub fn drop_table(&mut self, table: &str) -> Result<()> {
+        self.check_writable()?;
+        let mut next = self.manifest.clone();
+        let Some(old) = next.tables.remove(table) else { return Ok(()) };
+        let generation = next.next_generation;
+        next.next_generation += 1;
+        let replaced = old.partitions.into_values().flat_map(|p| p.files).collect();
+        self.publish(next, generation, replaced)
+    }
+
+    /// Writes `next` (the manifest of commit `generation`) with `replaced` added to its retired files, then
+    /// deletes the retired files that have become old enough.
+    fn publish(&mut self, mut next: Manifest, generation: u64, replaced: Vec<String>) -> Result<()> {
+        let at_ms = now_ms();
+        next.retired.extend(replaced.into_iter().map(|file| RetiredFile { file, generation, at_ms }));
         self.write_manifest(&next)?;
         self.manifest = next;
-        for rel in replaced {
+        self.delete_retired(at_ms)
+    }
+
+    /// Deletes retired files replaced before the latest commit and at least [`RETIRED_GRACE`] before `now_ms`;
+    /// the manifest then stops listing them (rewritten only when something was deleted).
+    fn delete_retired(&mut self, now_ms: u64) -> Result<()> {
+        if self.lock.is_none() || self.manifest.retired.is_empty() {
+            return Ok(());
+        }
+        let latest = self.manifest.next_generation.saturating_sub(1);
+        let grace = RETIRED_GRACE.as_millis() as u64;
+        let (old, keep): (Vec<_>, Vec<_>) = self
+            .manifest
+            .retired
+            .iter()
+            .cloned()
+            .partition(|r| r.generation < latest && r.at_ms.saturating_add(grace) <= now_ms);
+        if old.is_empty() {
+            return Ok(());
+        }
+        let mut next = self.manifest.clone();
+        next.retired = keep;
+        self.write_manifest(&next)?;
+        self.manifest = next;
+        for r in old {
             // The manifest no longer names these files; a failure here only leaves garbage for the next open.
-            let _ = fs::remove_file(self.root.join(rel));
+            let _ = fs::remove_file(self.root.join(r.file));
         }
         Ok(())
     }
 
-    /// Removes a whole table from the manifest (its files are deleted after the manifest is replaced).
-    pub fn drop_table(&mut self, table: &str) -> Result<()> {
-        let mut next = self.manifest.clone();
-        let Some(old) = next.tables.remove(table) else { return Ok(()) };
-        next.next_generation += 1;
-        self.write_manifest(&next)?;
-        self.manifest = next;
-        for p in old.partitions.values() {
-            for f in &p.files {
-                let _ = fs::remove_file(self.root.join(f));
-            }
+    fn check_writable(&self) -> Result<()> {
+        match self.lock {
+            Some(_) => Ok(()),
+            None => Err(StoreError::Manifest {
+                path: self.root.join(MANIFEST_FILE),
+                message: "store opened read-only: it cannot commit (open it with Store::open)".into(),
+            }),
         }
-        Ok(())
     }
 
     fn write_manifest(&self, manifest: &Manifest) -> Result<()> {
@@ -256,12 +346,22 @@ impl Store {
         Ok(())
     }
 
-    /// Deletes the tmp folder's leftovers and table files the manifest does not name.
+    /// Deletes what interrupted writers left: other processes' temporary files (only the lock holder calls
+    /// this, so no other process is writing), and table files neither the manifest nor its retired list names
+    /// (renamed into place by a writer killed before its manifest write).
     fn remove_unreferenced(&self) -> Result<()> {
-        let tmp = self.tmp_dir();
-        if tmp.exists() {
-            fs::remove_dir_all(&tmp).map_err(io("clean", &tmp))?;
+        let own = format!("{}-", std::process::id());
+        if let Ok(entries) = fs::read_dir(self.tmp_dir()) {
+            for entry in entries.flatten() {
+                if entry.file_name().to_string_lossy().starts_with(&own) {
+                    continue;
+                }
+                let path = entry.path();
+                let _ = if path.is_dir() { fs::remove_dir_all(&path) } else { fs::remove_file(&path) };
+            }
         }
+        let retired: std::collections::HashSet<&str> =
+            self.manifest.retired.iter().map(|r| r.file.as_str()).collect();
         for (name, table) in &self.manifest.tables {
             let dir = self.root.join(name);
             let Ok(entries) = fs::read_dir(&dir) else { continue };
@@ -269,16 +369,20 @@ impl Store {
                 table.partitions.values().flat_map(|p| p.files.iter().map(String::as_str)).collect();
             for entry in entries.flatten() {
                 let rel = format!("{name}/{}", entry.file_name().to_string_lossy());
-                if rel.ends_with(".parquet") && !keep.contains(rel.as_str()) {
+                if rel.ends_with(".parquet")
+                    && !keep.contains(rel.as_str())
+                    && !retired.contains(rel.as_str())
+                {
                     let _ = fs::remove_file(entry.path());
                 }
             }
         }
-        // Stale manifest temporaries from killed runs.
+        // Stale manifest temporaries of other (killed) processes.
+        let own_manifest_tmp = format!("{MANIFEST_FILE}.{}.tmp", std::process::id());
         if let Ok(entries) = fs::read_dir(&self.root) {
             for entry in entries.flatten() {
                 let n = entry.file_name().to_string_lossy().to_string();
-                if n.starts_with(MANIFEST_FILE) && n.ends_with(".tmp") {
+                if n.starts_with(MANIFEST_FILE) && n.ends_with(".tmp") && n != own_manifest_tmp {
                     let _ = fs::remove_file(entry.path());
                 }
             }
@@ -287,12 +391,18 @@ impl Store {
     }
 }
 
-/// A fresh temporary file path under the tmp folder of the store at `root` (unique within this process).
+/// Milliseconds since the Unix epoch.
+fn now_ms() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
+}
+
+/// A fresh temporary file path under the tmp folder of the store at `root`: `.tmp/<pid>-<stem>.<n>.tmp`,
+/// unique within this process and named after it (so the lock holder can tell other processes' leftovers).
 pub fn tmp_file(root: &Path, stem: &str) -> PathBuf {
     use std::sync::atomic::{AtomicU64, Ordering};
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    root.join(TMP_DIR).join(format!("{stem}.{}.{n}.tmp", std::process::id()))
+    root.join(TMP_DIR).join(format!("{}-{stem}.{n}.tmp", std::process::id()))
 }
 
 /// Writes `bytes` to `path` and flushes them to disk.
@@ -332,22 +442,55 @@ mod tests {
     }
 
     #[test]
-    fn commit_replaces_partition_and_removes_old_files() {
+    fn commit_replaces_partition_and_retires_old_files_until_a_later_commit() {
         let dir = tempfile::tempdir().unwrap();
         let mut s = Store::open(dir.path()).unwrap();
         let c = commit_file(&s, "t", "01", b"one");
         s.commit(vec![c]).unwrap();
         let first = s.partition_files("t", "01").unwrap();
         assert_eq!(fs::read(&first[0]).unwrap(), b"one");
+        // A reader of the first commit.
+        let reader = Store::open_read(dir.path()).unwrap();
         let c = commit_file(&s, "t", "01", b"two");
         s.commit(vec![c]).unwrap();
         let second = s.partition_files("t", "01").unwrap();
         assert_ne!(first, second);
-        assert!(!first[0].exists(), "old generation deleted");
         assert_eq!(fs::read(&second[0]).unwrap(), b"two");
-        // Reopen: manifest round-trips.
+        // The reader can still read what its manifest names.
+        assert_eq!(fs::read(&reader.partition_files("t", "01").unwrap()[0]).unwrap(), b"one");
+        assert_eq!(s.manifest().retired.len(), 1);
+        // Reopen: manifest round-trips, retired list included.
         let s2 = Store::open_read(dir.path()).unwrap();
         assert_eq!(s2.manifest(), s.manifest());
+        // Past the grace period, but the replacing commit is still the latest: kept.
+        let later = now_ms() + RETIRED_GRACE.as_millis() as u64 + 1;
+        s.delete_retired(later).unwrap();
+        assert!(first[0].exists(), "kept while its replacement is the latest commit");
+        // After another commit, within the grace period: kept.
+        let c = commit_file(&s, "u", "01", b"x");
+        s.commit(vec![c]).unwrap();
+        assert!(first[0].exists(), "kept within the grace period");
+        // After another commit and the grace period: deleted, and no longer listed.
+        s.delete_retired(later).unwrap();
+        assert!(!first[0].exists(), "old generation deleted");
+        assert!(s.manifest().retired.is_empty());
+        assert_eq!(Store::open_read(dir.path()).unwrap().manifest(), s.manifest());
+        assert_eq!(fs::read(&second[0]).unwrap(), b"two");
+    }
+
+    #[test]
+    fn a_store_opened_read_only_cannot_commit() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = Store::open(dir.path()).unwrap();
+        let c = commit_file(&s, "t", "01", b"one");
+        s.commit(vec![c]).unwrap();
+        let c = commit_file(&s, "t", "02", b"two");
+        let mut r = Store::open_read(dir.path()).unwrap();
+        assert!(r.write_lock().is_none() && s.write_lock().is_some());
+        let err = r.commit(vec![c]).unwrap_err().to_string();
+        assert!(err.contains("read-only"), "{err}");
+        assert!(r.drop_table("t").is_err());
+        assert_eq!(Store::open_read(dir.path()).unwrap().manifest(), s.manifest());
     }
 
     #[test]
@@ -362,7 +505,8 @@ mod tests {
         s.commit_replacing(&["p"], vec![a2]).unwrap();
         let keys: Vec<_> = s.table("p").unwrap().partitions.keys().cloned().collect();
         assert_eq!(keys, ["a"]);
-        assert!(!old_b[0].exists(), "stale partition's file deleted");
+        let retired: Vec<_> = s.manifest().retired.iter().map(|r| dir.path().join(&r.file)).collect();
+        assert!(retired.contains(&old_b[0]), "stale partition's file retired: {retired:?}");
         assert!(s.partition("other", "01").is_some(), "other tables untouched");
         assert_eq!(Store::open_read(dir.path()).unwrap().manifest(), s.manifest());
     }
@@ -386,11 +530,19 @@ mod tests {
         // Simulate a run killed after renaming a file but before replacing the manifest.
         let orphan = dir.path().join("t/01.g99.part-0000.parquet");
         fs::write(&orphan, b"half").unwrap();
-        let leftover = s.tmp_path("x");
+        // A temporary file of another (dead) process, one of an old layout, and one of this process.
+        let leftover = dir.path().join(TMP_DIR).join("4000000000-x.0.tmp");
         fs::write(&leftover, b"partial").unwrap();
+        let old_layout = dir.path().join(TMP_DIR).join("tracks.123.0.tmp");
+        fs::write(&old_layout, b"partial").unwrap();
+        let mine = s.tmp_path("x");
+        fs::write(&mine, b"being written").unwrap();
+        let stale_manifest = dir.path().join(format!("{MANIFEST_FILE}.4000000000.tmp"));
+        fs::write(&stale_manifest, b"{").unwrap();
         let s = Store::open(dir.path()).unwrap();
         assert!(!orphan.exists());
-        assert!(!leftover.exists());
+        assert!(!leftover.exists() && !old_layout.exists() && !stale_manifest.exists());
+        assert!(mine.exists(), "this process's own temporary file is left alone");
         let files = s.table_files("t").unwrap();
         assert_eq!(files.len(), 1);
         assert_eq!(fs::read(&files[0]).unwrap(), b"one");

@@ -36,6 +36,9 @@ pub enum Command {
         /// Training config (TOML: a `[train]` table, or its keys at top level).
         #[arg(long)]
         config: Option<PathBuf>,
+        /// When another process is writing the store, wait for it instead of failing.
+        #[arg(long)]
+        wait: bool,
     },
     /// Predict with saved model directories on a split (or all cases) of a features store; writes `predictions`.
     Evaluate {
@@ -51,11 +54,16 @@ pub enum Command {
         /// Only these models (names as in `dlc train`; repeatable).
         #[arg(long = "model")]
         only: Vec<String>,
+        /// When another process is writing the store, wait for it instead of failing.
+        #[arg(long)]
+        wait: bool,
     },
     /// Write the report of a trained store: report.md, tables.tex, figures, metrics.json.
     Report(ReportArgs),
-    /// Run SQL over every store of a store directory (DataFusion).
+    /// Run SQL over every table of a store (DataFusion); results stream as they come.
     Sql(SqlArgs),
+    /// Write exactly the committed rows of one table to one Parquet, CSV or npz file.
+    Export(ExportArgs),
     /// Simulate highway traffic and write highD-format recordings with ground truth.
     Simulate(SimulateArgs),
     /// Run an experiment file (experiments/*.toml): every configured stage in order.
@@ -65,6 +73,9 @@ pub enum Command {
         /// Print the plan only.
         #[arg(long)]
         dry_run: bool,
+        /// When another process is writing the store, wait for it instead of failing.
+        #[arg(long)]
+        wait: bool,
     },
     /// Benchmarks against the named peers.
     Bench(BenchArgs),
@@ -119,6 +130,9 @@ pub struct IngestArgs {
     /// zstd compression level of the Parquet files.
     #[arg(long, default_value_t = 1)]
     pub zstd_level: i32,
+    /// When another process is writing the store, wait for it instead of failing.
+    #[arg(long)]
+    pub wait: bool,
 }
 
 /// Protocols.
@@ -148,6 +162,9 @@ pub struct LabelArgs {
     /// Relabel recordings whose inputs are unchanged.
     #[arg(long)]
     pub force: bool,
+    /// When another process is writing the store, wait for it instead of failing.
+    #[arg(long)]
+    pub wait: bool,
 }
 
 /// `dlc features`.
@@ -165,6 +182,9 @@ pub struct FeaturesArgs {
     /// Recompute unchanged recordings.
     #[arg(long)]
     pub force: bool,
+    /// When another process is writing the store, wait for it instead of failing.
+    #[arg(long)]
+    pub wait: bool,
 }
 
 /// Output formats of `dlc sql`.
@@ -186,9 +206,47 @@ pub struct SqlArgs {
     pub store: PathBuf,
     /// The query; tables are named after the stores (recordings, tracks_meta, tracks, ...).
     pub query: String,
-    /// Output format.
+    /// Output format (the table shows the first 1000 rows and says how many it cut).
     #[arg(long, value_enum, default_value_t = Format::Table)]
     pub format: Format,
+    /// Memory pool of the query (e.g. `4G`, `512M`); big sorts and aggregations spill to disk, then fail, past
+    /// it. Default: 4 GiB, or a quarter of the machine's memory when that is less.
+    #[arg(long)]
+    pub memory_limit: Option<String>,
+}
+
+/// Export formats.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ExportFormatArg {
+    /// One Parquet file (zstd).
+    Parquet,
+    /// CSV with a header; list columns flattened (`dop_0 … dop_447`).
+    Csv,
+    /// NumPy `.npz`: one array per column, list columns as 2-D arrays.
+    Npz,
+}
+
+/// `dlc export`.
+#[derive(Debug, Args)]
+pub struct ExportArgs {
+    /// Store directory.
+    #[arg(long)]
+    pub store: PathBuf,
+    /// The table (features, cases, tracks, ...).
+    #[arg(long)]
+    pub table: String,
+    /// Output format.
+    #[arg(long, value_enum)]
+    pub format: ExportFormatArg,
+    /// Output file (written to a temporary sibling, then renamed).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Only rows matching this SQL condition, e.g. `recording_id = 3 AND label = 1`.
+    #[arg(long = "where")]
+    pub filter: Option<String>,
+    /// Memory pool of the query (as for `dlc sql`).
+    #[arg(long)]
+    pub memory_limit: Option<String>,
 }
 
 /// `dlc simulate`.

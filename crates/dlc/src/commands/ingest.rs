@@ -9,6 +9,7 @@ use crate::progress;
 pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     let selection = a.recordings.as_deref().map(parse_selection).transpose()?;
     let recs = discover(&a.data_dir, selection.as_ref())?;
+    let _lock = super::lock_store(&a.store, a.wait, true)?;
     let total: u64 = recs.iter().map(|r| r.total_bytes()).sum();
     let pb = progress::bytes(total, quiet, "ingest");
     let opts = IngestOptions { lenient: a.lenient, force: a.force, zstd_level: a.zstd_level };

@@ -179,7 +179,7 @@ impl Timings {
     }
 }
 
-pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
+pub fn run(path: &Path, dry_run: bool, wait: bool, quiet: bool) -> Result<()> {
     let exp = Experiment::load(path)?;
     let train_cfg = exp.train_config();
     let source = match exp.data.source {
@@ -207,6 +207,7 @@ pub fn run(path: &Path, dry_run: bool, quiet: bool) -> Result<()> {
     if dry_run {
         return Ok(());
     }
+    let _lock = super::lock_store(&store_dir, wait, true)?;
     let stages = progress::Stages::new(plan.len() as u64, quiet);
     let mut timings = Timings::default();
     let t_all = std::time::Instant::now();

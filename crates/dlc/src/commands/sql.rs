@@ -1,25 +1,29 @@
-//! `dlc sql`.
+//! `dlc sql`: a query over a store, its result streamed to stdout as it comes.
 
 use anyhow::Result;
-use dlc_store::{OutputFormat, Store, format_batches, run_sql};
+use dlc_sql::{OutputFormat, SqlOptions, write_query};
 
 use crate::cli::{Format, SqlArgs};
 
+/// The query's options from `--memory-limit`.
+pub fn options(memory_limit: Option<&str>) -> Result<SqlOptions> {
+    let mut opts = SqlOptions::default();
+    if let Some(m) = memory_limit {
+        opts.memory_limit =
+            dlc_sql::parse_memory_size(m).map_err(|e| anyhow::anyhow!("--memory-limit: {e}"))?;
+    }
+    Ok(opts)
+}
+
 pub fn run(a: SqlArgs) -> Result<()> {
-    let store = Store::open_read(&a.store)?;
-    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    let batches = rt.block_on(run_sql(&store, &a.query))?;
+    let opts = options(a.memory_limit.as_deref())?;
     let format = match a.format {
         Format::Table => OutputFormat::Table,
         Format::Csv => OutputFormat::Csv,
         Format::Json => OutputFormat::Json,
     };
-    let text = format_batches(&batches, format)?;
-    // A closed pipe (`dlc sql … | head`) ends the output quietly instead of panicking in `println!`.
-    use std::io::Write;
-    let mut out = std::io::stdout().lock();
-    match writeln!(out, "{}", text.trim_end()).and_then(|_| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
-        _ => Ok(()),
-    }
+    // A closed pipe (`dlc sql … | head`) ends the output quietly and stops the query.
+    let mut out = std::io::BufWriter::with_capacity(1 << 16, std::io::stdout().lock());
+    write_query(&a.store, &a.query, format, &opts, &mut out)?;
+    Ok(())
 }
