@@ -3,10 +3,12 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod export;
 mod ingest;
 mod label;
 mod report;
 mod run;
 mod simulate;
 mod sql;
+mod store;
 mod util;

@@ -304,7 +304,7 @@ impl BatchSink for NpzSink {
     }
 }
 
-/// Native-order bytes of a number or boolean array (nulls: NaN for floats, the stored value otherwise).
+/// Native-order bytes of a number or boolean array (nulls: NaN for floats, zero or false otherwise).
 fn fixed_bytes(a: &dyn Array, name: &str) -> Result<Vec<u8>> {
     if let Some(b) = a.as_any().downcast_ref::<BooleanArray>() {
         return Ok((0..b.len()).map(|i| u8::from(b.is_valid(i) && b.value(i))).collect());
@@ -326,7 +326,16 @@ fn fixed_bytes(a: &dyn Array, name: &str) -> Result<Vec<u8>> {
     })?;
     let buf = data.buffers().first().ok_or_else(|| SqlError::Argument(format!("column {name}: no data")))?;
     let start = data.offset() * width;
-    Ok(buf.as_slice()[start..start + data.len() * width].to_vec())
+    let mut bytes = buf.as_slice()[start..start + data.len() * width].to_vec();
+    // What lies under a null is unspecified: write zeros (the `_null` array says which rows they are).
+    if a.null_count() > 0 {
+        for (i, cell) in bytes.chunks_exact_mut(width).enumerate() {
+            if a.is_null(i) {
+                cell.fill(0);
+            }
+        }
+    }
+    Ok(bytes)
 }
 
 impl NpzColumn {

@@ -164,6 +164,31 @@ impl BatchSink for FormatSink<'_> {
     }
 }
 
+/// Formats collected batches in one go (one CSV or JSON writer over all of them): the reference that
+/// [`write_query`]'s streamed output must equal, and a convenience for small results.
+pub fn format_batches(batches: &[RecordBatch], format: OutputFormat) -> Result<String> {
+    let mut buf = Vec::new();
+    match format {
+        OutputFormat::Table => {
+            buf.extend(arrow::util::pretty::pretty_format_batches(batches)?.to_string().bytes())
+        }
+        OutputFormat::Csv => {
+            let mut w = arrow::csv::WriterBuilder::new().with_header(true).build(&mut buf);
+            for b in batches {
+                w.write(&flatten_for_csv(b)?)?;
+            }
+        }
+        OutputFormat::Json => {
+            let mut w = arrow::json::LineDelimitedWriter::new(&mut buf);
+            for b in batches {
+                w.write(b)?;
+            }
+            w.finish()?;
+        }
+    }
+    String::from_utf8(buf).map_err(|e| SqlError::Argument(format!("query output is not UTF-8: {e}")))
+}
+
 /// The batch with every list column made CSV-writable: a fixed-size list `x` of `n` values becomes the
 /// columns `x_0 … x_{n-1}`; other nested columns (variable-length lists, structs) become their text form
 /// (`[2, 3]`).
