@@ -170,11 +170,6 @@ impl Store {
         Ok(Store { root, manifest, lock: None })
     }
 
-    /// Re-reads the manifest of a read-only store (after a file it named has vanished: a writer deleted it).
-    pub fn reopen_read(&self) -> Result<Store> {
-        Self::open_read(&self.root)
-    }
-
     /// The store directory.
     pub fn root(&self) -> &Path {
         &self.root
