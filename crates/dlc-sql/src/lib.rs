@@ -16,7 +16,6 @@ mod query;
 
 pub use error::{Result, SqlError};
 pub use export::{ExportFormat, ExportSummary, export};
-pub use npz::{ZipWriter, npy_header};
 pub use output::{OutputFormat, QueryOutput, TABLE_ROWS, flatten_for_csv, format_batches, write_query};
 pub use query::{
     BatchSink, SqlOptions, default_memory_limit, format_bytes, parse_memory_size, run_sql, session,
