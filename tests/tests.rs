@@ -3,6 +3,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod export;
 mod ingest;
 mod label;
 mod python;
@@ -10,5 +11,6 @@ mod report;
 mod run;
 mod simulate;
 mod sql;
+mod store;
 mod train;
 mod util;

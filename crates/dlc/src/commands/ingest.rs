@@ -16,6 +16,7 @@ pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     check_options(&opts, |key| format!("--{}", key.replace('_', "-")))?;
     let selection = a.recordings.as_deref().map(parse_selection).transpose()?;
     let recs = discover(&a.data_dir, selection.as_ref())?;
+    let _lock = super::lock_store(&a.store, a.wait, true)?;
     let total: u64 = recs.iter().map(|r| r.total_bytes()).sum();
     let pb = progress::bytes(total, quiet, "ingest");
     let report = dlc_highd::ingest(&recs, &a.store, &opts, &|n| pb.inc(n))

@@ -47,7 +47,7 @@ fn plan(exp: &Experiment) -> Vec<String> {
     ]
 }
 
-pub fn run(path: &Path, dry_run: bool, explain: bool, quiet: bool) -> Result<()> {
+pub fn run(path: &Path, dry_run: bool, explain: bool, wait: bool, quiet: bool) -> Result<()> {
     let exp = Experiment::load(path)?;
     let train_cfg = exp.train_config();
     let store_dir = exp.ingest.store.clone();
@@ -59,6 +59,7 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, quiet: bool) -> Result<()>
     if dry_run {
         return Ok(());
     }
+    let _lock = super::lock_store(&store_dir, wait, true)?;
     let stages = progress::Stages::new(plan.len() as u64, quiet);
     let why = |stage: &str, line: &str| {
         if explain {
