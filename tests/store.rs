@@ -161,3 +161,14 @@ fn a_query_running_across_a_commit_completes() {
     assert!(status.success(), "{err}");
     assert_eq!(rest.lines().count() as u64, rows, "every row of the snapshot the query started on");
 }
+
+#[test]
+fn a_file_missing_from_a_store_is_named_in_the_error() {
+    let (_d, _data, store) = crate::util::ingested_fixture();
+    let file = dlc_store::Store::open_read(&store).unwrap().table_files("tracks").unwrap()[0].clone();
+    std::fs::remove_file(&file).unwrap();
+    let out = crate::util::fails(&["sql", "--store", s(&store), "SELECT count(*) FROM tracks"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    let name = file.file_name().unwrap().to_string_lossy();
+    assert!(err.contains(name.as_ref()) && err.contains("No such file"), "{err}");
+}

@@ -105,6 +105,15 @@ pub async fn session(store: &Store, opts: &SqlOptions) -> Result<SessionContext>
     let ctx = SessionContext::new_with_config_rt(config, runtime);
     for name in store.table_names() {
         let files = store.table_files(&name)?;
+        // A file the manifest names but a writer has deleted since: a store error (the caller retries once),
+        // rather than DataFusion's "no files found" planning error.
+        for f in &files {
+            std::fs::metadata(f).map_err(|source| dlc_store::StoreError::Io {
+                op: "open store file",
+                path: f.clone(),
+                source,
+            })?;
+        }
         let urls = files
             .iter()
             .map(|f| ListingTableUrl::parse(f.to_string_lossy()))
