@@ -545,7 +545,7 @@ fn numeric_options_out_of_range_are_errors_naming_the_flag_or_key() {
     let out = fails(&["run", s(&exp), "--dry-run"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("[ingest]") && err.contains("ingest.zstd_level: must be in 1..=22, found 99"),
+        err.contains("exp.toml") && err.contains("ingest.zstd_level: must be in 1..=22, found 99"),
         "{err}"
     );
     assert!(!store.exists());

@@ -138,11 +138,9 @@ pub fn write_dir_atomic<E: From<IoError>>(
     }
     let old = parent.join(format!(".{name}.old-{nonce}"));
     let had_old = dir.exists();
-    if had_old {
-        if let Err(e) = std::fs::rename(dir, &old) {
-            let _ = std::fs::remove_dir_all(&tmp);
-            return Err(io("move aside", dir)(e).into());
-        }
+    if had_old && let Err(e) = std::fs::rename(dir, &old) {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(io("move aside", dir)(e).into());
     }
     if let Err(e) = std::fs::rename(&tmp, dir) {
         if had_old {

@@ -284,9 +284,11 @@ pub fn compute_features(
     let started = Instant::now();
     // A read-only snapshot for loading (commits below only touch the `features` table); read first, so a
     // folder that is not a store is reported as such and left alone.
+    Store::open_read(store_dir)?;
+    let store = Store::open(store_dir)?;
+    // Read again under the write lock, so no other writer commits between the snapshot and our commits.
     let snapshot = Store::open_read(store_dir)?;
     let recordings = case_recordings(&snapshot)?;
-    let store = Store::open(store_dir)?;
     let out = Output { store: Mutex::new(store), pending: Mutex::new(Vec::new()) };
     let abort = AtomicBool::new(false);
     let mut results: Vec<Result<RecordingFeatures>> = recordings

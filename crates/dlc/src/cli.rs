@@ -140,9 +140,9 @@ pub struct IngestArgs {
     /// Re-ingest recordings whose sources are unchanged.
     #[arg(long)]
     pub force: bool,
-    /// zstd compression level of the Parquet files (1–22).
-    #[arg(long, default_value_t = 1)]
-    pub zstd_level: i32,
+    /// zstd compression level of the Parquet files (1–22; default: ingest's, 1).
+    #[arg(long)]
+    pub zstd_level: Option<i32>,
     /// With --lenient: stop once a recording raises more warnings than this (default: 1 % of the rows its
     /// tracksMeta claims).
     #[arg(long)]

@@ -10,18 +10,28 @@ pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     let opts = IngestOptions {
         lenient: a.lenient,
         force: a.force,
-        zstd_level: a.zstd_level,
+        zstd_level: a.zstd_level.unwrap_or(IngestOptions::default().zstd_level),
         max_warnings: a.max_warnings,
     };
     check_options(&opts, |key| format!("--{}", key.replace('_', "-")))?;
     let selection = a.recordings.as_deref().map(parse_selection).transpose()?;
     let recs = discover(&a.data_dir, selection.as_ref())?;
-    let _lock = super::lock_store(&a.store, a.wait, true)?;
+    let created = !a.store.exists();
+    let lock = super::lock_store(&a.store, a.wait, true)?;
     let total: u64 = recs.iter().map(|r| r.total_bytes()).sum();
     let pb = progress::bytes(total, quiet, "ingest");
-    let report = dlc_highd::ingest(&recs, &a.store, &opts, &|n| pb.inc(n))
-        .with_context(|| format!("ingest {} into {}", a.data_dir.display(), a.store.display()))?;
+    let result = dlc_highd::ingest(&recs, &a.store, &opts, &|n| pb.inc(n));
     pb.finish_and_clear();
+    if result.is_err() && created {
+        // Rejected input leaves no store behind: the folder this command created (holding only the lock file
+        // and an empty tmp folder, no manifest) goes again, after the lock is released.
+        drop(lock);
+        if !a.store.join(dlc_store::manifest::MANIFEST_FILE).exists() {
+            let _ = std::fs::remove_dir_all(&a.store);
+        }
+    }
+    let report =
+        result.with_context(|| format!("ingest {} into {}", a.data_dir.display(), a.store.display()))?;
     print!("{report}");
     Ok(())
 }

@@ -28,16 +28,15 @@ pub fn run(cli: Cli) -> Result<()> {
     let _lock = match &cli.command {
         Command::Label(a) => Some(lock_store(&a.store, a.wait, false)?),
         Command::Features(a) => Some(lock_store(&a.store, a.wait, false)?),
-        Command::Train { store, wait, .. } | Command::Evaluate { store, wait, .. } => {
-            Some(lock_store(store, *wait, false)?)
-        }
+        // `dlc train` checks its config file first, then locks (crates/dlc/src/commands/train.rs).
+        Command::Evaluate { store, wait, .. } => Some(lock_store(store, *wait, false)?),
         _ => None,
     };
     match cli.command {
         Command::Ingest(a) => ingest::run(a, cli.quiet),
         Command::Label(a) => label::run(a, cli.quiet),
         Command::Features(a) => features::run(a, cli.quiet),
-        Command::Train { store, config, .. } => train::run(&store, config.as_deref(), cli.quiet),
+        Command::Train { store, config, wait } => train::run(&store, config.as_deref(), wait, cli.quiet),
         Command::Evaluate { store, models, cases, only, .. } => {
             train::run_evaluate(&store, models.as_deref(), cases, &only, cli.quiet)
         }

@@ -31,7 +31,7 @@ pub fn print(rows: &[ModelSummary]) {
 
 /// `dlc train`: the `[train]` section of `config` (with an experiment file's top-level `seed` applied, as in
 /// `dlc run`), or the defaults.
-pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
+pub fn run(store: &Path, config: Option<&Path>, wait: bool, quiet: bool) -> Result<()> {
     let cfg = match config {
         Some(p) => {
             let cfg: TrainConfig = dlc_core::config_file::load_section(p, "train")?;
@@ -42,6 +42,7 @@ pub fn run(store: &Path, config: Option<&Path>, quiet: bool) -> Result<()> {
         }
         None => TrainConfig::default(),
     };
+    let _lock = super::lock_store(store, wait, false)?;
     let run = dlc_train::train(store, &cfg, &TrainBars::new(quiet), super::manifest::GIT_COMMIT)?;
     print(&run.summary.models);
     Ok(())
