@@ -27,7 +27,7 @@ use crate::data::{
     Curve, ImpactSection, LabellingSummary, McNemarRow, ModelResult, Quantiles, ReportData, TruthSummary,
 };
 use crate::error::{ReportError, Result};
-use crate::figures::draw_figures;
+use crate::figures::{TrajectoryExample, draw_figures};
 use crate::impact::{ImpactCase, ImpactGroup, ImpactTable, VehicleAt, observe_follower};
 use crate::metrics::{BootstrapCi, Metrics, bootstrap, mcnemar};
 
@@ -403,7 +403,7 @@ pub fn write_report(
     let mut data = built.data.clone();
     dlc_core::write_dir_atomic(dir, |tmp| -> Result<()> {
         if figures {
-            data.figures = draw_figures(tmp, store_dir, &data)?;
+            data.figures = draw_figures(tmp, &data, &trajectory_examples(store_dir)?)?;
         }
         let write = |name: &str, text: &[u8]| {
             let path: PathBuf = tmp.join(name);
@@ -420,4 +420,50 @@ pub fn write_report(
         Ok(())
     })?;
     Ok(data)
+}
+
+/// One example lane change per direction (the first DLC events of the first recording that has both), with
+/// t_decision, t_start, t_cross and t_end marked.
+pub(crate) fn trajectory_examples(store_dir: &Path) -> Result<Vec<TrajectoryExample>> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let events = events_by_id(&store)?;
+    let mut picked: Vec<&EventRecord> = Vec::new();
+    for dir in ["left", "right"] {
+        if let Some(e) = events
+            .values()
+            .find(|e| e.direction == dir && e.kind.eq_ignore_ascii_case("dlc") && e.case_status == "case")
+        {
+            picked.push(e);
+        }
+    }
+    let mut out = Vec::new();
+    for e in picked {
+        let rec =
+            load_recording(&store, e.recording_id.max(0) as u32, &[SeriesColumn::L, SeriesColumn::VLat])
+                .map_err(|x| err(format!("recording {}", e.recording_id), x))?;
+        let Some(t) = rec.track(e.track_id) else { continue };
+        let margin = rec.frame_rate.round() as i32;
+        let (from, to) = (e.decision_frame.min(e.start_frame) - margin, e.end_frame + margin);
+        let rows: Vec<usize> = (0..t.len()).filter(|&i| t.frame[i] >= from && t.frame[i] <= to).collect();
+        if rows.len() < 2 {
+            continue;
+        }
+        let time = |f: i32| (f - 1) as f64 / rec.frame_rate;
+        out.push(TrajectoryExample {
+            title: format!(
+                "Lane change {} of vehicle {} (recording {}), lane {} → {}",
+                e.direction, e.track_id, e.recording_id, e.from_lane, e.to_lane
+            ),
+            t: rows.iter().map(|&i| time(t.frame[i])).collect(),
+            lateral: rows.iter().map(|&i| t.l[i]).collect(),
+            v_lat: rows.iter().map(|&i| t.v_lat[i]).collect(),
+            marks: vec![
+                ("t_decision".into(), time(e.decision_frame)),
+                ("t_start".into(), time(e.start_frame)),
+                ("t_cross".into(), time(e.cross_frame)),
+                ("t_end".into(), time(e.end_frame)),
+            ],
+        });
+    }
+    Ok(out)
 }
