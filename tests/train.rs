@@ -119,6 +119,47 @@ fn explain_says_why_each_stage_runs_or_is_skipped() {
         stages["train"]["build"].is_string() && stages["train"]["inputs"]["version"].is_u64(),
         "{stages}"
     );
+    // A recording selection that still includes the recording does not relabel it.
+    let authors = experiment(d.path(), "authors").replace("epochs = 1", "epochs = 2");
+    std::fs::write(&exp, authors.replace("[labelling]\n", "[labelling]\nrecordings = \"1-5\"\n")).unwrap();
+    let selected = ok(&["run", s(&exp), "--explain"]);
+    assert!(selected.contains("explain label: recording 01: skipped: unchanged"), "{selected}");
+    assert!(selected.contains("explain train: skipped"), "{selected}");
+    // Models deleted by hand: the lineage alone would say "unchanged"; the missing summary retrains.
+    std::fs::remove_dir_all(d.path().join("store/models")).unwrap();
+    let gone = ok(&["run", s(&exp), "--explain"]);
+    assert!(gone.contains("explain train: runs: ") && gone.contains("train.json is missing"), "{gone}");
+}
+
+#[test]
+fn a_report_refuses_test_predictions_of_another_model_folder() {
+    let d = tempfile::tempdir().unwrap();
+    let exp = d.path().join("tiny.toml");
+    std::fs::write(&exp, experiment(d.path(), "paper")).unwrap();
+    ok(&["run", s(&exp)]);
+    let store = d.path().join("store");
+    let other = d.path().join("other-models");
+    std::fs::create_dir_all(&other).unwrap();
+    for e in std::fs::read_dir(store.join("models")).unwrap() {
+        let p = e.unwrap().path();
+        let to = other.join(p.file_name().unwrap());
+        if p.is_dir() {
+            std::fs::create_dir_all(&to).unwrap();
+            for f in std::fs::read_dir(&p).unwrap() {
+                let f = f.unwrap().path();
+                std::fs::copy(&f, to.join(f.file_name().unwrap())).unwrap();
+            }
+        } else {
+            std::fs::copy(&p, &to).unwrap();
+        }
+    }
+    ok(&["evaluate", "--store", s(&store), "--models", s(&other), "--cases", "test"]);
+    let out = d.path().join("rep");
+    let err = String::from_utf8_lossy(&fails(&["report", "--store", s(&store), "--out", s(&out)]).stderr)
+        .to_string();
+    assert!(err.contains("come from the model folder") && err.contains("other-models"), "{err}");
+    ok(&["report", "--store", s(&store), "--models", s(&other), "--out", s(&out), "--no-figures"]);
+    assert!(out.join("report.md").is_file());
 }
 
 #[test]

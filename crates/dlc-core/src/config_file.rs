@@ -69,13 +69,23 @@ pub fn load<T: DeserializeOwned + Check>(path: &Path) -> Result<T, ConfigFileErr
     Ok(value)
 }
 
-/// Parses the `[section]` table of the file (or, when it has none, its top-level keys) as `T` and checks it
-/// (keys prefixed with `section.`).
-pub fn load_section<T: DeserializeOwned + Check>(path: &Path, section: &str) -> Result<T, ConfigFileError> {
+/// True when the top-level table is an experiment file's (it names the experiment or its data).
+fn is_experiment(table: &toml::Table) -> bool {
+    table.contains_key("name") || table.contains_key("data")
+}
+
+/// Parses the `[section]` table of the file as `T` and checks it (keys prefixed with `section.`). A file
+/// without that table is read from its top-level keys — unless it is an experiment file, whose missing section
+/// means the section's defaults (as in `dlc run`).
+pub fn load_section<T: DeserializeOwned + Check + Default>(
+    path: &Path,
+    section: &str,
+) -> Result<T, ConfigFileError> {
     let text = read(path)?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
     let value: T = match table.get(section) {
         Some(toml::Value::Table(t)) => t.clone().try_into(),
+        _ if is_experiment(&table) => Ok(T::default()),
         _ => table.try_into(),
     }
     .map_err(|e: toml::de::Error| ConfigFileError::Parse {
@@ -89,11 +99,14 @@ pub fn load_section<T: DeserializeOwned + Check>(path: &Path, section: &str) -> 
     Ok(value)
 }
 
-/// The integer top-level key `key` of the file, if present (e.g. an experiment's `seed` read by `dlc train
-/// --config`).
-pub fn top_level_u64(path: &Path, key: &str) -> Result<Option<u64>, ConfigFileError> {
+/// The integer top-level key `key` of an experiment file (e.g. its `seed`, read by `dlc train --config`);
+/// None for a file that is not an experiment's (there a top-level key belongs to the section itself).
+pub fn experiment_u64(path: &Path, key: &str) -> Result<Option<u64>, ConfigFileError> {
     let text = read(path)?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| parse_error(path, &text, &e))?;
+    if !is_experiment(&table) {
+        return Ok(None);
+    }
     match table.get(key) {
         None => Ok(None),
         Some(v) => v.as_integer().and_then(|i| u64::try_from(i).ok()).map(Some).ok_or_else(|| {
@@ -117,6 +130,11 @@ mod tests {
     struct Train {
         epochs: usize,
     }
+    impl Default for Train {
+        fn default() -> Self {
+            Train { epochs: 7 }
+        }
+    }
     impl Check for Train {
         fn check(&self) -> Vec<ConfigIssue> {
             let mut i = Issues::default();
@@ -132,7 +150,9 @@ mod tests {
                 let _ = std::fs::remove_file(&self.0);
             }
         }
-        let p = std::env::temp_dir().join(format!("dlc-core-cfg-{}-{}.toml", std::process::id(), text.len()));
+        static N: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+        let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let p = std::env::temp_dir().join(format!("dlc-core-cfg-{}-{n}.toml", std::process::id()));
         std::fs::write(&p, text).unwrap();
         (p.clone(), Rm(p))
     }
@@ -144,6 +164,12 @@ mod tests {
         let (p, _rm) = file("epochs = 0\n");
         let e = load_section::<Train>(&p, "train").unwrap_err().to_string();
         assert!(e.ends_with("train.epochs: must be ≥ 1, found 0"), "{e}");
+        // An experiment file without the section gets the section's defaults, not its own top level.
+        let (p, _rm) = file("name = \"e\"\nseed = 4\n[data]\ndir = \"d\"\n");
+        assert_eq!(load_section::<Train>(&p, "train").unwrap().epochs, 7);
+        assert_eq!(experiment_u64(&p, "seed").unwrap(), Some(4));
+        let (p, _rm) = file("epochs = 2\nseed = 4\n");
+        assert_eq!(experiment_u64(&p, "seed").unwrap(), None, "a section file's seed is its own key");
     }
 
     #[test]

@@ -14,9 +14,15 @@ pub fn hash_bytes(bytes: &[u8]) -> String {
 pub fn fingerprint<T: Serialize + ?Sized>(value: &T) -> String {
     match serde_json::to_vec(value) {
         Ok(bytes) => hash_bytes(&bytes),
-        // Serialising plain config structs cannot fail; a value that does gets a fingerprint that never
-        // matches a recorded one, so the stage reruns.
-        Err(e) => format!("unhashable:{e}"),
+        // Serialising plain config structs cannot fail; a value that does gets a fingerprint that matches
+        // nothing recorded (it carries the clock), so the stage reruns rather than being skipped.
+        Err(e) => format!(
+            "unhashable:{e}:{}",
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos())
+                .unwrap_or(0)
+        ),
     }
 }
 

@@ -275,15 +275,20 @@ pub const LABEL_STAGE_VERSION: u32 = 2;
 /// Stage name in lineage records.
 pub const LABEL_STAGE: &str = "label";
 
-/// The lineage of recording `id`'s `events` and `cases` partitions: the stage version, the whole labelling
-/// config and the generation of the recording's `tracks` partition.
+/// The lineage of recording `id`'s `events` and `cases` partitions: the stage version, what of the labelling
+/// config decides this recording's labels (not the recording selection, not other recordings' merge lanes;
+/// the keep-window mode resolved) and the generation of the recording's `tracks` partition.
 pub fn partition_lineage(store: &Store, id: u32, cfg: &LabelConfig) -> StageInputs {
+    let mut content = cfg.clone();
+    content.recordings = None;
+    content.keep_windows = Some(cfg.keep_windows());
+    content.merge_lanes.retain(|k, _| k.parse::<u32>().ok() == Some(id));
     let key = format!("{id:02}");
     let mut inputs = Generations::new();
     if let Some(p) = store.partition(dlc_core::tables::TRACKS, &key) {
         inputs.entry(dlc_core::tables::TRACKS.to_string()).or_default().insert(key, p.generation);
     }
-    StageInputs::new(LABEL_STAGE, LABEL_STAGE_VERSION, cfg, inputs)
+    StageInputs::new(LABEL_STAGE, LABEL_STAGE_VERSION, &content, inputs)
 }
 
 fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {

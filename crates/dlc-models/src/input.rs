@@ -122,6 +122,18 @@ impl ModelInput {
                 return Err(ModelError::Input(format!("{name} has {got} values, {n} cases need {want}")));
             }
         }
+        // Optional per-case columns: absent (empty) or one entry per case.
+        for (name, got, per_case) in [
+            ("decision_frame", self.decision_frame.len(), 1),
+            ("neighbour_ids", self.neighbour_ids.len(), N_NEIGHBOURS),
+        ] {
+            if got != 0 && got != n * per_case {
+                return Err(ModelError::Input(format!(
+                    "{name} has {got} values, {n} cases need {} (or none)",
+                    n * per_case
+                )));
+            }
+        }
         if let Some(bad) = self.label.iter().find(|&&l| l as usize >= N_CLASSES) {
             return Err(ModelError::Input(format!("label {bad} is not a class (0 keep, 1 left, 2 right)")));
         }
@@ -134,16 +146,23 @@ impl ModelInput {
     /// The cases at `idx`, in that order (indices may repeat, e.g. after oversampling).
     pub fn select(&self, idx: &[usize]) -> ModelInput {
         let f = &self.set;
-        let pick = |v: &[i32]| -> Vec<i32> { idx.iter().filter_map(|&i| v.get(i).copied()).collect() };
+        let n = f.len();
+        // Optional columns (empty in hand-built inputs) stay empty; present ones are picked like the rest.
+        let decision_frame = if f.decision_frame.len() == n {
+            idx.iter().map(|&i| f.decision_frame[i]).collect()
+        } else {
+            Vec::new()
+        };
         let mut out = FeatureSet {
             protocol: f.protocol,
             case_id: idx.iter().map(|&i| f.case_id[i]).collect(),
             recording_id: idx.iter().map(|&i| f.recording_id[i]).collect(),
-            track_id: pick(&f.track_id),
-            decision_frame: pick(&f.decision_frame),
+            track_id: idx.iter().map(|&i| f.track_id[i]).collect(),
+            decision_frame,
             label: idx.iter().map(|&i| f.label[i]).collect(),
             ..FeatureSet::default()
         };
+        let with_ids = f.neighbour_ids.len() == n * N_NEIGHBOURS;
         out.dop.reserve(idx.len() * DOP_LEN);
         out.factors.reserve(idx.len() * N_FACTORS);
         out.mask.reserve(idx.len() * N_NEIGHBOURS);
@@ -151,8 +170,9 @@ impl ModelInput {
             out.dop.extend_from_slice(f.dop_of(i));
             out.factors.extend_from_slice(f.factors_of(i));
             out.mask.extend_from_slice(f.mask_of(i));
-            if let Some(ids) = f.neighbour_ids.get(i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS) {
-                out.neighbour_ids.extend_from_slice(ids);
+            if with_ids {
+                out.neighbour_ids
+                    .extend_from_slice(&f.neighbour_ids[i * N_NEIGHBOURS..(i + 1) * N_NEIGHBOURS]);
             }
         }
         ModelInput { set: out, layout: self.layout }

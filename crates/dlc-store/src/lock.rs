@@ -85,14 +85,14 @@ impl StoreLock {
                 message: "no manifest: this folder is not a dlc store (run `dlc ingest` first)".into(),
             });
         }
-        Self::lock(root, on_busy)
+        Self::lock(root, on_busy, false)
     }
 
     /// Takes the write lock of the store at `root`, creating the folder if needed.
     pub fn acquire_creating(root: impl AsRef<Path>, on_busy: OnBusy<'_>) -> Result<StoreLock> {
         let root = root.as_ref();
         fs::create_dir_all(root).map_err(io("create store directory", root))?;
-        Self::lock(root, on_busy)
+        Self::lock(root, on_busy, true)
     }
 
     /// The store folder (canonical path).
@@ -107,13 +107,37 @@ impl StoreLock {
         held.iter().any(|(p, w)| p == &canon && w.strong_count() > 0)
     }
 
-    fn lock(root: &Path, on_busy: OnBusy<'_>) -> Result<StoreLock> {
-        let canon = root.canonicalize().map_err(io("resolve store directory", root))?;
+    fn lock(root: &Path, on_busy: OnBusy<'_>, create: bool) -> Result<StoreLock> {
         // Held across the wait: threads of this process asking for the same store wait for the same lock.
         let mut held = HELD.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
-        if let Some(h) = held.iter().find(|(p, _)| p == &canon).and_then(|(_, w)| w.upgrade()) {
-            return Ok(StoreLock { held: h });
+        loop {
+            let canon = root.canonicalize().map_err(io("resolve store directory", root))?;
+            if let Some(h) = held.iter().find(|(p, _)| p == &canon).and_then(|(_, w)| w.upgrade()) {
+                return Ok(StoreLock { held: h });
+            }
+            let (file, path) = Self::lock_file(root, &canon, on_busy)?;
+            // The lock is only ours if the path still names the file we locked: a writer that failed on a
+            // store it had just created removes the folder (and its lock file) before it releases the lock,
+            // so a waiter may wake up holding a lock on a file that no longer exists.
+            if same_file(&file, &path) {
+                let h = Arc::new(Held { root: canon.clone(), file });
+                held.retain(|(_, w)| w.strong_count() > 0);
+                held.push((canon, Arc::downgrade(&h)));
+                return Ok(StoreLock { held: h });
+            }
+            drop(file);
+            if !create {
+                return Err(StoreError::Manifest {
+                    path: root.join(MANIFEST_FILE),
+                    message: "the store was removed while waiting for its lock".into(),
+                });
+            }
+            fs::create_dir_all(root).map_err(io("create store directory", root))?;
         }
+    }
+
+    /// Opens and locks `<canon>/.lock` (failing or waiting as `on_busy` says) and writes this process into it.
+    fn lock_file(root: &Path, canon: &Path, on_busy: OnBusy<'_>) -> Result<(File, PathBuf)> {
         let path = canon.join(LOCK_FILE);
         let mut file = OpenOptions::new()
             .read(true)
@@ -146,10 +170,16 @@ impl StoreLock {
             Err(fs::TryLockError::Error(e)) => return Err(StoreError::Io { op: "lock", path, source: e }),
         }
         Holder::me().write(&mut file).map_err(io("write lock file", &path))?;
-        let h = Arc::new(Held { root: canon.clone(), file });
-        held.retain(|(_, w)| w.strong_count() > 0);
-        held.push((canon, Arc::downgrade(&h)));
-        Ok(StoreLock { held: h })
+        Ok((file, path))
+    }
+}
+
+/// True when `path` names the open `file` (same device and inode).
+fn same_file(file: &File, path: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (file.metadata(), fs::metadata(path)) {
+        (Ok(a), Ok(b)) => a.dev() == b.dev() && a.ino() == b.ino(),
+        _ => false,
     }
 }
 

@@ -59,7 +59,20 @@ pub fn train_lineage(store_dir: &Path, cfg: &TrainConfig) -> Result<StageInputs>
 /// Whether the store's models and predictions come from a finished [`train`] with exactly this config on
 /// the current features, and why not.
 pub fn train_freshness(store_dir: &Path, cfg: &TrainConfig) -> Result<Freshness> {
-    Ok(lineage::freshness(store_dir, &train_lineage(store_dir, cfg)?))
+    let f = lineage::freshness(store_dir, &train_lineage(store_dir, cfg)?);
+    let summary = cfg.model_root(store_dir).join(TRAIN_SUMMARY);
+    if f.is_current() && !summary.is_file() {
+        return Ok(Freshness::Changed(vec![format!("{} is missing", summary.display())]));
+    }
+    Ok(f)
+}
+
+/// True when `a` and `b` name the same folder (compared canonically when both exist).
+fn same_dir(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
 }
 
 fn prediction_inputs(store_dir: &Path) -> Result<dlc_models::Generations> {
@@ -307,7 +320,7 @@ pub fn evaluate(
             probs,
         })
         .collect();
-    let own = models == store.join("models");
+    let own = same_dir(models, &store.join("models"));
     let info = PredictionsInfo {
         inputs: prediction_inputs(store)?,
         evaluated_from: (!own).then(|| models.display().to_string()),

@@ -23,12 +23,7 @@ pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     let result = dlc_highd::ingest(&recs, &a.store, &opts, &|n| pb.inc(n));
     pb.finish_and_clear();
     if result.is_err() && created {
-        // Rejected input leaves no store behind: the folder this command created (holding only the lock file
-        // and an empty tmp folder, no manifest) goes again, after the lock is released.
-        drop(lock);
-        if !a.store.join(dlc_store::manifest::MANIFEST_FILE).exists() {
-            let _ = std::fs::remove_dir_all(&a.store);
-        }
+        super::remove_created_store(&a.store, lock);
     }
     let report =
         result.with_context(|| format!("ingest {} into {}", a.data_dir.display(), a.store.display()))?;

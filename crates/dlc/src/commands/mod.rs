@@ -63,6 +63,16 @@ pub fn lock_store(store: &std::path::Path, wait: bool, create: bool) -> Result<d
     })
 }
 
+/// After a failed command that created the store folder at `store`: removes it again when nothing was
+/// committed (no manifest), while the lock is still held — a writer waiting for the lock then finds its lock
+/// file gone and starts afresh (`StoreLock` checks that the locked file is still the store's).
+pub fn remove_created_store(store: &std::path::Path, lock: dlc_store::StoreLock) {
+    if !store.join(dlc_store::manifest::MANIFEST_FILE).exists() {
+        let _ = std::fs::remove_dir_all(store);
+    }
+    drop(lock);
+}
+
 /// Sets the number of worker threads of rayon's global pool (every parallel stage); once, before any work.
 fn rayon_threads(n: usize) -> Result<()> {
     rayon::ThreadPoolBuilder::new()

@@ -49,7 +49,6 @@ fn plan(exp: &Experiment) -> Vec<String> {
 
 pub fn run(path: &Path, dry_run: bool, explain: bool, wait: bool, quiet: bool) -> Result<()> {
     let exp = Experiment::load(path)?;
-    let train_cfg = exp.train_config();
     let store_dir = exp.ingest.store.clone();
     let plan = plan(&exp);
     println!("experiment {} (seed {}):", exp.name, exp.seed);
@@ -59,7 +58,20 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, wait: bool, quiet: bool) -
     if dry_run {
         return Ok(());
     }
-    let _lock = super::lock_store(&store_dir, wait, true)?;
+    let created = !store_dir.exists();
+    let lock = super::lock_store(&store_dir, wait, true)?;
+    let result = run_stages(path, &exp, explain, quiet);
+    if result.is_err() && created {
+        super::remove_created_store(&store_dir, lock);
+    }
+    result
+}
+
+/// Every stage of `exp`, under the store's lock.
+fn run_stages(path: &Path, exp: &Experiment, explain: bool, quiet: bool) -> Result<()> {
+    let train_cfg = exp.train_config();
+    let store_dir = exp.ingest.store.clone();
+    let plan = plan(exp);
     let stages = progress::Stages::new(plan.len() as u64, quiet);
     let why = |stage: &str, line: &str| {
         if explain {
@@ -174,7 +186,7 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, wait: bool, quiet: bool) -
     let built = dlc_report::build_report(&store_dir, &models_dir, &opts)?;
     timings.0.push(("report (metrics)".into(), t_report.elapsed().as_secs_f64()));
     timings.0.push(("total".into(), t_all.elapsed().as_secs_f64()));
-    let manifest = super::manifest::manifest(path, &exp, &store_dir, &timings.0)?;
+    let manifest = super::manifest::manifest(path, exp, &store_dir, &timings.0)?;
     dlc_report::write_report(&out, &store_dir, &built, exp.report.figures, &[("manifest.json", manifest)])?;
     stages.finish();
     print_summary(&built.data, &out);

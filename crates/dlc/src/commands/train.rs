@@ -35,7 +35,7 @@ pub fn run(store: &Path, config: Option<&Path>, wait: bool, quiet: bool) -> Resu
     let cfg = match config {
         Some(p) => {
             let cfg: TrainConfig = dlc_core::config_file::load_section(p, "train")?;
-            match dlc_core::config_file::top_level_u64(p, "seed")? {
+            match dlc_core::config_file::experiment_u64(p, "seed")? {
                 Some(seed) => cfg.seeded(seed),
                 None => cfg,
             }
