@@ -92,6 +92,14 @@ pub fn export(
     }
 }
 
+/// Flushes a buffered writer of the temporary file `tmp` and syncs it to disk.
+fn sync_buffered(w: BufWriter<File>, tmp: &Path) -> Result<()> {
+    let file =
+        w.into_inner().map_err(|e| SqlError::Io { op: "write", path: tmp.into(), source: e.into_error() })?;
+    file.sync_all().map_err(io("sync", tmp))?;
+    Ok(())
+}
+
 fn write_export(
     root: &Path,
     query: &str,
@@ -114,12 +122,7 @@ fn write_export(
                 stream_query(root, query, opts, &mut sink)?;
                 sink.summary.written
             };
-            let file = w.into_inner().map_err(|e| SqlError::Io {
-                op: "write",
-                path: tmp.into(),
-                source: e.into_error(),
-            })?;
-            file.sync_all().map_err(io("sync", tmp))?;
+            sync_buffered(w, tmp)?;
             Ok(rows)
         }
         ExportFormat::Npz => {
@@ -131,13 +134,7 @@ fn write_export(
             for c in sink.columns {
                 c.write_into(&mut zip, rows)?;
             }
-            let w = zip.finish().map_err(io("write", tmp))?;
-            let file = w.into_inner().map_err(|e| SqlError::Io {
-                op: "write",
-                path: tmp.into(),
-                source: e.into_error(),
-            })?;
-            file.sync_all().map_err(io("sync", tmp))?;
+            sync_buffered(zip.finish().map_err(io("write", tmp))?, tmp)?;
             Ok(rows)
         }
     }
