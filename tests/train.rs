@@ -90,11 +90,13 @@ fn explain_says_why_each_stage_runs_or_is_skipped() {
     std::fs::write(&exp, experiment(d.path(), "paper")).unwrap();
     let first = ok(&["run", s(&exp), "--explain"]);
     assert!(first.contains("explain simulate: runs: no simulation.json"), "{first}");
+    assert!(first.contains("explain ingest: recording 01: ingested: not ingested yet"), "{first}");
     assert!(first.contains("explain label: recording 01: labelled: no finished run recorded"), "{first}");
     assert!(first.contains("explain features: recording 01: computed: no finished run recorded"), "{first}");
     assert!(first.contains("explain train: runs: no finished run recorded"), "{first}");
     let again = ok(&["run", s(&exp), "--explain"]);
     assert!(again.contains("explain simulate: skipped"), "{again}");
+    assert!(again.contains("explain ingest: recording 01: skipped: source files unchanged"), "{again}");
     assert!(again.contains("explain label: recording 01: skipped: unchanged"), "{again}");
     assert!(again.contains("explain features: recording 01: skipped: unchanged"), "{again}");
     assert!(again.contains("explain train: skipped: unchanged"), "{again}");

@@ -24,6 +24,15 @@ pub fn io(action: &'static str, path: &Path) -> impl FnOnce(std::io::Error) -> I
     move |source| IoError { action, path, source }
 }
 
+/// True when `a` and `b` name the same folder or file (compared canonically when both exist, as written
+/// otherwise).
+pub fn same_path(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}
+
 /// A unique suffix for temporary names: process id, a per-process counter and the clock.
 fn nonce() -> String {
     use std::sync::atomic::{AtomicU64, Ordering};

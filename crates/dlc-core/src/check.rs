@@ -55,6 +55,21 @@ pub trait Check {
     }
 }
 
+/// The issues of a crate's own `validate()` result: its config error, split into key and message by `split`,
+/// or (for any other error) one issue of the whole section.
+pub fn issues_of<E: std::fmt::Display>(
+    result: Result<(), E>,
+    split: impl FnOnce(&E) -> Option<(String, String)>,
+) -> Vec<ConfigIssue> {
+    match result {
+        Ok(()) => Vec::new(),
+        Err(e) => match split(&e) {
+            Some((key, message)) => vec![ConfigIssue::new(key, message)],
+            None => vec![ConfigIssue::new("", e.to_string())],
+        },
+    }
+}
+
 /// Collects issues while checking a section: `require(ok, key, message)` and range helpers.
 #[derive(Debug, Default)]
 pub struct Issues(pub Vec<ConfigIssue>);
@@ -65,6 +80,11 @@ impl Issues {
         if !ok {
             self.0.push(ConfigIssue::new(key, message));
         }
+    }
+
+    /// Records an issue of `key`.
+    pub fn push(&mut self, key: &str, message: impl Into<String>) {
+        self.0.push(ConfigIssue::new(key, message));
     }
 
     /// `key` must be a finite number in `[lo, hi]`.

@@ -100,14 +100,13 @@ impl FeaturesConfig {
 
 impl dlc_core::Check for FeaturesConfig {
     fn check(&self) -> Vec<dlc_core::ConfigIssue> {
-        match self.validate() {
-            Ok(()) => Vec::new(),
-            // The crate's own errors name the full key (`features.t_h`); the check's keys are relative.
-            Err(FeaturesError::Config { key, message }) => {
-                vec![dlc_core::ConfigIssue::new(key.strip_prefix("features.").unwrap_or(&key), message)]
+        // The crate's own errors name the full key (`features.t_h`); the check's keys are relative.
+        dlc_core::check::issues_of(self.validate(), |e| match e {
+            FeaturesError::Config { key, message } => {
+                Some((key.strip_prefix("features.").unwrap_or(key).to_string(), message.clone()))
             }
-            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
-        }
+            _ => None,
+        })
     }
 }
 

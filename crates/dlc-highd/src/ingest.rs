@@ -96,6 +96,8 @@ pub struct RecordingReport {
     pub id: u32,
     /// Outcome.
     pub status: RecordingStatus,
+    /// Why it was read or left as is (its source hashes compared with the store's; `dlc run --explain`).
+    pub reason: String,
     /// Tracks in tracksMeta.
     pub tracks: u64,
     /// Rows written to `tracks`.
@@ -120,6 +122,17 @@ pub struct IngestReport {
 }
 
 impl IngestReport {
+    /// One line per recording: ingested or skipped, and why (`dlc run --explain`).
+    pub fn explain(&self) -> Vec<String> {
+        self.recordings
+            .iter()
+            .map(|r| {
+                let what = if r.status == RecordingStatus::Ingested { "ingested" } else { "skipped" };
+                format!("recording {:02}: {what}: {}", r.id, r.reason)
+            })
+            .collect()
+    }
+
     /// Total warnings.
     pub fn warnings(&self) -> u64 {
         self.recordings.iter().flat_map(|r| r.warnings.values()).sum()
@@ -227,7 +240,7 @@ fn ingest_one(
         "reader".to_string(),
         format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
     );
-    {
+    let reason = {
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
         let unchanged = [tables::RECORDINGS, tables::TRACKS_META, tables::TRACKS]
             .iter()
@@ -238,6 +251,7 @@ fn ingest_one(
             return Ok(RecordingReport {
                 id: rec.id,
                 status: RecordingStatus::Unchanged,
+                reason: "source files unchanged (content hashes)".into(),
                 tracks: s.partition(tables::TRACKS_META, &key).map_or(0, |p| p.rows),
                 rows: p.map_or(0, |p| p.rows),
                 warnings: BTreeMap::new(),
@@ -245,7 +259,15 @@ fn ingest_one(
                 seconds: started.elapsed().as_secs_f64(),
             });
         }
-    }
+        if opts.force {
+            "forced".to_string()
+        } else {
+            match s.partition(tables::TRACKS, &key) {
+                None => "not ingested yet".to_string(),
+                Some(p) => dlc_store::lineage::input_differences(&p.inputs, &inputs, "ingest").join("; "),
+            }
+        }
+    };
 
     let mut sink = IssueSink::default();
     let mut issues = Vec::new();
@@ -321,6 +343,7 @@ fn ingest_one(
     Ok(RecordingReport {
         id: rec.id,
         status: RecordingStatus::Ingested,
+        reason,
         tracks: tracks_meta.len() as u64,
         rows: out.rows,
         warnings: sink_all.counts.clone(),

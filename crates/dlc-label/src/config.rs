@@ -131,11 +131,10 @@ impl LabelConfig {
 
 impl dlc_core::Check for LabelConfig {
     fn check(&self) -> Vec<dlc_core::ConfigIssue> {
-        match self.validate() {
-            Ok(()) => Vec::new(),
-            Err(LabelError::Config { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
-            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
-        }
+        dlc_core::check::issues_of(self.validate(), |e| match e {
+            LabelError::Config { key, message } => Some((key.clone(), message.clone())),
+            _ => None,
+        })
     }
 }
 

@@ -92,14 +92,6 @@ fn model_curves(dir: &Path) -> Vec<Curve> {
         .collect()
 }
 
-/// True when `a` and `b` name the same folder (compared canonically when both exist).
-fn same_dir(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => a == b,
-    }
-}
-
 /// Cases of the store by id.
 fn cases_by_id(store: &Store) -> Result<BTreeMap<i64, CaseRecord>> {
     let files = store.table_files(dlc_label::schema::CASES).map_err(|e| err("cases", e))?;
@@ -127,7 +119,7 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
         // Predictions of another model folder (`dlc evaluate --models OTHER`) must not be reported with this
         // folder's training summary, curves and parameters.
         if let Some(from) = info.as_ref().and_then(|i| i.evaluated_from.as_deref())
-            && !same_dir(Path::new(from), models_dir)
+            && !dlc_core::atomic::same_path(Path::new(from), models_dir)
         {
             return Err(ReportError::Source(format!(
                 "{}: the test predictions of {} come from the model folder {from} (`dlc evaluate --models`), \

@@ -458,11 +458,10 @@ impl SimConfig {
 
 impl dlc_core::Check for SimConfig {
     fn check(&self) -> Vec<dlc_core::ConfigIssue> {
-        match self.validate() {
-            Ok(()) => Vec::new(),
-            Err(SimError::ConfigValue { key, message }) => vec![dlc_core::ConfigIssue::new(key, message)],
-            Err(e) => vec![dlc_core::ConfigIssue::new("", e.to_string())],
-        }
+        dlc_core::check::issues_of(self.validate(), |e| match e {
+            SimError::ConfigValue { key, message } => Some((key.clone(), message.clone())),
+            _ => None,
+        })
     }
 }
 

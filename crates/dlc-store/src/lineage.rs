@@ -212,13 +212,23 @@ pub fn partition_freshness(stored: Option<&Partition>, now: &StageInputs) -> Fre
     if p.inputs == want {
         return Freshness::Current;
     }
+    Freshness::Changed(input_differences(&p.inputs, &want, &now.stage))
+}
+
+/// Phrases naming each entry in which a partition's recorded inputs differ from `now` (the inputs map every
+/// stage keeps in the manifest: lineage entries, or ingest's source content hashes).
+pub fn input_differences(
+    recorded: &BTreeMap<String, String>,
+    now: &BTreeMap<String, String>,
+    stage: &str,
+) -> Vec<String> {
     let mut why = Vec::new();
-    let keys: std::collections::BTreeSet<&String> = p.inputs.keys().chain(want.keys()).collect();
+    let keys: std::collections::BTreeSet<&String> = recorded.keys().chain(now.keys()).collect();
     for k in keys {
-        match (p.inputs.get(k), want.get(k)) {
+        match (recorded.get(k), now.get(k)) {
             (Some(a), Some(b)) if a != b => why.push(match k.as_str() {
                 "config" => "config changed".to_string(),
-                "version" => format!("{} stage version {a} → {b}", now.stage),
+                "version" => format!("{stage} stage version {a} → {b}"),
                 _ => format!("{k} {a} → {b}"),
             }),
             (None, Some(b)) if k == "version" => {
@@ -229,7 +239,7 @@ pub fn partition_freshness(stored: Option<&Partition>, now: &StageInputs) -> Fre
             _ => {}
         }
     }
-    Freshness::Changed(why)
+    why
 }
 
 #[cfg(test)]

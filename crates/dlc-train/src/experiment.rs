@@ -39,7 +39,7 @@ impl Check for DataSection {
         if let Some(sel) = &self.recordings
             && let Err(e) = dlc_highd::parse_selection(sel)
         {
-            i.require(false, "recordings", e.to_string());
+            i.push("recordings", e.to_string());
         }
         i.into_vec()
     }
@@ -81,11 +81,10 @@ fn default_zstd_level() -> i32 {
 impl Check for IngestSection {
     /// The range checks of ingest itself ([`dlc_highd::IngestOptions::check`]), in one place.
     fn check(&self) -> Vec<ConfigIssue> {
-        match self.options().check() {
-            Ok(()) => Vec::new(),
-            Err(dlc_highd::HighdError::Option { key, message }) => vec![ConfigIssue::new(key, message)],
-            Err(e) => vec![ConfigIssue::new("", e.to_string())],
-        }
+        dlc_core::check::issues_of(self.options().check(), |e| match e {
+            dlc_highd::HighdError::Option { key, message } => Some((key.to_string(), message.clone())),
+            _ => None,
+        })
     }
 }
 
@@ -162,7 +161,7 @@ impl Check for Experiment {
         match (&self.simulate, self.data.source) {
             (Some(sim), _) => i.nested("simulate", sim.check()),
             (None, Source::Simulate) => {
-                i.require(false, "simulate", "data.source = \"simulate\" needs a [simulate] section")
+                i.push("simulate", "data.source = \"simulate\" needs a [simulate] section")
             }
             (None, Source::Highd) => {}
         }
@@ -172,8 +171,7 @@ impl Check for Experiment {
         i.nested("train", self.train.check());
         i.nested("report", self.report.check());
         if !self.train.models.is_empty() && !self.train.models.contains(&self.report.reference) {
-            i.require(
-                false,
+            i.push(
                 "report.reference",
                 format!(
                     "\"{}\" is not among train.models ({})",

@@ -52,8 +52,7 @@ pub struct TrainedRun {
 /// The lineage of the train stage on `store_dir`: the config as run and the generations of the `features`
 /// and `cases` partitions it reads.
 pub fn train_lineage(store_dir: &Path, cfg: &TrainConfig) -> Result<StageInputs> {
-    let store = Store::open_read(store_dir)?;
-    Ok(StageInputs::new(TRAIN_STAGE, TRAIN_STAGE_VERSION, cfg, generations(&store, &[FEATURES, CASES])))
+    Ok(StageInputs::new(TRAIN_STAGE, TRAIN_STAGE_VERSION, cfg, input_generations(store_dir)?))
 }
 
 /// Whether the store's models and predictions come from a finished [`train`] with exactly this config on
@@ -67,15 +66,9 @@ pub fn train_freshness(store_dir: &Path, cfg: &TrainConfig) -> Result<Freshness>
     Ok(f)
 }
 
-/// True when `a` and `b` name the same folder (compared canonically when both exist).
-fn same_dir(a: &Path, b: &Path) -> bool {
-    match (a.canonicalize(), b.canonicalize()) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => a == b,
-    }
-}
-
-fn prediction_inputs(store_dir: &Path) -> Result<dlc_models::Generations> {
+/// The generations of the `features` and `cases` partitions training and evaluation read (recorded with
+/// the predictions and in the train stage's lineage).
+fn input_generations(store_dir: &Path) -> Result<dlc_models::Generations> {
     Ok(generations(&Store::open_read(store_dir)?, &[FEATURES, CASES]))
 }
 
@@ -232,9 +225,11 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
             probs,
         })
         .collect();
-    let info = PredictionsInfo { inputs: prediction_inputs(store)?, evaluated_from: None };
+    // The generations this run read; the commit below writes only `splits` and `predictions`.
+    let stage = train_lineage(store, cfg)?;
+    let info = PredictionsInfo { inputs: stage.inputs.clone(), evaluated_from: None };
     write_training_outputs(store, &all_case_ids, &sides, &split_summary, &sets, &info)?;
-    lineage::record_stage(store, &train_lineage(store, cfg)?, build)?;
+    lineage::record_stage(store, &stage, build)?;
     Ok(TrainedRun { summary, model_root })
 }
 
@@ -320,9 +315,9 @@ pub fn evaluate(
             probs,
         })
         .collect();
-    let own = same_dir(models, &store.join("models"));
+    let own = dlc_core::atomic::same_path(models, &store.join("models"));
     let info = PredictionsInfo {
-        inputs: prediction_inputs(store)?,
+        inputs: input_generations(store)?,
         evaluated_from: (!own).then(|| models.display().to_string()),
     };
     // Test predictions from other model folders no longer come from the recorded training run.

@@ -122,7 +122,9 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, quiet: bool) -> Resu
         pb.finish_and_clear();
         Ok(report)
     })?;
-    why("ingest", "a recording is re-ingested when the content hash of one of its three files changed");
+    for line in report.explain() {
+        why("ingest", &line);
+    }
     stages.println(report.to_string().trim_end());
 
     stages.next("label");
