@@ -9,6 +9,8 @@
 //! - [`nan_null`]: serde helper writing non-finite floats as JSON `null`.
 //! - [`atomic`]: files and directories written to a temporary sibling and renamed into place.
 //! - [`hash`]: content hashes and the config [`fingerprint`].
+//! - [`metrics`]: confusion, per-class recall, macro-F1, balanced accuracy, bootstrap CIs, McNemar (shared by
+//!   training's model selection and the report).
 //! - [`check`]: the [`Check`] trait every config section implements; [`config_file`]: the one TOML loader.
 
 pub mod atomic;
@@ -16,6 +18,7 @@ pub mod check;
 pub mod classes;
 pub mod config_file;
 pub mod hash;
+pub mod metrics;
 pub mod nan_null;
 mod protocol;
 mod rng;

@@ -44,6 +44,9 @@ pub enum ReportError {
     /// A store, model folder or labelling report could not be read (the message names it).
     #[error("{0}")]
     Source(String),
+    /// Metrics could not be computed (labels that do not pair up, no cases).
+    #[error(transparent)]
+    Metrics(#[from] dlc_core::metrics::MetricsError),
     /// A file or directory written atomically failed.
     #[error(transparent)]
     Atomic(#[from] dlc_core::IoError),

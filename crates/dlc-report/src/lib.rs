@@ -18,7 +18,7 @@ pub mod data;
 pub mod error;
 pub mod figures;
 pub mod impact;
-pub mod metrics;
+pub use dlc_core::metrics;
 pub mod render;
 
 pub use collect::{BuiltReport, ReportOptions, build_report, metrics_json, write_report};

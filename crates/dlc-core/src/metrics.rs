@@ -14,9 +14,42 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ReportError, Result};
+pub use crate::{CLASS_NAMES, N_CLASSES, SplitMix64};
 
-pub use dlc_core::{CLASS_NAMES, N_CLASSES, SplitMix64};
+/// What can go wrong when computing metrics: labels that do not pair up or are not classes, no cases.
+#[derive(Debug, thiserror::Error)]
+pub enum MetricsError {
+    /// Two slices that must pair up element by element have different lengths.
+    #[error("length mismatch: {left_name} has {left} entries but {right_name} has {right}")]
+    LengthMismatch {
+        /// Name of the first slice.
+        left_name: &'static str,
+        /// Its length.
+        left: usize,
+        /// Name of the second slice.
+        right_name: &'static str,
+        /// Its length.
+        right: usize,
+    },
+    /// A label is not one of the classes 0 keep, 1 left, 2 right.
+    #[error("invalid class {value} at index {index} of {what} (classes are 0 keep, 1 left, 2 right)")]
+    InvalidClass {
+        /// Which slice (`truth`, `pred`, ...).
+        what: &'static str,
+        /// Position of the bad label.
+        index: usize,
+        /// The label found.
+        value: u8,
+    },
+    /// The input holds no cases where at least one is needed.
+    #[error("no data: {0}")]
+    Empty(String),
+    /// An argument is out of range.
+    #[error("invalid argument: {0}")]
+    InvalidArgument(String),
+}
+
+type Result<T> = std::result::Result<T, MetricsError>;
 
 /// Confusion counts: `counts[real][predicted]`.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -28,7 +61,7 @@ pub struct Confusion {
 /// Checks that `truth` and `pred` pair up and hold valid classes.
 fn check_labels(truth: &[u8], pred: &[u8], pred_name: &'static str) -> Result<()> {
     if truth.len() != pred.len() {
-        return Err(ReportError::LengthMismatch {
+        return Err(MetricsError::LengthMismatch {
             left_name: "truth",
             left: truth.len(),
             right_name: pred_name,
@@ -38,7 +71,7 @@ fn check_labels(truth: &[u8], pred: &[u8], pred_name: &'static str) -> Result<()
     for (what, labels) in [("truth", truth), (pred_name, pred)] {
         if let Some((index, &value)) = labels.iter().enumerate().find(|&(_, &v)| usize::from(v) >= N_CLASSES)
         {
-            return Err(ReportError::InvalidClass { what, index, value });
+            return Err(MetricsError::InvalidClass { what, index, value });
         }
     }
     Ok(())
@@ -108,30 +141,30 @@ pub struct Metrics {
     /// Confusion counts, row = real, column = predicted.
     pub confusion: [[u64; N_CLASSES]; N_CLASSES],
     /// Row-normalised confusion (NaN rows for classes without support).
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub row_normalised: [[f64; N_CLASSES]; N_CLASSES],
     /// Overall accuracy.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub accuracy: f64,
     /// Precision per class.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub precision: [f64; N_CLASSES],
     /// Recall per class (the diagonal of `row_normalised`).
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub recall: [f64; N_CLASSES],
     /// F1 per class.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub f1: [f64; N_CLASSES],
     /// Real cases per class.
     pub support: [u64; N_CLASSES],
     /// Mean F1 over classes with support.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub macro_f1: f64,
     /// Mean recall over classes with support.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub balanced_accuracy: f64,
     /// Recall of the lane changes ([`Confusion::lc_recall`]).
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub lc_recall: f64,
 }
 
@@ -216,32 +249,32 @@ pub struct BootstrapCi {
     /// Seed of the [`SplitMix64`] generator.
     pub seed: u64,
     /// Overall accuracy.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub accuracy: (f64, f64),
     /// Macro-F1.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub macro_f1: (f64, f64),
     /// Balanced accuracy.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub balanced_accuracy: (f64, f64),
     /// Recall of the lane changes.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub lc_recall: (f64, f64),
     /// Precision per class.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub precision: [(f64, f64); N_CLASSES],
     /// Recall per class.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub recall: [(f64, f64); N_CLASSES],
     /// F1 per class.
-    #[serde(with = "dlc_core::nan_null")]
+    #[serde(with = "crate::nan_null")]
     pub f1: [(f64, f64); N_CLASSES],
 }
 
-/// Quantile `q` (0–1) of sorted finite values: numpy's linear percentile ([`dlc_core::percentile_sorted`]);
+/// Quantile `q` (0–1) of sorted finite values: numpy's linear percentile ([`crate::percentile_sorted`]);
 /// NaN for an empty slice.
 fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
-    dlc_core::percentile_sorted(sorted, q * 100.0)
+    crate::percentile_sorted(sorted, q * 100.0)
 }
 
 /// The central [`CI_LEVEL`] interval of the finite values (NaN values are skipped).
@@ -263,10 +296,10 @@ fn percentile_interval(mut values: Vec<f64>) -> (f64, f64) {
 pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Result<BootstrapCi> {
     check_labels(truth, pred, "pred")?;
     if truth.is_empty() {
-        return Err(ReportError::Empty("bootstrap needs at least one case".into()));
+        return Err(MetricsError::Empty("bootstrap needs at least one case".into()));
     }
     if resamples == 0 {
-        return Err(ReportError::InvalidArgument("bootstrap needs at least one resample".into()));
+        return Err(MetricsError::InvalidArgument("bootstrap needs at least one resample".into()));
     }
     let cells: Vec<u8> = truth.iter().zip(pred).map(|(&t, &p)| t * N_CLASSES as u8 + p).collect();
     let n = cells.len() as u64;
@@ -414,12 +447,12 @@ mod tests {
     #[test]
     fn bad_input_names_the_index() {
         let err = Confusion::from_labels(&[0, 1, 2], &[0, 1]).unwrap_err();
-        assert!(matches!(err, ReportError::LengthMismatch { left: 3, right: 2, .. }), "{err}");
+        assert!(matches!(err, MetricsError::LengthMismatch { left: 3, right: 2, .. }), "{err}");
         let err = Confusion::from_labels(&[0, 1, 2], &[0, 3, 1]).unwrap_err();
-        assert!(matches!(err, ReportError::InvalidClass { what: "pred", index: 1, value: 3 }), "{err}");
+        assert!(matches!(err, MetricsError::InvalidClass { what: "pred", index: 1, value: 3 }), "{err}");
         assert!(err.to_string().contains("index 1"));
         let err = Confusion::from_labels(&[0, 0, 7], &[0, 0, 0]).unwrap_err();
-        assert!(matches!(err, ReportError::InvalidClass { what: "truth", index: 2, value: 7 }));
+        assert!(matches!(err, MetricsError::InvalidClass { what: "truth", index: 2, value: 7 }));
         assert!(mcnemar(&[0, 1], &[0, 1], &[0]).is_err());
         assert!(bootstrap(&[], &[], 10, 1).is_err());
         assert!(bootstrap(&[0], &[0], 0, 1).is_err());
