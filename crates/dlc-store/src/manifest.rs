@@ -62,6 +62,11 @@ pub struct Manifest {
     /// Files replaced by a commit and not yet deleted (readers of an older manifest may still read them).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub retired: Vec<RetiredFile>,
+    /// Tables whose partitions are another store's files, by table: the source store's root relative to this
+    /// one (an experiment's arms share the ingested tables of its base store instead of copying them). Their
+    /// files are never retired or deleted here, and no commit of this store writes them.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub linked: BTreeMap<String, String>,
 }
 
 impl Default for Manifest {
@@ -71,6 +76,7 @@ impl Default for Manifest {
             next_generation: 1,
             tables: BTreeMap::new(),
             retired: Vec::new(),
+            linked: BTreeMap::new(),
         }
     }
 }
@@ -244,6 +250,20 @@ impl Store {
                 });
             }
         }
+        if let Some(t) = commits
+            .iter()
+            .map(|c| c.table.as_str())
+            .chain(replace.iter().copied())
+            .find(|t| self.manifest.linked.contains_key(*t))
+        {
+            return Err(StoreError::Manifest {
+                path: self.root.join(MANIFEST_FILE),
+                message: format!(
+                    "table `{t}` is linked from the store at {}: write it there",
+                    self.root.join(&self.manifest.linked[t]).display()
+                ),
+            });
+        }
         let generation = self.manifest.next_generation;
         let mut next = self.manifest.clone();
         next.next_generation += 1;
@@ -279,8 +299,61 @@ impl Store {
         let Some(old) = next.tables.remove(table) else { return Ok(()) };
         let generation = next.next_generation;
         next.next_generation += 1;
-        let replaced = old.partitions.into_values().flat_map(|p| p.files).collect();
+        let replaced = if next.linked.remove(table).is_some() {
+            Vec::new() // another store's files: only this manifest forgets them
+        } else {
+            old.partitions.into_values().flat_map(|p| p.files).collect()
+        };
         self.publish(next, generation, replaced)
+    }
+
+    /// Makes `tables` of this store the current partitions of the same tables in `source` (their files stay
+    /// where they are; this manifest names them relative to its own root), in one manifest write. A table
+    /// this store owned before has its files retired; one linked before is re-pointed. Partitions keep their
+    /// generation, input hashes and info, so lineage over a linked table sees the source's. Tables `source`
+    /// lacks are unlinked here too. Returns the tables whose partitions changed.
+    pub fn link_tables(&mut self, source: &Store, tables: &[&str]) -> Result<Vec<String>> {
+        self.check_writable()?;
+        let rel = relative_path(&self.root, &source.root)?;
+        let mut next = self.manifest.clone();
+        let mut replaced = Vec::new();
+        let mut changed = Vec::new();
+        for &t in tables {
+            let was_linked = next.linked.remove(t).is_some();
+            let old = next.tables.remove(t);
+            let new = source.table(t).map(|st| TableManifest {
+                partitions: st
+                    .partitions
+                    .iter()
+                    .map(|(k, p)| {
+                        let files = p.files.iter().map(|f| normalise(&format!("{rel}/{f}"))).collect();
+                        (k.clone(), Partition { files, ..p.clone() })
+                    })
+                    .collect(),
+            });
+            if old != new {
+                changed.push(t.to_string());
+            }
+            if let (Some(old), false) = (old, was_linked) {
+                replaced.extend(old.partitions.into_values().flat_map(|p| p.files));
+            }
+            if let Some(new) = new {
+                next.tables.insert(t.to_string(), new);
+                next.linked.insert(t.to_string(), rel.clone());
+            }
+        }
+        if changed.is_empty() && next.linked == self.manifest.linked {
+            return Ok(changed);
+        }
+        let generation = next.next_generation;
+        next.next_generation += 1;
+        self.publish(next, generation, replaced)?;
+        Ok(changed)
+    }
+
+    /// The store a linked table's files belong to (None for a table this store owns).
+    pub fn linked_from(&self, table: &str) -> Option<PathBuf> {
+        self.manifest.linked.get(table).map(|rel| self.root.join(rel))
     }
 
     /// Writes `next` (the manifest of commit `generation`) with `replaced` added to its retired files, then
@@ -386,6 +459,49 @@ impl Store {
     }
 }
 
+/// `to` relative to `from` (both resolved against the current directory, `..` where needed), as a
+/// `/`-separated string.
+fn relative_path(from: &Path, to: &Path) -> Result<String> {
+    let abs = |p: &Path| -> Result<PathBuf> {
+        let p = if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            std::env::current_dir().map_err(io("read current directory", p))?.join(p)
+        };
+        Ok(PathBuf::from(normalise(&p.to_string_lossy())))
+    };
+    let (from, to) = (abs(from)?, abs(to)?);
+    let (f, t): (Vec<_>, Vec<_>) = (from.components().collect(), to.components().collect());
+    let common = f.iter().zip(&t).take_while(|(a, b)| a == b).count();
+    let mut parts: Vec<String> = vec!["..".to_string(); f.len() - common];
+    parts.extend(t[common..].iter().map(|c| c.as_os_str().to_string_lossy().into_owned()));
+    Ok(if parts.is_empty() { ".".to_string() } else { parts.join("/") })
+}
+
+/// Lexically removes `.` and `dir/..` pairs from a `/`-separated path (leading `..` are kept).
+fn normalise(path: &str) -> String {
+    let absolute = path.starts_with('/');
+    let mut out: Vec<&str> = Vec::new();
+    for part in path.split('/') {
+        match part {
+            "" | "." => {}
+            ".." if out.last().is_some_and(|l| *l != "..") => {
+                out.pop();
+            }
+            ".." if absolute => {}
+            p => out.push(p),
+        }
+    }
+    let joined = out.join("/");
+    if absolute {
+        format!("/{joined}")
+    } else if joined.is_empty() {
+        ".".into()
+    } else {
+        joined
+    }
+}
+
 /// Milliseconds since the Unix epoch.
 fn now_ms() -> u64 {
     std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_millis() as u64)
@@ -429,6 +545,67 @@ mod tests {
             inputs: BTreeMap::new(),
             info: serde_json::Value::Null,
         }
+    }
+
+    #[test]
+    fn linked_tables_read_the_source_files_and_are_never_written_or_deleted_here() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut base = Store::open(dir.path()).unwrap();
+        let c = commit_file(&base, "tracks", "01", b"base one");
+        base.commit(vec![c]).unwrap();
+        let arm_root = dir.path().join("arms/a");
+        let mut arm = Store::open(&arm_root).unwrap();
+        // The arm owned its own copy before: linking retires it.
+        let own = commit_file(&arm, "tracks", "01", b"own copy");
+        arm.commit(vec![own]).unwrap();
+        assert_eq!(arm.link_tables(&base, &["tracks", "missing"]).unwrap(), vec!["tracks".to_string()]);
+        let files = arm.partition_files("tracks", "01").unwrap();
+        assert_eq!(fs::read(&files[0]).unwrap(), b"base one");
+        assert_eq!(arm.manifest().linked["tracks"], "../..");
+        assert_eq!(
+            arm.partition("tracks", "01").unwrap().generation,
+            base.partition("tracks", "01").unwrap().generation
+        );
+        assert!(arm.linked_from("tracks").is_some() && arm.linked_from("missing").is_none());
+        // A reader of the arm sees the base's files too.
+        let reader = Store::open_read(&arm_root).unwrap();
+        assert_eq!(fs::read(&reader.table_files("tracks").unwrap()[0]).unwrap(), b"base one");
+        // Relinking the same state changes nothing.
+        assert!(arm.link_tables(&base, &["tracks"]).unwrap().is_empty());
+        // The arm cannot write a linked table.
+        let c = commit_file(&arm, "tracks", "02", b"x");
+        let err = arm.commit(vec![c]).unwrap_err().to_string();
+        assert!(err.contains("linked from"), "{err}");
+        // The base rewrites its partition; relinking follows it.
+        let c = commit_file(&base, "tracks", "01", b"base two");
+        base.commit(vec![c]).unwrap();
+        assert_eq!(arm.link_tables(&base, &["tracks"]).unwrap(), vec!["tracks".to_string()]);
+        assert_eq!(fs::read(&arm.partition_files("tracks", "01").unwrap()[0]).unwrap(), b"base two");
+        // Dropping the link never deletes the base's files, even after many commits past the grace period.
+        arm.drop_table("tracks").unwrap();
+        assert!(arm.manifest().retired.iter().all(|r| !r.file.starts_with("..")));
+        let c = commit_file(&arm, "cases", "01", b"c");
+        arm.commit(vec![c]).unwrap();
+        arm.delete_retired(u64::MAX).unwrap();
+        assert_eq!(fs::read(&base.partition_files("tracks", "01").unwrap()[0]).unwrap(), b"base two");
+        // A linked table of a linked store resolves through both (normalised paths).
+        let mut again = Store::open(dir.path().join("arms/b")).unwrap();
+        arm.link_tables(&base, &["tracks"]).unwrap();
+        again.link_tables(&arm, &["tracks"]).unwrap();
+        assert_eq!(
+            again.partition("tracks", "01").unwrap().files[0],
+            base.partition("tracks", "01").unwrap().files[0].replace("tracks/", "../../tracks/")
+        );
+        assert_eq!(fs::read(&again.table_files("tracks").unwrap()[0]).unwrap(), b"base two");
+    }
+
+    #[test]
+    fn relative_paths_and_normalisation() {
+        assert_eq!(normalise("../a/../b/./c"), "../b/c");
+        assert_eq!(normalise("a/b/../../.."), "..");
+        assert_eq!(relative_path(Path::new("/x/y/arms/a"), Path::new("/x/y")).unwrap(), "../..");
+        assert_eq!(relative_path(Path::new("/x/y/arms/a"), Path::new("/x/y/arms/b")).unwrap(), "../b");
+        assert_eq!(relative_path(Path::new("/x/y"), Path::new("/x/y")).unwrap(), ".");
     }
 
     #[test]
