@@ -3,6 +3,7 @@
 
 #![allow(clippy::unwrap_used)]
 
+mod arms;
 mod export;
 mod ingest;
 mod label;

@@ -12,7 +12,7 @@ use crate::error::Result;
 mod draw;
 
 pub use draw::{
-    FigureFiles, TrajectoryExample, confusion_heatmap, speed_change_histogram, training_curves,
+    FigureFiles, HorizonSeries, TrajectoryExample, horizon_curves, confusion_heatmap, speed_change_histogram, training_curves,
     trajectory_example,
 };
 

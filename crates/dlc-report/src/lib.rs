@@ -14,6 +14,7 @@
 //!   and the figures.
 
 pub mod collect;
+pub mod compare;
 pub mod data;
 pub mod error;
 pub mod figures;
@@ -22,6 +23,7 @@ pub use dlc_core::metrics;
 pub mod render;
 
 pub use collect::{BuiltReport, ReportOptions, build_report, metrics_json, write_report};
+pub use compare::{ArmInput, ArmReport, Comparison, Horizon, build_comparison, write_comparison};
 pub use data::{
     Curve, Figure, ImpactSection, LabellingSummary, MAX_TEST_OVER_STEPS, McNemarRow, ModelResult, Quantiles,
     ReportData, TruthSummary,

@@ -9,6 +9,7 @@ use dlc_core::config_file::{self, ConfigFileError};
 use serde::{Deserialize, Serialize};
 
 use crate::TrainConfig;
+use crate::arms::{self, Arm, ArmSpec, SweepSpec};
 
 /// Where the recordings come from.
 #[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
@@ -152,6 +153,13 @@ pub struct Experiment {
     /// Report settings.
     #[serde(default)]
     pub report: ReportSection,
+    /// `[[arm]]`: variants over the same data, each overriding `[labelling]`, `[features]`, `[train]` keys
+    /// (none: the experiment itself is the one arm, in the base store).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub arm: Vec<ArmSpec>,
+    /// `[sweep]`: a prediction-horizon sweep, one arm per horizon.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<SweepSpec>,
 }
 
 impl Check for Experiment {
@@ -170,6 +178,11 @@ impl Check for Experiment {
         i.nested("features", self.features.check());
         i.nested("train", self.train.check());
         i.nested("report", self.report.check());
+        if let Err(arm_issues) = arms::resolve(self) {
+            for issue in arm_issues {
+                i.push(&issue.key, issue.message);
+            }
+        }
         if !self.train.models.is_empty() && !self.train.models.contains(&self.report.reference) {
             i.push(
                 "report.reference",
@@ -188,6 +201,16 @@ impl Experiment {
     /// Parses and checks an experiment file; paths in it are relative to the current directory.
     pub fn load(path: &Path) -> Result<Experiment, ConfigFileError> {
         config_file::load(path)
+    }
+
+    /// Whether the experiment declares arms (`[[arm]]` or `[sweep]`).
+    pub fn has_arms(&self) -> bool {
+        !self.arm.is_empty() || self.sweep.is_some()
+    }
+
+    /// The resolved arms (empty without `[[arm]]`/`[sweep]`); every bad override as a config issue.
+    pub fn arms(&self) -> Result<Vec<Arm>, dlc_core::ConfigIssues> {
+        arms::resolve(self).map_err(dlc_core::ConfigIssues)
     }
 
     /// The `[train]` section with the experiment seed applied.

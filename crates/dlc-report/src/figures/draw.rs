@@ -578,6 +578,123 @@ pub fn speed_change_histogram(stem: &Path, tn_rates: &[f64], fp_rates: &[f64]) -
     write_both(stem, &SpeedHistogram { tn: tn_rates, fp: fp_rates })
 }
 
+/// One model's scores along a horizon sweep (NaN where the arm lacks the model).
+#[derive(Clone, Debug, PartialEq)]
+pub struct HorizonSeries {
+    /// Legend name.
+    pub model: String,
+    /// Balanced accuracy per horizon.
+    pub balanced_accuracy: Vec<f64>,
+    /// Lane-change recall per horizon.
+    pub lc_recall: Vec<f64>,
+}
+
+struct HorizonCurves<'a> {
+    horizons: &'a [String],
+    series: &'a [HorizonSeries],
+}
+
+impl HorizonCurves<'_> {
+    fn panel<DB: DrawingBackend>(
+        &self,
+        area: &DrawingArea<DB, Shift>,
+        y_desc: &str,
+        value: fn(&HorizonSeries) -> &[f64],
+    ) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        let n = self.horizons.len();
+        let labels = self.horizons;
+        let mut chart = ChartBuilder::on(area)
+            .margin(14)
+            .x_label_area_size(48)
+            .y_label_area_size(64)
+            .build_cartesian_2d(-0.5f64..(n as f64 - 0.5), 0.0f64..1.0)?;
+        chart
+            .configure_mesh()
+            .x_labels(n.max(1))
+            .x_label_formatter(&|x| {
+                let k = x.round();
+                if (x - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < labels.len() {
+                    labels[k as usize].clone()
+                } else {
+                    String::new()
+                }
+            })
+            .x_desc("LC window ends at")
+            .y_desc(y_desc)
+            .label_style((FONT, 14))
+            .draw()?;
+        for (i, s) in self.series.iter().enumerate() {
+            let color = model_color(i);
+            let pts: Vec<(f64, f64)> = value(s)
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.is_finite())
+                .map(|(k, &v)| (k as f64, v))
+                .collect();
+            chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))?;
+            chart.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))?;
+        }
+        Ok(())
+    }
+}
+
+impl Drawing for HorizonCurves<'_> {
+    fn size(&self) -> (u32, u32) {
+        (1200, 520 + LEGEND_ROW_HEIGHT * (self.series.len().div_ceil(4) as u32))
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult
+    where
+        DB::ErrorType: 'static,
+    {
+        root.fill(&WHITE)?;
+        let title = "Prediction horizon: test scores against where the lane-change window ends";
+        if self.horizons.is_empty() || self.series.is_empty() {
+            return draw_no_data(root, title);
+        }
+        let area = root.titled(title, (FONT, 22))?;
+        let (width, height) = area.dim_in_pixel();
+        let per_row = (width / LEGEND_ENTRY_WIDTH).max(1) as usize;
+        let legend_height = LEGEND_ROW_HEIGHT * self.series.len().div_ceil(per_row) as u32 + 8;
+        let (plots, legend) = area.split_vertically(height.saturating_sub(legend_height));
+        let mut panels = plots.split_evenly((1, 2)).into_iter();
+        let (Some(left), Some(right)) = (panels.next(), panels.next()) else {
+            return Err("plotters did not split the figure into two panels".into());
+        };
+        self.panel(&left, "balanced accuracy", |s| &s.balanced_accuracy)?;
+        self.panel(&right, "lane-change recall", |s| &s.lc_recall)?;
+        let style = TextStyle::from((FONT, 14)).color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
+        for (i, s) in self.series.iter().enumerate() {
+            let x = 16 + (i % per_row) as i32 * LEGEND_ENTRY_WIDTH as i32;
+            let y = (LEGEND_ROW_HEIGHT / 2 + (i / per_row) as u32 * LEGEND_ROW_HEIGHT) as i32;
+            legend.draw(&PathElement::new(vec![(x, y), (x + 28, y)], model_color(i).stroke_width(3)))?;
+            legend.draw(&Text::new(s.model.as_str(), (x + 36, y), style.clone()))?;
+        }
+        Ok(())
+    }
+}
+
+/// Balanced accuracy (left) and lane-change recall (right) against the horizon (categorical x axis, one
+/// tick per sweep arm), one colour per model. Every series must have one value per horizon.
+pub fn horizon_curves(stem: &Path, horizons: &[String], series: &[HorizonSeries]) -> Result<FigureFiles> {
+    for s in series {
+        for (name, len) in [("balanced_accuracy", s.balanced_accuracy.len()), ("lc_recall", s.lc_recall.len())] {
+            if len != horizons.len() {
+                return Err(ReportError::LengthMismatch {
+                    left_name: "horizons",
+                    left: horizons.len(),
+                    right_name: name,
+                    right: len,
+                });
+            }
+        }
+    }
+    write_both(stem, &HorizonCurves { horizons, series })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

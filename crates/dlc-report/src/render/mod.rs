@@ -24,6 +24,7 @@ use crate::metrics::{BootstrapCi, CLASS_NAMES, N_CLASSES};
 /// The input types, re-exported so that `render::ReportData` works too.
 pub use crate::data::*;
 
+pub mod compare;
 pub mod latex;
 pub mod markdown;
 

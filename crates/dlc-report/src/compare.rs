@@ -1,0 +1,445 @@
+//! The comparison of an experiment's arms: one table of model × arm (accuracy, per-class recall, macro-F1,
+//! balanced accuracy with their bootstrap intervals, mean ± sd over seed replicas), the paper's published
+//! numbers as a quoted reference row, and for a horizon sweep the share of lane-change windows that overlap
+//! the manoeuvre, the scores on the events every sweep arm shares, and the horizon figure.
+//!
+//! Inputs are each arm's own [`ReportData`] (built by `collect`) plus what this module reads from the arm's
+//! store: the test predictions joined with the cases (for the shared-events scores) and the events' start
+//! frames (for the overlap share).
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+use dlc_models::read_predictions;
+use dlc_store::Store;
+use serde::Serialize;
+
+use crate::collect::err;
+use crate::data::{MAX_TEST_OVER_STEPS, ModelResult, ReportData};
+use crate::error::Result;
+use crate::metrics::{BootstrapCi, Metrics, N_CLASSES};
+
+/// Where an arm sits in a horizon sweep: its LC windows end at `anchor + offset_s`.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Horizon {
+    /// `start` or `cross`.
+    pub anchor: String,
+    /// Signed seconds.
+    pub offset_s: f64,
+}
+
+impl Horizon {
+    /// `start −1 s`, `cross +0.5 s`.
+    pub fn label(&self) -> String {
+        let sign = if self.offset_s < 0.0 { "−" } else { "+" };
+        format!("t_{} {sign}{} s", self.anchor, fmt_num(self.offset_s.abs()))
+    }
+}
+
+fn fmt_num(v: f64) -> String {
+    let s = format!("{v:.2}");
+    s.trim_end_matches('0').trim_end_matches('.').to_string()
+}
+
+/// One arm as the caller built it.
+#[derive(Clone, Debug)]
+pub struct ArmInput {
+    /// Arm name.
+    pub name: String,
+    /// Its horizon, for sweep arms.
+    pub horizon: Option<Horizon>,
+    /// Its store.
+    pub store: PathBuf,
+    /// The arm's report (first seed: every model).
+    pub report: ReportData,
+    /// Further seeds' reports (their DSA models only).
+    pub replicas: Vec<ReportData>,
+    /// Settings worth stating (keep subsampling, test fraction, …), one line each.
+    pub notes: Vec<String>,
+    /// Path of the arm's own report, relative to the comparison report.
+    pub link: String,
+}
+
+/// Mean and sample standard deviation of one metric over seeds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Spread {
+    /// Mean.
+    #[serde(with = "dlc_core::nan_null")]
+    pub mean: f64,
+    /// Sample standard deviation (NaN for one seed).
+    #[serde(with = "dlc_core::nan_null")]
+    pub sd: f64,
+}
+
+impl Spread {
+    fn of(values: &[f64]) -> Spread {
+        let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        let n = v.len() as f64;
+        if v.is_empty() {
+            return Spread { mean: f64::NAN, sd: f64::NAN };
+        }
+        let mean = v.iter().sum::<f64>() / n;
+        let sd = if v.len() < 2 {
+            f64::NAN
+        } else {
+            (v.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1.0)).sqrt()
+        };
+        Spread { mean, sd }
+    }
+}
+
+/// A model's metrics over the arm's seeds.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SeedSpread {
+    /// The seeds' count.
+    pub seeds: usize,
+    /// Accuracy.
+    pub accuracy: Spread,
+    /// Macro-F1.
+    pub macro_f1: Spread,
+    /// Balanced accuracy.
+    pub balanced_accuracy: Spread,
+    /// Recall of lane changes (left or right predicted as that change).
+    pub lc_recall: Spread,
+}
+
+/// One model of one arm.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ArmModel {
+    /// Model name.
+    pub name: String,
+    /// Table name.
+    pub display: String,
+    /// Selection rule (name).
+    pub selection: String,
+    /// Selection rule as printed (names the metric).
+    pub selection_label: String,
+    /// Selected on the test split (†).
+    pub flagged: bool,
+    /// Test metrics of the first seed.
+    pub metrics: Metrics,
+    /// Their bootstrap intervals.
+    pub ci: Option<BootstrapCi>,
+    /// Over seeds, when the arm has replicas of this model.
+    pub seeds: Option<SeedSpread>,
+    /// Test metrics on the cases of the events every sweep arm shares (sweep arms only).
+    pub shared: Option<Metrics>,
+}
+
+/// One arm in the comparison.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct ArmResult {
+    /// Name.
+    pub name: String,
+    /// Protocol label.
+    pub protocol: String,
+    /// Split kind.
+    pub split: String,
+    /// Horizon (sweep arms).
+    pub horizon: Option<Horizon>,
+    /// Cases per class over the whole arm (keep, left, right).
+    pub cases: [u64; N_CLASSES],
+    /// Test cases per class.
+    pub test_cases: [u64; N_CLASSES],
+    /// Share of the arm's lane-change windows that end after t_start (overlap the manoeuvre).
+    #[serde(with = "dlc_core::nan_null")]
+    pub overlap_share: f64,
+    /// The models, in table order.
+    pub models: Vec<ArmModel>,
+    /// Settings worth stating.
+    pub notes: Vec<String>,
+    /// Link to the arm's own report.
+    pub link: String,
+}
+
+/// A published number, quoted (never measured here).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct QuotedRow {
+    /// Model as the paper names it.
+    pub model: String,
+    /// Accuracy.
+    pub accuracy: f64,
+    /// Recall keep, left, right (the paper's row-normalised diagonal).
+    pub recall: [f64; N_CLASSES],
+    /// Where it is printed.
+    pub source: String,
+}
+
+/// The paper's Table (highD), quoted from `paper/dsa-dlc.tex`, Table "our_model".
+pub fn paper_rows() -> Vec<QuotedRow> {
+    let src = "Table 4 of the paper (highD), quoted".to_string();
+    let row = |model: &str, accuracy: f64, recall: [f64; 3]| QuotedRow {
+        model: model.into(),
+        accuracy,
+        recall,
+        source: src.clone(),
+    };
+    vec![
+        row("DSA-DLC (with DS of ego and surrounding)", 0.9866, [0.9891, 0.9673, 0.9679]),
+        row("without DS of the ego vehicle", 0.8754, [0.8820, 0.8598, 0.7964]),
+        row("without DS of surrounding vehicles", 0.9512, [0.9480, 0.9533, 0.9929]),
+        row("without any DS", 0.8361, [0.8410, 0.8178, 0.7821]),
+    ]
+}
+
+/// Everything the comparison shows.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Experiment name.
+    pub experiment: String,
+    /// Where the data came from.
+    pub data_source: String,
+    /// Seed.
+    pub seed: u64,
+    /// The arms, in file order (`[[arm]]` first, then the sweep).
+    pub arms: Vec<ArmResult>,
+    /// The paper's published numbers.
+    pub quoted: Vec<QuotedRow>,
+    /// How many lane-change events (and keep windows) every sweep arm shares on its test side.
+    pub shared_cases: Option<[u64; N_CLASSES]>,
+}
+
+/// The key of a case that survives a change of horizon: an LC case's event, or a keep window's track and
+/// first frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+enum CaseKey {
+    Event(i64),
+    Keep(i32, i32, i32),
+}
+
+/// What the comparison reads from an arm's store.
+struct StoreFacts {
+    cases: [u64; N_CLASSES],
+    overlap_share: f64,
+    /// Test predictions per (model, selection): (key, truth, predicted).
+    test: BTreeMap<(String, String), Vec<(CaseKey, u8, u8)>>,
+}
+
+fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
+    let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
+    let files = store.table_files(dlc_label::schema::CASES).map_err(|e| err("cases", e))?;
+    let cases = dlc_label::schema::read_cases(&files).map_err(|e| err("cases", e))?;
+    let event_files = store.table_files(dlc_label::schema::EVENTS).map_err(|e| err("events", e))?;
+    let events: BTreeMap<i64, i32> = dlc_label::schema::read_events(&event_files)
+        .map_err(|e| err("events", e))?
+        .into_iter()
+        .map(|e| (e.event_id, e.start_frame))
+        .collect();
+    let mut counts = [0u64; N_CLASSES];
+    let (mut lc, mut overlapping) = (0u64, 0u64);
+    let mut by_id = BTreeMap::new();
+    for c in &cases {
+        let label = c.label.clamp(0, N_CLASSES as i32 - 1) as usize;
+        counts[label] += 1;
+        let key = match c.event_id {
+            Some(e) if label > 0 => {
+                lc += 1;
+                if events.get(&e).is_some_and(|&start| c.window_end_frame > start) {
+                    overlapping += 1;
+                }
+                CaseKey::Event(e)
+            }
+            _ => CaseKey::Keep(c.recording_id, c.track_id, c.window_start_frame),
+        };
+        by_id.insert(c.case_id, (key, label as u8));
+    }
+    let mut test = BTreeMap::new();
+    for p in read_predictions(store_dir).map_err(|e| err("predictions", e))? {
+        if p.split != "test" {
+            continue;
+        }
+        let rows = p
+            .case_ids
+            .iter()
+            .zip(&p.predicted)
+            .filter_map(|(id, &pred)| by_id.get(id).map(|&(k, t)| (k, t, pred)))
+            .collect();
+        test.insert((p.model.clone(), p.selection.clone()), rows);
+    }
+    let overlap_share = if lc == 0 { f64::NAN } else { overlapping as f64 / lc as f64 };
+    Ok(StoreFacts { cases: counts, overlap_share, test })
+}
+
+fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
+    let same: Vec<&ModelResult> = replicas.iter().filter_map(|r| r.find(&m.name, &m.selection)).collect();
+    let seeds = (!same.is_empty()).then(|| {
+        let all: Vec<&Metrics> = std::iter::once(&m.metrics).chain(same.iter().map(|r| &r.metrics)).collect();
+        let of = |f: fn(&Metrics) -> f64| Spread::of(&all.iter().map(|x| f(x)).collect::<Vec<_>>());
+        SeedSpread {
+            seeds: all.len(),
+            accuracy: of(|x| x.accuracy),
+            macro_f1: of(|x| x.macro_f1),
+            balanced_accuracy: of(|x| x.balanced_accuracy),
+            lc_recall: of(|x| x.lc_recall),
+        }
+    });
+    ArmModel {
+        name: m.name.clone(),
+        display: m.display.clone(),
+        selection: m.selection.clone(),
+        selection_label: m.selection_label.clone(),
+        flagged: m.flagged(),
+        metrics: m.metrics.clone(),
+        ci: m.ci.clone(),
+        seeds,
+        shared: None,
+    }
+}
+
+/// Builds the comparison of `arms` (reads each arm's store for the overlap share and the shared events).
+pub fn build_comparison(experiment: &str, data_source: &str, seed: u64, arms: &[ArmInput]) -> Result<Comparison> {
+    let mut facts = Vec::with_capacity(arms.len());
+    for a in arms {
+        facts.push(read_store_facts(&a.store)?);
+    }
+    let mut results: Vec<ArmResult> = arms
+        .iter()
+        .zip(&facts)
+        .map(|(a, f)| ArmResult {
+            name: a.name.clone(),
+            protocol: a.report.protocol.clone(),
+            split: a.report.split.clone(),
+            horizon: a.horizon.clone(),
+            cases: f.cases,
+            test_cases: a.report.models.first().map_or([0; N_CLASSES], |m| m.metrics.support),
+            overlap_share: f.overlap_share,
+            models: a.report.models.iter().map(|m| arm_model(m, &a.replicas)).collect(),
+            notes: a.notes.clone(),
+            link: a.link.clone(),
+        })
+        .collect();
+    // Shared events: the test cases (by event / keep window) present in every sweep arm's predictions of
+    // the first model the sweep arms all have.
+    let sweep: Vec<usize> = (0..arms.len()).filter(|&i| arms[i].horizon.is_some()).collect();
+    let mut shared_cases = None;
+    if sweep.len() > 1 {
+        let keys_of = |i: usize| -> BTreeSet<CaseKey> {
+            facts[i].test.values().flat_map(|rows| rows.iter().map(|r| r.0)).collect()
+        };
+        let mut shared = keys_of(sweep[0]);
+        for &i in &sweep[1..] {
+            let k = keys_of(i);
+            shared.retain(|x| k.contains(x));
+        }
+        let mut counts = [0u64; N_CLASSES];
+        if let Some(rows) = facts[sweep[0]].test.values().next() {
+            for r in rows.iter().filter(|r| shared.contains(&r.0)) {
+                counts[usize::from(r.1)] += 1;
+            }
+        }
+        shared_cases = Some(counts);
+        for &i in &sweep {
+            for m in &mut results[i].models {
+                if let Some(rows) = facts[i].test.get(&(m.name.clone(), m.selection.clone())) {
+                    let (truth, pred): (Vec<u8>, Vec<u8>) =
+                        rows.iter().filter(|r| shared.contains(&r.0)).map(|r| (r.1, r.2)).unzip();
+                    if !truth.is_empty() {
+                        m.shared = Some(Metrics::from_labels(&truth, &pred)?);
+                    }
+                }
+            }
+        }
+    }
+    Ok(Comparison {
+        experiment: experiment.to_string(),
+        data_source: data_source.to_string(),
+        seed,
+        arms: results,
+        quoted: paper_rows(),
+        shared_cases,
+    })
+}
+
+impl Comparison {
+    /// The honest results of one model across the sweep arms, in sweep order: (arm, horizon, metrics).
+    pub fn sweep_of(&self, model: &str) -> Vec<(&ArmResult, &ArmModel)> {
+        self.arms
+            .iter()
+            .filter(|a| a.horizon.is_some())
+            .filter_map(|a| a.models.iter().find(|m| m.name == model && !m.flagged).map(|m| (a, m)))
+            .collect()
+    }
+}
+
+/// Whether a result is the authors' selection (for the † mark).
+pub fn is_max_test(m: &ArmModel) -> bool {
+    m.selection == MAX_TEST_OVER_STEPS || m.flagged
+}
+
+/// One arm's own report, written beside the comparison (`arms/<name>/`).
+pub struct ArmReport<'a> {
+    /// Arm name (folder).
+    pub name: &'a str,
+    /// Its store (for the trajectory figures).
+    pub store: &'a Path,
+    /// Its built report.
+    pub built: &'a crate::collect::BuiltReport,
+    /// Extra files of its folder (e.g. its manifest).
+    pub extra: Vec<(&'a str, Vec<u8>)>,
+}
+
+/// Writes the comparison into `dir` atomically: every arm's full report under `arms/<name>/`, the horizon
+/// figure (`figures/horizon.{png,svg}`) for a sweep, `report.md`, `tables.tex`, `comparison.json` and the
+/// `extra` files (the runner's manifest).
+pub fn write_comparison(
+    dir: &Path,
+    comparison: &Comparison,
+    arms: &[ArmReport<'_>],
+    figures: bool,
+    arm_lines: &[(String, Vec<String>)],
+    simulated: bool,
+    extra: &[(&str, Vec<u8>)],
+) -> Result<()> {
+    use crate::error::ReportError;
+    dlc_core::write_dir_atomic(dir, |tmp| -> Result<()> {
+        for a in arms {
+            crate::collect::write_report(&tmp.join(crate::compare::ARMS_DIR).join(a.name), a.store, a.built, figures, &a.extra)?;
+        }
+        let mut figs = Vec::new();
+        let sweep: Vec<&ArmResult> = comparison.arms.iter().filter(|a| a.horizon.is_some()).collect();
+        if figures && !sweep.is_empty() {
+            let labels: Vec<String> =
+                sweep.iter().map(|a| a.horizon.as_ref().map(|h| h.label()).unwrap_or_default()).collect();
+            let series: Vec<crate::figures::HorizonSeries> = crate::render::compare::SWEEP_MODELS
+                .iter()
+                .filter(|m| !comparison.sweep_of(m).is_empty())
+                .map(|&m| {
+                    let at = |a: &ArmResult, f: fn(&Metrics) -> f64| {
+                        a.models.iter().find(|x| x.name == m && !x.flagged).map_or(f64::NAN, |x| f(&x.metrics))
+                    };
+                    crate::figures::HorizonSeries {
+                        model: m.to_string(),
+                        balanced_accuracy: sweep.iter().map(|a| at(a, |x| x.balanced_accuracy)).collect(),
+                        lc_recall: sweep.iter().map(|a| at(a, |x| x.lc_recall)).collect(),
+                    }
+                })
+                .collect();
+            crate::figures::horizon_curves(&tmp.join("figures/horizon"), &labels, &series)?;
+            figs.push(crate::data::Figure {
+                caption: "Balanced accuracy and lane-change recall (test split, honest selection) against where \
+                          the lane-change window ends"
+                    .into(),
+                path: "figures/horizon".into(),
+            });
+        }
+        let write = |name: &str, text: &[u8]| {
+            let path: PathBuf = tmp.join(name);
+            std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
+        };
+        write(
+            "report.md",
+            crate::render::compare::comparison_markdown(comparison, &figs, arm_lines, simulated).as_bytes(),
+        )?;
+        write("tables.tex", crate::render::compare::comparison_latex(comparison, simulated).as_bytes())?;
+        let mut json = serde_json::to_vec_pretty(comparison).map_err(|e| err("comparison.json", e))?;
+        json.push(b'\n');
+        write("comparison.json", &json)?;
+        for (name, bytes) in extra {
+            write(name, bytes)?;
+        }
+        Ok(())
+    })
+}
+
+/// Folder (under the comparison report) of the arms' own reports.
+pub const ARMS_DIR: &str = "arms";

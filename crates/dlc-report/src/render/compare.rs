@@ -1,0 +1,317 @@
+//! The arms' comparison as text: [`comparison_markdown`] (the top of an arm experiment's `report.md`) and
+//! [`comparison_latex`] (its `tables.tex`). One table of model × arm first (the paper's numbers below it,
+//! marked as quoted), then the seeds' spread, the horizon sweep (n per arm, the share of LC windows that
+//! overlap the manoeuvre, the scores on the shared events, the figure), one section per arm with a link to
+//! its full report. Numbers use the same formatting as the single-store report.
+
+use super::{Figure, Format};
+use crate::compare::{ArmModel, ArmResult, Comparison, Spread};
+use crate::metrics::N_CLASSES;
+
+/// Models drawn in the horizon figure and tabulated in the sweep tables, when present.
+pub const SWEEP_MODELS: [&str; 3] = ["dsa_dlc", "dsa_dlc_no_ds", "mobil"];
+
+fn model_cell(f: Format, m: &ArmModel) -> String {
+    format!("{}{}", f.text(&m.display), if m.flagged { f.dagger() } else { "" })
+}
+
+fn ci_of(f: Format, x: f64, ci: Option<(f64, f64)>) -> String {
+    f.ci(x, ci)
+}
+
+fn spread(f: Format, s: &Spread) -> String {
+    let pm = match f {
+        Format::Markdown => "±",
+        Format::Latex => "$\\pm$",
+    };
+    format!("{} {pm} {}", f.num(s.mean, 4), f.num(s.sd, 4))
+}
+
+fn counts(c: &[u64; N_CLASSES]) -> String {
+    format!("{} / {} / {}", c[0], c[1], c[2])
+}
+
+/// The rows of the main comparison table: arm, protocol, split, model, selection, accuracy, recall ×3,
+/// macro-F1, balanced accuracy, test n (keep / left / right).
+fn comparison_rows(f: Format, c: &Comparison) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    for a in c.arms.iter().filter(|a| a.horizon.is_none()) {
+        for m in &a.models {
+            let ci = m.ci.as_ref();
+            rows.push(vec![
+                f.text(&a.name),
+                f.text(&a.protocol),
+                f.text(&a.split),
+                model_cell(f, m),
+                f.text(&m.selection_label),
+                ci_of(f, m.metrics.accuracy, ci.map(|c| c.accuracy)),
+                f.num(m.metrics.recall[0], 4),
+                f.num(m.metrics.recall[1], 4),
+                f.num(m.metrics.recall[2], 4),
+                ci_of(f, m.metrics.macro_f1, ci.map(|c| c.macro_f1)),
+                ci_of(f, m.metrics.balanced_accuracy, ci.map(|c| c.balanced_accuracy)),
+                counts(&m.metrics.support),
+            ]);
+        }
+    }
+    for q in &c.quoted {
+        rows.push(vec![
+            "paper (quoted)".into(),
+            "paper text / authors' code".into(),
+            "random".into(),
+            f.text(&q.model),
+            f.dash().into(),
+            f.num(q.accuracy, 4),
+            f.num(q.recall[0], 4),
+            f.num(q.recall[1], 4),
+            f.num(q.recall[2], 4),
+            f.dash().into(),
+            f.dash().into(),
+            f.text(&q.source),
+        ]);
+    }
+    rows
+}
+
+const COMPARISON_HEADER: [&str; 12] = [
+    "arm",
+    "protocol",
+    "split",
+    "model",
+    "selected by",
+    "accuracy [95% CI]",
+    "recall keep",
+    "recall left",
+    "recall right",
+    "macro-F1 [95% CI]",
+    "balanced acc. [95% CI]",
+    "test n (keep/left/right)",
+];
+
+fn seed_rows(f: Format, c: &Comparison) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    for a in &c.arms {
+        for m in &a.models {
+            if let Some(s) = &m.seeds {
+                rows.push(vec![
+                    f.text(&a.name),
+                    model_cell(f, m),
+                    s.seeds.to_string(),
+                    spread(f, &s.accuracy),
+                    spread(f, &s.macro_f1),
+                    spread(f, &s.balanced_accuracy),
+                    spread(f, &s.lc_recall),
+                ]);
+            }
+        }
+    }
+    rows
+}
+
+const SEED_HEADER: [&str; 7] =
+    ["arm", "model", "seeds", "accuracy", "macro-F1", "balanced acc.", "LC recall"];
+
+fn sweep_arms(c: &Comparison) -> Vec<&ArmResult> {
+    c.arms.iter().filter(|a| a.horizon.is_some()).collect()
+}
+
+fn sweep_model_names(c: &Comparison) -> Vec<&'static str> {
+    SWEEP_MODELS.iter().copied().filter(|m| !c.sweep_of(m).is_empty()).collect()
+}
+
+/// Sweep table: horizon, cases (keep/left/right), test n, overlap share, then per model balanced accuracy
+/// and LC recall (honest selection), all test cases or only the shared ones.
+fn sweep_rows(f: Format, c: &Comparison, shared: bool) -> Vec<Vec<String>> {
+    let models = sweep_model_names(c);
+    sweep_arms(c)
+        .into_iter()
+        .map(|a| {
+            let mut row = vec![
+                a.horizon.as_ref().map(|h| f.text(&h.label())).unwrap_or_default(),
+                counts(&a.cases),
+                counts(&a.test_cases),
+                f.pct(a.overlap_share),
+            ];
+            for name in &models {
+                let m = a.models.iter().find(|m| m.name == *name && !m.flagged);
+                let metrics = m.and_then(|m| if shared { m.shared.as_ref() } else { Some(&m.metrics) });
+                row.push(metrics.map_or(f.dash().into(), |x| f.num(x.balanced_accuracy, 4)));
+                row.push(metrics.map_or(f.dash().into(), |x| f.num(x.lc_recall, 4)));
+            }
+            row
+        })
+        .collect()
+}
+
+fn sweep_header(c: &Comparison) -> Vec<String> {
+    let mut h: Vec<String> = ["LC window ends at", "cases (keep/left/right)", "test n", "LC windows overlapping t_start"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    for m in sweep_model_names(c) {
+        h.push(format!("{m} bal. acc."));
+        h.push(format!("{m} LC recall"));
+    }
+    h
+}
+
+/// Notes printed under the comparison table.
+fn notes(c: &Comparison, simulated: bool) -> Vec<String> {
+    let mut n = vec![
+        "All numbers except the rows marked \"paper (quoted)\" were computed by dlc from the data named above; \
+         the quoted rows are copied from the paper (highD data, its own split) and were not measured here."
+            .to_string(),
+        "\"selected by\" names the rule (and the validation metric) that picked each model's weights; † marks \
+         a result selected on the test split (the authors' max_test_over_steps)."
+            .to_string(),
+    ];
+    if simulated && c.arms.iter().any(|a| a.models.iter().any(|m| m.name == "mobil")) {
+        n.push(
+            "MOBIL has a home advantage on these data: dlc-sim's drivers decide lane changes by MOBIL, so its \
+             rows measure the simulator's own rule, not a baseline's skill on human drivers."
+                .to_string(),
+        );
+    }
+    n
+}
+
+fn md_table(out: &mut String, header: &[String], rows: &[Vec<String>]) {
+    out.push_str(&format!("| {} |\n", header.join(" | ")));
+    out.push_str(&format!("|{}|\n", vec!["---"; header.len()].join("|")));
+    for r in rows {
+        out.push_str(&format!("| {} |\n", r.join(" | ")));
+    }
+    out.push('\n');
+}
+
+fn strings(h: &[&str]) -> Vec<String> {
+    h.iter().map(|s| s.to_string()).collect()
+}
+
+/// The comparison as Markdown; `figures` are the comparison's own figures, `arm_lines` extra lines per arm
+/// (e.g. the leak probe's statement), `simulated` adds the MOBIL note.
+pub fn comparison_markdown(
+    c: &Comparison,
+    figures: &[Figure],
+    arm_lines: &[(String, Vec<String>)],
+    simulated: bool,
+) -> String {
+    let f = Format::Markdown;
+    let mut out = format!("# Experiment report: {} — {} arms compared\n\n", f.text(&c.experiment), c.arms.len());
+    out.push_str(&format!("Data: {}. Seed {}.\n\n", f.text(&c.data_source), c.seed));
+    out.push_str("## Comparison (test split)\n\n");
+    md_table(&mut out, &strings(&COMPARISON_HEADER), &comparison_rows(f, c));
+    for n in notes(c, simulated) {
+        out.push_str(&format!("- {n}\n"));
+    }
+    out.push('\n');
+    let seeds = seed_rows(f, c);
+    if !seeds.is_empty() {
+        out.push_str("## Seeds\n\nMean ± sample standard deviation over the networks' seeds (the split is the \
+                      same for every seed; the table above shows the first seed with its bootstrap interval).\n\n");
+        md_table(&mut out, &strings(&SEED_HEADER), &seeds);
+    }
+    if !sweep_arms(c).is_empty() {
+        out.push_str("## Prediction horizon\n\nEach sweep arm ends the lane-change history window at another \
+                      moment (t_start: detected start of lateral motion; t_cross: lane-marking crossing). \
+                      \"overlapping\" = share of the arm's lane-change windows that end after t_start, i.e. \
+                      already contain the manoeuvre. Scores: honest selection, test split.\n\n");
+        md_table(&mut out, &sweep_header(c), &sweep_rows(f, c, false));
+        if let Some(shared) = c.shared_cases {
+            out.push_str(&format!(
+                "### On the cases every sweep arm shares\n\nOffsets change which events survive (a window \
+                 may start before the track or reach another event), so the rows above score different \
+                 cases. Here every arm is scored on the {} / {} / {} (keep / left / right) test cases that \
+                 all sweep arms have (same lane-change event or keep window).\n\n",
+                shared[0], shared[1], shared[2]
+            ));
+            md_table(&mut out, &sweep_header(c), &sweep_rows(f, c, true));
+        }
+        for fig in figures {
+            out.push_str(&format!("![{}]({}.png)\n\n*{}* ([SVG]({}.svg))\n\n", fig.caption, fig.path, fig.caption, fig.path));
+        }
+    }
+    out.push_str("## Arms\n\n");
+    for a in &c.arms {
+        out.push_str(&format!("### {}\n\n", f.text(&a.name)));
+        out.push_str(&format!(
+            "Protocol {}, {} split; cases {} (keep / left / right), test {}; {} of its lane-change windows \
+             overlap the manoeuvre. Full report: [{}]({}).\n\n",
+            f.text(&a.protocol),
+            f.text(&a.split),
+            counts(&a.cases),
+            counts(&a.test_cases),
+            f.pct(a.overlap_share),
+            a.link,
+            a.link
+        ));
+        for n in &a.notes {
+            out.push_str(&format!("- {}\n", f.text(n)));
+        }
+        if let Some((_, lines)) = arm_lines.iter().find(|(n, _)| n == &a.name) {
+            for l in lines {
+                out.push_str(&format!("- {l}\n"));
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+fn tex_table(out: &mut String, header: &[String], rows: &[Vec<String>], caption: &str, label: &str) {
+    let cols = "l".repeat(header.len());
+    out.push_str(&format!(
+        "\\begin{{table*}}[htbp]\n\\centering\n\\resizebox{{\\textwidth}}{{!}}{{%\n\\begin{{tabular}}{{{cols}}}\n\\toprule\n"
+    ));
+    out.push_str(&format!("{} \\\\\n\\midrule\n", header.join(" & ")));
+    for r in rows {
+        out.push_str(&format!("{} \\\\\n", r.join(" & ")));
+    }
+    out.push_str(&format!(
+        "\\bottomrule\n\\end{{tabular}}}}\n\\caption{{{caption}}}\n\\label{{{label}}}\n\\end{{table*}}\n\n"
+    ));
+}
+
+/// The comparison's tables as LaTeX (booktabs, graphicx for `\resizebox`).
+pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
+    let f = Format::Latex;
+    let esc = |v: Vec<String>| v.into_iter().map(|h| f.text(&h)).collect::<Vec<_>>();
+    let mut out = String::new();
+    let caption = format!(
+        "{}: models by arm on the test split ({}). {}",
+        f.text(&c.experiment),
+        f.text(&c.data_source),
+        notes(c, simulated).iter().map(|n| f.text(n)).collect::<Vec<_>>().join(" ")
+    );
+    tex_table(&mut out, &esc(strings(&COMPARISON_HEADER)), &comparison_rows(f, c), &caption, "tab:arms");
+    let seeds = seed_rows(f, c);
+    if !seeds.is_empty() {
+        tex_table(
+            &mut out,
+            &esc(strings(&SEED_HEADER)),
+            &seeds,
+            "Mean $\\pm$ standard deviation over the networks' seeds (same split).",
+            "tab:seeds",
+        );
+    }
+    if !sweep_arms(c).is_empty() {
+        tex_table(
+            &mut out,
+            &esc(sweep_header(c)),
+            &sweep_rows(f, c, false),
+            "Prediction horizon: where the lane-change window ends, cases, share of windows overlapping the \
+             manoeuvre, and test scores (honest selection).",
+            "tab:horizon",
+        );
+        if c.shared_cases.is_some() {
+            tex_table(
+                &mut out,
+                &esc(sweep_header(c)),
+                &sweep_rows(f, c, true),
+                "Prediction horizon, scored on the test cases every sweep arm shares.",
+                "tab:horizon-shared",
+            );
+        }
+    }
+    out
+}

@@ -1,0 +1,100 @@
+//! Arm experiments end to end: `[[arm]]` variants over one simulated data set, each in its own store that
+//! links the base store's ingested tables; the comparison report's numbers are the arms' `predictions ⋈
+//! cases` recomputed over SQL; a seed replica trains only the networks again.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use crate::run::experiment;
+use crate::util::{csv_rows, ok, s};
+
+/// (model, selection) → confusion counts [real][predicted] of one store's test predictions.
+fn confusion_from_sql(store: &Path) -> BTreeMap<(String, String), [[u64; 3]; 3]> {
+    let q = "SELECT p.model, p.selection, c.label, p.predicted, COUNT(*) AS n FROM predictions p \
+             JOIN cases c ON p.case_id = c.case_id WHERE p.split = 'test' \
+             GROUP BY p.model, p.selection, c.label, p.predicted";
+    let mut out: BTreeMap<(String, String), [[u64; 3]; 3]> = BTreeMap::new();
+    for r in csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", q])) {
+        let (real, pred): (usize, usize) = (r[2].parse().unwrap(), r[3].parse().unwrap());
+        out.entry((r[0].clone(), r[1].clone())).or_default()[real][pred] = r[4].parse().unwrap();
+    }
+    out
+}
+
+fn arm_experiment(dir: &Path) -> std::path::PathBuf {
+    let text = experiment(dir, "paper").replace("duration_s = 120", "duration_s = 240")
+        + "\n[[arm]]\nname = \"paper\"\nseeds = [5, 6]\n\
+           \n[[arm]]\nname = \"authors\"\n[arm.labelling]\nprotocol = \"authors\"\n[arm.features]\nprotocol = \"authors\"\n\
+           [arm.train]\ntest_fraction = 0.3\n";
+    let exp = dir.join("arms.toml");
+    std::fs::write(&exp, text).unwrap();
+    exp
+}
+
+#[test]
+fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
+    let d = tempfile::tempdir().unwrap();
+    let exp = arm_experiment(d.path());
+    let out = ok(&["run", s(&exp)]);
+    assert!(out.contains("arm paper:") && out.contains("arm authors:"), "{out}");
+    let base = d.path().join("store");
+    let report = d.path().join("report");
+    // The base store holds only the ingested tables; each arm links them (no copy of the tracks).
+    let base_manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(base.join("manifest.json")).unwrap()).unwrap();
+    assert!(base_manifest["tables"].get("cases").is_none(), "{base_manifest}");
+    for arm in ["paper", "authors"] {
+        let store = base.join("arms").join(arm);
+        let m: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap()).unwrap();
+        assert_eq!(m["linked"]["tracks"], "../..", "{arm}: {m}");
+        assert!(!store.join("tracks").exists(), "{arm} copied the tracks");
+        let tracks_here = &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))[0][0];
+        let tracks_base = &csv_rows(&ok(&["sql", "--store", s(&base), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))[0][0];
+        assert_eq!(tracks_here, tracks_base);
+    }
+    // The comparison's confusion counts and accuracies are each arm's predictions ⋈ cases.
+    let cmp: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("comparison.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    let arms = cmp["arms"].as_array().unwrap();
+    assert_eq!(arms.len(), 2);
+    for a in arms {
+        let name = a["name"].as_str().unwrap();
+        let from_sql = confusion_from_sql(&base.join("arms").join(name));
+        let models = a["models"].as_array().unwrap();
+        assert_eq!(models.len(), from_sql.len(), "{name}");
+        for m in models {
+            let key = (m["name"].as_str().unwrap().to_string(), m["selection"].as_str().unwrap().to_string());
+            let counts = from_sql[&key];
+            let json: [[u64; 3]; 3] = serde_json::from_value(m["metrics"]["confusion"].clone()).unwrap();
+            assert_eq!(json, counts, "{name} {key:?}");
+            let n: u64 = counts.iter().flatten().sum();
+            let acc = (0..3).map(|k| counts[k][k]).sum::<u64>() as f64 / n as f64;
+            assert!((m["metrics"]["accuracy"].as_f64().unwrap() - acc).abs() < 1e-12);
+            // balanced accuracy: mean recall over the classes present
+            let present: Vec<usize> = (0..3).filter(|&k| counts[k].iter().sum::<u64>() > 0).collect();
+            let bal = present.iter().map(|&k| counts[k][k] as f64 / counts[k].iter().sum::<u64>() as f64).sum::<f64>()
+                / present.len() as f64;
+            assert!((m["metrics"]["balanced_accuracy"].as_f64().unwrap() - bal).abs() < 1e-12);
+            assert!(md.contains(&format!("{acc:.4}")), "report.md lacks {name} {key:?} accuracy {acc:.4}");
+        }
+        // each arm has its own full report beside the comparison
+        assert!(report.join("arms").join(name).join("report.md").is_file());
+    }
+    // The quoted paper row is marked as quoted.
+    assert!(md.contains("paper (quoted)") && md.contains("0.9866"), "{md}");
+    // The paper arm's second seed retrained only the network, on the arm's own labels and features.
+    let replica = base.join("arms").join("paper.seed-6");
+    let rows = confusion_from_sql(&replica);
+    assert_eq!(rows.keys().map(|k| k.0.as_str()).collect::<Vec<_>>(), vec!["dsa_dlc_no_ds"]);
+    let paper = &arms[0]["models"].as_array().unwrap().iter().find(|m| m["name"] == "dsa_dlc_no_ds").unwrap()["seeds"];
+    assert_eq!(paper["seeds"], 2, "{paper}");
+    assert!(md.contains("## Seeds"));
+    // A rerun changes nothing and is skipped stage by stage.
+    let again = ok(&["run", s(&exp)]);
+    assert!(again.contains("train [paper]: unchanged") && again.contains("train [paper seed 6]: unchanged"), "{again}");
+    let cmp2: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report.join("comparison.json")).unwrap()).unwrap();
+    assert_eq!(cmp, cmp2);
+}
