@@ -58,6 +58,24 @@ fn labels_match_the_simulators_ground_truth() {
          OR c.window_start_frame < m.initialFrame OR c.window_end_frame > m.finalFrame",
     ]));
     assert_eq!(bad[0][0], "0");
+    // Lane-change cases name their event (t_start, t_cross frames) and where the window ends relative to it:
+    // 1 s before t_start at 25 Hz, never overlapping the manoeuvre; lane keeps have nulls there.
+    let sql = |q: &str| csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]));
+    let lc = sql(
+        "SELECT COUNT(*), SUM(CASE WHEN c.start_frame = e.start_frame AND c.cross_frame = e.cross_frame \
+         AND c.window_end_frame = e.decision_frame AND abs(c.window_end_from_start_s + 1.0) < 1e-9 \
+         AND abs(c.window_end_from_cross_s - (c.window_end_frame - e.cross_frame) / 25.0) < 1e-9 \
+         AND NOT c.overlaps_manoeuvre THEN 1 ELSE 0 END) \
+         FROM cases c JOIN events e ON c.event_id = e.event_id",
+    );
+    assert!(lc[0][0].parse::<u64>().unwrap() > 10, "{lc:?}");
+    assert_eq!(lc[0][0], lc[0][1], "every lane-change case's horizon facts agree with its event");
+    let keeps = sql(
+        "SELECT COUNT(*) FROM cases WHERE event_id IS NULL AND (start_frame IS NOT NULL OR cross_frame IS NOT NULL \
+         OR window_end_from_start_s IS NOT NULL OR window_end_from_cross_s IS NOT NULL \
+         OR overlaps_manoeuvre IS NOT NULL)",
+    );
+    assert_eq!(keeps[0][0], "0");
 }
 
 #[test]

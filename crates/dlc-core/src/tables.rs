@@ -42,6 +42,17 @@ pub mod cases {
     pub const DRIVING_DIRECTION: &str = "driving_direction";
     /// highD laneId at the window's end.
     pub const LANE_ID: &str = "lane_id";
+    /// The event's t_start as a frame (null for lane keeps).
+    pub const START_FRAME: &str = "start_frame";
+    /// The event's t_cross (first frame in the new lane; null for lane keeps). With `recording_id` and
+    /// `track_id` it names the event independently of the horizon (and of `event_id` numbering).
+    pub const CROSS_FRAME: &str = "cross_frame";
+    /// (window_end_frame − start_frame) / frameRate in seconds (null for lane keeps).
+    pub const WINDOW_END_FROM_START_S: &str = "window_end_from_start_s";
+    /// (window_end_frame − cross_frame) / frameRate in seconds (null for lane keeps).
+    pub const WINDOW_END_FROM_CROSS_S: &str = "window_end_from_cross_s";
+    /// The window's last frame is after t_start (null for lane keeps).
+    pub const OVERLAPS_MANOEUVRE: &str = "overlaps_manoeuvre";
 }
 
 /// The simulator's ground truth file `NN_laneChanges.csv`: written by `dlc-sim`, read by labelling's

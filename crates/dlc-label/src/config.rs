@@ -19,6 +19,55 @@ pub enum KeepWindows {
     One,
 }
 
+/// What the end of a lane change's history window is measured from (SPEC §2, prediction horizon).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HorizonAnchor {
+    /// The detected t_start (the paper: the window ends t_react before it).
+    Start,
+    /// t_cross, the first frame in the new lane (the authors' code: the window ends 52 frames before it).
+    Cross,
+}
+
+impl HorizonAnchor {
+    /// Name as written in configs.
+    pub fn name(self) -> &'static str {
+        match self {
+            HorizonAnchor::Start => "start",
+            HorizonAnchor::Cross => "cross",
+        }
+    }
+
+    /// The offset (s) used when `horizon_offset_s` is not given: the paper's −t_react (−1 s) from `start`,
+    /// the authors' −52 frames at 25 Hz (−2.08 s) from `cross`.
+    pub fn default_offset_s(self) -> f64 {
+        match self {
+            HorizonAnchor::Start => PAPER_HORIZON_OFFSET_S,
+            HorizonAnchor::Cross => AUTHORS_HORIZON_OFFSET_S,
+        }
+    }
+}
+
+/// The paper's window end relative to t_start (s): −t_react.
+pub const PAPER_HORIZON_OFFSET_S: f64 = -1.0;
+/// The authors' window end relative to t_cross (s): `cross_row − 1 − 51` = t_cross − 52 frames at 25 Hz.
+pub const AUTHORS_HORIZON_OFFSET_S: f64 = -2.08;
+/// The authors' lane-keep window starts 100 frames (4 s at 25 Hz) after the track's first frame (frames 101–150).
+pub const AUTHORS_KEEP_START_S: f64 = 4.0;
+/// The authors' lane-keep tracks keep their lane over their first 301 frames (12.04 s at 25 Hz).
+pub const AUTHORS_KEEP_STABLE_S: f64 = 12.04;
+/// Largest |horizon_offset_s| accepted (s).
+pub const MAX_HORIZON_OFFSET_S: f64 = 30.0;
+
+/// Where the history window of a lane change ends: `anchor` + `offset_s` (the window's last frame).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Horizon {
+    /// What the offset is measured from.
+    pub anchor: HorizonAnchor,
+    /// Signed seconds; negative = before the anchor.
+    pub offset_s: f64,
+}
+
 /// `[labelling]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -33,8 +82,14 @@ pub struct LabelConfig {
     pub start_max_s: f64,
     /// Latest t_start before t_cross (s): t_start is clamped to `t_cross − start_min_s`.
     pub start_min_s: f64,
-    /// Reaction time between decision and t_start (s).
-    pub t_react: f64,
+    /// Deprecated alias: `t_react = x` is `horizon_anchor = "start"`, `horizon_offset_s = −x` (reaction time
+    /// between decision and t_start, s). Not allowed together with the horizon keys.
+    pub t_react: Option<f64>,
+    /// What the LC window end is measured from; default `start` for `paper`, `cross` for `authors`.
+    pub horizon_anchor: Option<HorizonAnchor>,
+    /// LC window end relative to the anchor (signed s, positive = after it); default −1 s from `start`,
+    /// −2.08 s from `cross`.
+    pub horizon_offset_s: Option<f64>,
     /// History window length (s).
     pub window_s: f64,
     /// A lane-keep track must be visible longer than this (s).
@@ -47,6 +102,8 @@ pub struct LabelConfig {
     pub merge_lanes: BTreeMap<String, Vec<i32>>,
     /// Recordings to label (`"1-57"`); default all (`authors`: 1–57).
     pub recordings: Option<String>,
+    /// Keep one in `keep_every` lane-keep windows of each recording (in track and window order); 1 = all.
+    pub keep_every: u32,
 }
 
 impl Default for LabelConfig {
@@ -57,13 +114,16 @@ impl Default for LabelConfig {
             v_lat_start: 0.1,
             start_max_s: 8.0,
             start_min_s: 0.5,
-            t_react: 1.0,
+            t_react: None,
+            horizon_anchor: None,
+            horizon_offset_s: None,
             window_s: 2.0,
             keep_min_s: 12.0,
             keep_windows: None,
             drop_incomplete_end: true,
             merge_lanes: BTreeMap::new(),
             recordings: None,
+            keep_every: 1,
         }
     }
 }
@@ -84,13 +144,39 @@ impl LabelConfig {
             ("v_lat_start", self.v_lat_start, 0.0, 5.0),
             ("start_max_s", self.start_max_s, 0.0, 60.0),
             ("start_min_s", self.start_min_s, 0.0, 60.0),
-            ("t_react", self.t_react, 0.0, 10.0),
             ("window_s", self.window_s, 0.01, 60.0),
             ("keep_min_s", self.keep_min_s, 0.0, 3600.0),
         ] {
             if !v.is_finite() || v < lo || v > hi {
                 return bad(key, format!("expected a number in {lo}..={hi}, found {v}"));
             }
+        }
+        if let Some(t) = self.t_react {
+            if !t.is_finite() || !(0.0..=10.0).contains(&t) {
+                return bad("t_react", format!("expected a number in 0..=10, found {t}"));
+            }
+            if self.horizon_anchor.is_some() || self.horizon_offset_s.is_some() {
+                return bad(
+                    "t_react",
+                    "is a deprecated alias of horizon_anchor = \"start\", horizon_offset_s = −t_react; \
+                     give either t_react or the horizon keys, not both"
+                        .into(),
+                );
+            }
+        }
+        if let Some(o) = self.horizon_offset_s
+            && (!o.is_finite() || o.abs() > MAX_HORIZON_OFFSET_S)
+        {
+            return bad(
+                "horizon_offset_s",
+                format!(
+                    "expected signed seconds in -{MAX_HORIZON_OFFSET_S}..={MAX_HORIZON_OFFSET_S} (window end \
+                     relative to the anchor), found {o}"
+                ),
+            );
+        }
+        if self.keep_every == 0 {
+            return bad("keep_every", "expected 1 (every lane-keep window) or more, found 0".into());
         }
         if self.start_min_s > self.start_max_s {
             return bad(
@@ -116,6 +202,19 @@ impl LabelConfig {
             Protocol::Paper => KeepWindows::All,
             Protocol::Authors => KeepWindows::One,
         })
+    }
+
+    /// The prediction horizon after the alias and protocol defaults: `t_react = x` → start, −x; else the given
+    /// anchor (default `start` for `paper`, `cross` for `authors`) and offset (default of the anchor).
+    pub fn horizon(&self) -> Horizon {
+        if let Some(t) = self.t_react {
+            return Horizon { anchor: HorizonAnchor::Start, offset_s: -t };
+        }
+        let anchor = self.horizon_anchor.unwrap_or(match self.protocol {
+            Protocol::Paper => HorizonAnchor::Start,
+            Protocol::Authors => HorizonAnchor::Cross,
+        });
+        Horizon { anchor, offset_s: self.horizon_offset_s.unwrap_or(anchor.default_offset_s()) }
     }
 
     /// Recording selection after protocol defaults.
@@ -145,10 +244,8 @@ mod tests {
     #[test]
     fn defaults_are_the_specs_and_bad_keys_are_named() {
         let c = LabelConfig::default();
-        assert_eq!(
-            (c.smooth_s, c.v_lat_start, c.t_react, c.window_s, c.keep_min_s),
-            (0.4, 0.1, 1.0, 2.0, 12.0)
-        );
+        assert_eq!((c.smooth_s, c.v_lat_start, c.window_s, c.keep_min_s), (0.4, 0.1, 2.0, 12.0));
+        assert_eq!(c.horizon(), Horizon { anchor: HorizonAnchor::Start, offset_s: -1.0 });
         assert_eq!(c.keep_windows(), KeepWindows::All);
         let a = LabelConfig::from_toml_str("protocol = \"authors\"").unwrap();
         assert_eq!((a.keep_windows(), a.recording_selection()), (KeepWindows::One, Some("1-57".into())));
@@ -156,5 +253,34 @@ mod tests {
             LabelConfig::from_toml_str("t_react = -1").unwrap_err().to_string().contains("labelling.t_react")
         );
         assert!(LabelConfig::from_toml_str("smoth_s = 1").unwrap_err().to_string().contains("smoth_s"));
+    }
+
+    #[test]
+    fn horizon_resolves_alias_protocol_and_anchor_defaults() {
+        let h = |toml: &str| LabelConfig::from_toml_str(toml).unwrap().horizon();
+        let (start, cross) = (HorizonAnchor::Start, HorizonAnchor::Cross);
+        assert_eq!(h("protocol = \"authors\""), Horizon { anchor: cross, offset_s: -2.08 });
+        assert_eq!(h("t_react = 0.5"), Horizon { anchor: start, offset_s: -0.5 });
+        assert_eq!(h("horizon_offset_s = 0.5"), Horizon { anchor: start, offset_s: 0.5 });
+        assert_eq!(h("horizon_anchor = \"cross\""), Horizon { anchor: cross, offset_s: -2.08 });
+        assert_eq!(
+            h("protocol = \"authors\"\nhorizon_anchor = \"start\"\nhorizon_offset_s = -2"),
+            Horizon { anchor: start, offset_s: -2.0 }
+        );
+    }
+
+    #[test]
+    fn bad_horizon_and_keep_every_keys_are_named() {
+        let err = |toml: &str| LabelConfig::from_toml_str(toml).unwrap_err().to_string();
+        let both = err("t_react = 1\nhorizon_offset_s = -1");
+        assert!(both.starts_with("labelling.t_react: ") && both.contains("not both"), "{both}");
+        assert!(err("horizon_offset_s = 31").starts_with("labelling.horizon_offset_s: "));
+        assert!(err("horizon_offset_s = nan").starts_with("labelling.horizon_offset_s: "));
+        assert!(err("horizon_anchor = \"end\"").contains("horizon_anchor"));
+        assert!(err("keep_every = 0").starts_with("labelling.keep_every: "));
+        assert!(err("keep_every = -1").contains("keep_every"));
+        let issues = dlc_core::Check::check(&LabelConfig { keep_every: 0, ..LabelConfig::default() });
+        assert_eq!(issues.len(), 1);
+        assert_eq!(issues[0].key, "keep_every");
     }
 }

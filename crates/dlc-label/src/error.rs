@@ -43,6 +43,14 @@ pub enum LabelError {
         /// What is wrong.
         message: String,
     },
+    /// A recording's frameRate is missing or not a positive number (every row count is derived from it).
+    #[error("recording {recording}: {message}")]
+    FrameRate {
+        /// The recording.
+        recording: u32,
+        /// What is wrong, naming the file when there is one.
+        message: String,
+    },
     /// A filesystem operation failed.
     #[error("{op} {path}: {source}")]
     Io {

@@ -6,7 +6,12 @@ use std::fmt;
 
 use serde::{Deserialize, Serialize};
 
+use crate::config::Horizon;
 use crate::truth::TruthComparison;
+
+fn one() -> u32 {
+    1
+}
 
 /// Counts of one recording (also stored in its partition, so unchanged recordings need no relabelling).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -19,6 +24,9 @@ pub struct RecordingCounts {
     pub drops: BTreeMap<String, u64>,
     /// t_start − t_cross of DLC events (s).
     pub start_offsets_s: Vec<f64>,
+    /// Lane-keep windows left out by `keep_every` (not in `cases`).
+    #[serde(default)]
+    pub keep_windows_skipped: u64,
 }
 
 impl RecordingCounts {
@@ -32,6 +40,7 @@ impl RecordingCounts {
             }
         }
         self.start_offsets_s.extend_from_slice(&o.start_offsets_s);
+        self.keep_windows_skipped += o.keep_windows_skipped;
     }
 }
 
@@ -42,6 +51,15 @@ pub use dlc_core::Quantiles;
 pub struct LabellingFile {
     /// Protocol name.
     pub protocol: String,
+    /// Where lane-change windows end (anchor and offset after defaults; absent in files written before it).
+    #[serde(default)]
+    pub horizon: Option<Horizon>,
+    /// One in `keep_every` lane-keep windows was kept (1 = all).
+    #[serde(default = "one")]
+    pub keep_every: u32,
+    /// Lane-keep windows left out by `keep_every`.
+    #[serde(default)]
+    pub keep_windows_skipped: u64,
     /// Recordings labelled.
     pub recordings: Vec<u32>,
     /// Events by kind and direction.
@@ -60,6 +78,9 @@ impl From<&LabellingReport> for LabellingFile {
     fn from(r: &LabellingReport) -> Self {
         LabellingFile {
             protocol: r.protocol.clone(),
+            horizon: r.horizon,
+            keep_every: r.keep_every,
+            keep_windows_skipped: r.totals.keep_windows_skipped,
             recordings: r.recordings.clone(),
             events: r.totals.events.clone(),
             cases: r.totals.cases.clone(),
@@ -75,6 +96,12 @@ impl From<&LabellingReport> for LabellingFile {
 pub struct LabellingReport {
     /// Protocol name.
     pub protocol: String,
+    /// Where lane-change windows end (anchor and offset after defaults).
+    #[serde(default)]
+    pub horizon: Option<Horizon>,
+    /// One in `keep_every` lane-keep windows was kept (1 = all).
+    #[serde(default = "one")]
+    pub keep_every: u32,
     /// Recordings labelled.
     pub recordings: Vec<u32>,
     /// Recordings recomputed (the rest were unchanged).
@@ -109,6 +136,16 @@ impl fmt::Display for LabellingReport {
         };
         writeln!(f, "events: {} ({})", sum(&t.events), show(&t.events))?;
         writeln!(f, "cases:  {} ({})", sum(&t.cases), show(&t.cases))?;
+        if let Some(h) = &self.horizon {
+            writeln!(f, "lane-change windows end at t_{} {:+.2} s", h.anchor.name(), h.offset_s)?;
+        }
+        if self.keep_every > 1 {
+            writeln!(
+                f,
+                "lane-keep windows: one in {} kept ({} left out)",
+                self.keep_every, t.keep_windows_skipped
+            )?;
+        }
         writeln!(f, "drops:  {} ({})", sum(&t.drops), show(&t.drops))?;
         let q = &self.start_offset_s;
         writeln!(

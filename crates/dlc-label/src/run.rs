@@ -10,9 +10,11 @@ use dlc_highd::load::{SeriesColumn, load_recording, stored_recording_ids};
 use dlc_store::{Generations, PartitionCommit, StageInputs, Store, lineage, write_parquet_file};
 use rayon::prelude::*;
 
-use crate::cases::{WindowRules, decision_row, keep_windows, lane_change_window};
+use crate::cases::{
+    WindowRules, decision_row, horizon_facts, keep_window_kept, keep_windows, lane_change_window,
+};
 use crate::config::LabelConfig;
-use crate::error::Result;
+use crate::error::{LabelError, Result};
 use crate::events::{EventKind, Timing, detect_events};
 use crate::report::{LabellingReport, RecordingCounts};
 use crate::schema::{
@@ -35,9 +37,24 @@ pub struct RecordingLabels {
     pub counts: RecordingCounts,
 }
 
-/// Labels one loaded recording (pure apart from the data it is given).
-pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig) -> RecordingLabels {
-    let fr = rec.frame_rate;
+/// The frame rate of recording `id` if it is a usable one (finite, positive), else an error naming `source`.
+pub fn checked_frame_rate(id: u32, frame_rate: f64, source: &str) -> Result<f64> {
+    if frame_rate.is_finite() && frame_rate > 0.0 {
+        Ok(frame_rate)
+    } else {
+        Err(LabelError::FrameRate {
+            recording: id,
+            message: format!(
+                "frameRate {frame_rate} in {source} is not a positive number of frames per second"
+            ),
+        })
+    }
+}
+
+/// Labels one loaded recording (pure apart from the data it is given). Every row count comes from the
+/// recording's frame rate; a missing or non-positive one is an error.
+pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig) -> Result<RecordingLabels> {
+    let fr = checked_frame_rate(rec.id, rec.frame_rate, "the loaded recording")?;
     let frames = |s: f64| cfg.frames(s, fr).max(0) as usize;
     let timing = Timing {
         smooth_half: frames(cfg.smooth_s) / 2,
@@ -45,14 +62,8 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
         min_rows: frames(cfg.start_min_s),
         max_rows: frames(cfg.start_max_s),
     };
-    let rules = WindowRules {
-        protocol: cfg.protocol,
-        window_rows: frames(cfg.window_s).max(1),
-        react_rows: frames(cfg.t_react),
-        drop_incomplete_end: cfg.drop_incomplete_end,
-        keep_min_rows: frames(cfg.keep_min_s),
-        keep_windows: cfg.keep_windows(),
-    };
+    let rules = WindowRules::new(cfg, fr);
+    let mut keep_seen = 0usize;
     let layout = match cfg.merge_lanes.get(&rec.id.to_string()) {
         Some(lanes) => rec.layout.clone().with_acceleration_lanes(lanes.clone()),
         None => rec.layout.clone(),
@@ -73,6 +84,7 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
             let window = lane_change_window(&events, k, &t.lane, &rules);
             let status = match window {
                 Ok((ws, we)) => {
+                    let h = horizon_facts(we, e, fr);
                     out.cases.push(CaseRecord {
                         case_id: 0,
                         recording_id: rid,
@@ -84,6 +96,11 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
                         event_id: Some(event_id),
                         driving_direction: i32::from(t.driving_direction),
                         lane_id: t.lane[we],
+                        start_frame: Some(frame(e.start_row)),
+                        cross_frame: Some(frame(e.cross_row)),
+                        window_end_from_start_s: Some(h.end_from_start_s),
+                        window_end_from_cross_s: Some(h.end_from_cross_s),
+                        overlaps_manoeuvre: Some(h.overlaps_manoeuvre),
                     });
                     *out.counts.cases.entry(e.direction.name().to_string()).or_default() += 1;
                     "case".to_string()
@@ -121,6 +138,11 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
             });
         }
         for (ws, we) in keep_windows(&t.lane, !events.is_empty(), &rules) {
+            keep_seen += 1;
+            if !keep_window_kept(keep_seen - 1, cfg.keep_every) {
+                out.counts.keep_windows_skipped += 1;
+                continue;
+            }
             out.cases.push(CaseRecord {
                 case_id: 0,
                 recording_id: rid,
@@ -132,6 +154,11 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
                 event_id: None,
                 driving_direction: i32::from(t.driving_direction),
                 lane_id: t.lane[we],
+                start_frame: None,
+                cross_frame: None,
+                window_end_from_start_s: None,
+                window_end_from_cross_s: None,
+                overlaps_manoeuvre: None,
             });
             *out.counts.cases.entry("keep".to_string()).or_default() += 1;
         }
@@ -140,7 +167,7 @@ pub fn label_recording(rec: &dlc_highd::load::LoadedRecording, cfg: &LabelConfig
     for (n, c) in out.cases.iter_mut().enumerate() {
         c.case_id = rid as i64 * ID_STRIDE + n as i64;
     }
-    out
+    Ok(out)
 }
 
 /// Labels the store at `store_dir`; with `truth_dir`, compares events with `NN_laneChanges.csv` files there.
@@ -203,7 +230,7 @@ pub fn label_store(
                 drop(s);
                 load_recording(&Store::open_read(&root)?, id, &[SeriesColumn::VLat])?
             };
-            let labels = label_recording(&rec, cfg);
+            let labels = label_recording(&rec, cfg)?;
             let (tmp_e, tmp_c) = {
                 let s = store.lock().map_err(|_| poisoned())?;
                 (s.tmp_path(EVENTS), s.tmp_path(CASES))
@@ -248,13 +275,18 @@ pub fn label_store(
                 changes.extend(read_truth(dir, *id)?.unwrap_or_default());
             }
             let s = store.lock().map_err(|_| poisoned())?;
-            let fr = ids.first().map(|id| frame_rate_of(&s, *id)).transpose()?.unwrap_or(25.0);
-            Some(compare_with_truth(&all_events, &changes, fr))
+            let mut rates = std::collections::BTreeMap::new();
+            for id in &ids {
+                rates.insert(*id, frame_rate_of(&s, *id)?);
+            }
+            Some(compare_with_truth(&all_events, &changes, &rates)?)
         }
         None => None,
     };
     let report = LabellingReport {
         protocol: cfg.protocol.name().into(),
+        horizon: Some(cfg.horizon()),
+        keep_every: cfg.keep_every,
         recordings: ids,
         relabelled,
         reasons,
@@ -271,17 +303,21 @@ pub fn label_store(
 
 /// Version of the labelling stage, recorded in each partition's lineage: bump it when the events or cases
 /// labelled from the same tracks and config change, so stores written before are relabelled.
-pub const LABEL_STAGE_VERSION: u32 = 2;
+pub const LABEL_STAGE_VERSION: u32 = 3;
 /// Stage name in lineage records.
 pub const LABEL_STAGE: &str = "label";
 
 /// The lineage of recording `id`'s `events` and `cases` partitions: the stage version, what of the labelling
 /// config decides this recording's labels (not the recording selection, not other recordings' merge lanes;
-/// the keep-window mode resolved) and the generation of the recording's `tracks` partition.
+/// the keep-window mode and the horizon resolved) and the generation of the recording's `tracks` partition.
 pub fn partition_lineage(store: &Store, id: u32, cfg: &LabelConfig) -> StageInputs {
     let mut content = cfg.clone();
     content.recordings = None;
     content.keep_windows = Some(cfg.keep_windows());
+    // The horizon resolved: `t_react = 1` and the default, or the alias and its spelled-out keys, label alike.
+    let horizon = cfg.horizon();
+    (content.t_react, content.horizon_anchor, content.horizon_offset_s) =
+        (None, Some(horizon.anchor), Some(horizon.offset_s));
     content.merge_lanes.retain(|k, _| k.parse::<u32>().ok() == Some(id));
     let key = format!("{id:02}");
     let mut inputs = Generations::new();
@@ -291,22 +327,28 @@ pub fn partition_lineage(store: &Store, id: u32, cfg: &LabelConfig) -> StageInpu
     StageInputs::new(LABEL_STAGE, LABEL_STAGE_VERSION, &content, inputs)
 }
 
+/// The frameRate of recording `id` from the store's `recordings` table: an error naming the recording (and the
+/// file) when it is missing or not positive — never an assumed 25.
 fn frame_rate_of(store: &Store, id: u32) -> Result<f64> {
-    let files = store
-        .partition_files(dlc_highd::columns::tables::RECORDINGS, &format!("{id:02}"))
-        .unwrap_or_default();
-    for f in files {
-        for b in dlc_store::read_parquet_columns(&f, Some(&["frameRate"]))? {
+    let table = dlc_highd::columns::tables::RECORDINGS;
+    let files = store.partition_files(table, &format!("{id:02}")).unwrap_or_default();
+    for f in &files {
+        for b in dlc_store::read_parquet_columns(f, Some(&["frameRate"]))? {
             if let Some(a) = b.column(0).as_any().downcast_ref::<arrow::array::Int32Array>()
                 && !a.is_empty()
+                && arrow::array::Array::is_valid(a, 0)
             {
-                return Ok(f64::from(a.value(0)));
+                return checked_frame_rate(id, f64::from(a.value(0)), &f.display().to_string());
             }
         }
     }
-    Ok(25.0)
+    let message = match files.first() {
+        Some(f) => format!("{} has no frameRate value", f.display()),
+        None => format!("the store has no `{table}` partition of this recording (run `dlc ingest` first)"),
+    };
+    Err(LabelError::FrameRate { recording: id, message })
 }
 
-fn poisoned() -> crate::error::LabelError {
-    crate::error::LabelError::ConfigParse("internal lock poisoned by an earlier failure".into())
+fn poisoned() -> LabelError {
+    LabelError::ConfigParse("internal lock poisoned by an earlier failure".into())
 }

@@ -78,6 +78,16 @@ pub struct CaseRecord {
     pub driving_direction: i32,
     /// laneId at the window's last frame.
     pub lane_id: i32,
+    /// Lane changes: the event's t_start frame.
+    pub start_frame: Option<i32>,
+    /// Lane changes: the event's t_cross frame (with recording and track, the horizon-independent event key).
+    pub cross_frame: Option<i32>,
+    /// Lane changes: window end − t_start (s).
+    pub window_end_from_start_s: Option<f64>,
+    /// Lane changes: window end − t_cross (s).
+    pub window_end_from_cross_s: Option<f64>,
+    /// Lane changes: the window ends after t_start.
+    pub overlaps_manoeuvre: Option<bool>,
 }
 
 /// Schema of `events`.
@@ -121,6 +131,11 @@ pub fn cases_schema() -> SchemaRef {
         Field::new(case_col::EVENT_ID, DataType::Int64, true),
         i(case_col::DRIVING_DIRECTION),
         i(case_col::LANE_ID),
+        Field::new(case_col::START_FRAME, DataType::Int32, true),
+        Field::new(case_col::CROSS_FRAME, DataType::Int32, true),
+        Field::new(case_col::WINDOW_END_FROM_START_S, DataType::Float64, true),
+        Field::new(case_col::WINDOW_END_FROM_CROSS_S, DataType::Float64, true),
+        Field::new(case_col::OVERLAPS_MANOEUVRE, DataType::Boolean, true),
     ]))
 }
 
@@ -231,8 +246,18 @@ pub fn cases_batch(rows: &[CaseRecord]) -> Result<RecordBatch> {
         Arc::new(Int64Array::from(rows.iter().map(|r| r.event_id).collect::<Vec<_>>())),
         ints(rows, |r| r.driving_direction),
         ints(rows, |r| r.lane_id),
+        Arc::new(Int32Array::from(rows.iter().map(|r| r.start_frame).collect::<Vec<_>>())),
+        Arc::new(Int32Array::from(rows.iter().map(|r| r.cross_frame).collect::<Vec<_>>())),
+        Arc::new(Float64Array::from(rows.iter().map(|r| r.window_end_from_start_s).collect::<Vec<_>>())),
+        Arc::new(Float64Array::from(rows.iter().map(|r| r.window_end_from_cross_s).collect::<Vec<_>>())),
+        Arc::new(BooleanArray::from(rows.iter().map(|r| r.overlaps_manoeuvre).collect::<Vec<_>>())),
     ];
     Ok(RecordBatch::try_new(cases_schema(), cols)?)
+}
+
+/// Row `r` of a nullable column through its `value` accessor.
+fn opt<A: Array, T>(a: &A, r: usize, value: impl Fn(&A, usize) -> T) -> Option<T> {
+    if a.is_null(r) { None } else { Some(value(a, r)) }
 }
 
 /// Reads `cases` rows back from partition files.
@@ -255,6 +280,12 @@ pub fn read_cases(files: &[std::path::PathBuf]) -> Result<Vec<CaseRecord>> {
             );
             let (ev, dd, lane) =
                 (i64c(case_col::EVENT_ID)?, i32c(case_col::DRIVING_DIRECTION)?, i32c(case_col::LANE_ID)?);
+            let (sf, cf) = (i32c(case_col::START_FRAME)?, i32c(case_col::CROSS_FRAME)?);
+            let (fs, fc) = (
+                typed::<Float64Array>(&b, case_col::WINDOW_END_FROM_START_S, f)?,
+                typed::<Float64Array>(&b, case_col::WINDOW_END_FROM_CROSS_S, f)?,
+            );
+            let ov = typed::<BooleanArray>(&b, case_col::OVERLAPS_MANOEUVRE, f)?;
             for r in 0..b.num_rows() {
                 out.push(CaseRecord {
                     case_id: id.value(r),
@@ -264,9 +295,14 @@ pub fn read_cases(files: &[std::path::PathBuf]) -> Result<Vec<CaseRecord>> {
                     window_start_frame: ws.value(r),
                     window_end_frame: we.value(r),
                     decision_frame: df.value(r),
-                    event_id: if ev.is_null(r) { None } else { Some(ev.value(r)) },
+                    event_id: opt(ev, r, Int64Array::value),
                     driving_direction: dd.value(r),
                     lane_id: lane.value(r),
+                    start_frame: opt(sf, r, Int32Array::value),
+                    cross_frame: opt(cf, r, Int32Array::value),
+                    window_end_from_start_s: opt(fs, r, Float64Array::value),
+                    window_end_from_cross_s: opt(fc, r, Float64Array::value),
+                    overlaps_manoeuvre: opt(ov, r, BooleanArray::value),
                 });
             }
         }

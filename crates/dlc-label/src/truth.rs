@@ -1,7 +1,7 @@
 //! Comparison of detected events with the simulator's ground truth (`NN_laneChanges.csv`): recall, precision,
 //! DLC/MLC and left/right agreement, and the t_start error.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::Path;
 
@@ -141,8 +141,13 @@ impl fmt::Display for TruthComparison {
     }
 }
 
-/// Compares `events` with `truth` at `frame_rate`.
-pub fn compare_with_truth(events: &[EventRecord], truth: &[TruthChange], frame_rate: f64) -> TruthComparison {
+/// Compares `events` with `truth`; t_start errors are converted to seconds with each recording's frame rate
+/// from `frame_rates` (an error names a matched recording without one).
+pub fn compare_with_truth(
+    events: &[EventRecord],
+    truth: &[TruthChange],
+    frame_rates: &BTreeMap<u32, f64>,
+) -> Result<TruthComparison> {
     let by_key: HashMap<(u32, i32, i32), &EventRecord> =
         events.iter().map(|e| ((e.recording_id as u32, e.track_id, e.cross_frame), e)).collect();
     let (mut matched, mut kind_ok, mut dir_ok, mut unobservable) = (0usize, 0usize, 0usize, 0usize);
@@ -156,12 +161,16 @@ pub fn compare_with_truth(events: &[EventRecord], truth: &[TruthChange], frame_r
         if t.start_frame < e.track_first_frame {
             unobservable += 1;
         } else {
+            let frame_rate = frame_rates.get(&t.recording).copied().ok_or_else(|| LabelError::FrameRate {
+                recording: t.recording,
+                message: "no frameRate known for the ground-truth comparison".into(),
+            })?;
             errors.push(f64::from((e.start_frame - t.start_frame).abs()) / frame_rate);
         }
     }
     let share = |n: usize, d: usize| if d == 0 { f64::NAN } else { n as f64 / d as f64 };
     let q = quantiles(&errors);
-    TruthComparison {
+    Ok(TruthComparison {
         truth: truth.len(),
         detected: events.len(),
         matched,
@@ -171,5 +180,61 @@ pub fn compare_with_truth(events: &[EventRecord], truth: &[TruthChange], frame_r
         direction_agreement: share(dir_ok, matched),
         start_error_s: q,
         start_unobservable: unobservable,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn event(recording: i32, track: i32, start: i32, cross: i32) -> EventRecord {
+        EventRecord {
+            recording_id: recording,
+            track_id: track,
+            event_id: i64::from(recording) * 10_000_000 + i64::from(track),
+            driving_direction: 1,
+            from_lane: 2,
+            to_lane: 3,
+            direction: "left".into(),
+            kind: "DLC".into(),
+            start_frame: start,
+            cross_frame: cross,
+            end_frame: cross + 50,
+            decision_frame: start - 25,
+            start_clamped: false,
+            end_clamped: false,
+            end_unobserved: false,
+            case_status: "case".into(),
+            start_offset_s: 0.0,
+            track_first_frame: 1,
+            track_last_frame: 1000,
+        }
+    }
+
+    fn change(recording: u32, track: i32, start: i32, cross: i32) -> TruthChange {
+        TruthChange {
+            recording,
+            track,
+            start_frame: start,
+            cross_frame: cross,
+            direction: "left".into(),
+            reason: "discretionary".into(),
+        }
+    }
+
+    #[test]
+    fn start_errors_use_each_recordings_frame_rate() {
+        // 5 frames off at 25 Hz and 6 frames off at 30 Hz are both 0.2 s.
+        let events = [event(1, 7, 205, 300), event(2, 7, 206, 300)];
+        let truth = [change(1, 7, 200, 300), change(2, 7, 200, 300)];
+        let rates = BTreeMap::from([(1, 25.0), (2, 30.0)]);
+        let c = compare_with_truth(&events, &truth, &rates).unwrap();
+        assert_eq!((c.matched, c.start_error_s.n), (2, 2));
+        assert!(
+            (c.start_error_s.p5 - 0.2).abs() < 1e-12 && (c.start_error_s.p95 - 0.2).abs() < 1e-12,
+            "{c:?}"
+        );
+        let missing = compare_with_truth(&events, &truth, &BTreeMap::from([(1, 25.0)])).unwrap_err();
+        assert!(missing.to_string().starts_with("recording 2: "), "{missing}");
     }
 }

@@ -1,6 +1,7 @@
 //! Constructed tracks with known frames, through ingest → load → label: clean left changes in both
 //! directions, a change too early for a full history, a double change, a merge from an acceleration lane and a
-//! lateral wobble that is not a change.
+//! lateral wobble that is not a change; a 30 Hz recording (the simulator writes 25 Hz) for the frame-rate
+//! derived row counts; horizon facts and keep subsampling through `label_store`.
 
 #![allow(clippy::unwrap_used)]
 
@@ -45,7 +46,7 @@ fn constructed_tracks_give_the_expected_frames() {
     let store = Store::open_read(&store_dir).unwrap();
     let rec = load_recording(&store, 1, &[SeriesColumn::VLat]).unwrap();
     let cfg = LabelConfig::default();
-    let l = label_recording(&rec, &cfg);
+    let l = label_recording(&rec, &cfg).unwrap();
 
     // Clean left changes: motion frames 238..363, crossing at the half-way point (first frame in the new lane
     // 301), t_start at the onset, decision 1 s earlier, window the 50 frames ending there.
@@ -87,7 +88,7 @@ fn constructed_tracks_give_the_expected_frames() {
 
     // The merge out of the acceleration lane is MLC and not a case.
     let rec2 = load_recording(&store, 2, &[SeriesColumn::VLat]).unwrap();
-    let l2 = label_recording(&rec2, &cfg);
+    let l2 = label_recording(&rec2, &cfg).unwrap();
     assert_eq!(l2.events.len(), 1);
     assert_eq!(
         (l2.events[0].kind.as_str(), l2.events[0].case_status.as_str(), l2.events[0].from_lane),
@@ -96,7 +97,7 @@ fn constructed_tracks_give_the_expected_frames() {
     // ... unless the config says recording 2 has no merge lane.
     let mut no_merge = cfg.clone();
     no_merge.merge_lanes.insert("2".into(), vec![]);
-    assert_eq!(label_recording(&rec2, &no_merge).events[0].kind, "DLC");
+    assert_eq!(label_recording(&rec2, &no_merge).unwrap().events[0].kind, "DLC");
 }
 
 #[test]
@@ -125,4 +126,90 @@ fn label_store_writes_events_and_cases_and_skips_unchanged() {
             .unwrap()
             .contains("\"protocol\": \"authors\"")
     );
+}
+
+/// A 30 Hz recording: a clean left change (motion frames 285..435, crossing at 361) and a straight car.
+fn scene_30hz() -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let mut r = FixtureRecording::new(1, 3, false);
+    r.frame_rate = 30;
+    r.add_car(1, 2, 1, 720, 0.0, 30.0, Some((360, 3, 150))); // 1: clean left, 5 s of motion
+    r.add_car(2, 7, 1, 720, 0.0, 30.0, None); // 2: lane keep
+    r.write(&data).unwrap();
+    let store = dir.path().join("store");
+    let files = dlc_highd::discover(&data, None).unwrap();
+    dlc_highd::ingest(&files, &store, &Default::default(), &|_| {}).unwrap();
+    (dir, store)
+}
+
+#[test]
+fn a_30_hz_recording_gets_its_rows_from_its_frame_rate() {
+    let (_d, store_dir) = scene_30hz();
+    let store = Store::open_read(&store_dir).unwrap();
+    let rec = load_recording(&store, 1, &[SeriesColumn::VLat]).unwrap();
+    assert_eq!(rec.frame_rate, 30.0);
+    let paper = label_recording(&rec, &LabelConfig::default()).unwrap();
+    let e = events_of(&paper, 1);
+    assert_eq!(e.len(), 1);
+    let e = e[0];
+    assert_eq!((e.cross_frame, e.direction.as_str(), e.case_status.as_str()), (361, "left", "case"));
+    assert!((285..=292).contains(&e.start_frame), "start {}", e.start_frame);
+    assert!((e.start_offset_s - (e.start_frame - 361) as f64 / 30.0).abs() < 1e-12);
+    // Paper: 2 s = 60 rows ending 1 s = 30 rows before t_start.
+    let c = paper.cases.iter().find(|c| c.event_id == Some(e.event_id)).unwrap();
+    assert_eq!((c.window_start_frame, c.window_end_frame), (e.start_frame - 30 - 59, e.start_frame - 30));
+    assert_eq!((c.window_end_from_start_s, c.overlaps_manoeuvre), (Some(-1.0), Some(false)));
+    // 720 frames of lane keep: 12 windows of 60 rows.
+    let keep: Vec<_> = paper.cases.iter().filter(|c| c.label == 0).collect();
+    assert_eq!(keep.len(), 12);
+    assert!(keep.iter().all(|c| c.window_end_frame - c.window_start_frame == 59 && c.cross_frame.is_none()));
+    // Authors: window end t_cross − round(2.08 · 30) = 62 frames, 60 rows; keep window frames 121–180.
+    let authors = LabelConfig { protocol: dlc_label::Protocol::Authors, ..LabelConfig::default() };
+    let a = label_recording(&rec, &authors).unwrap();
+    let c = a.cases.iter().find(|c| c.label == 1).unwrap();
+    assert_eq!((c.window_start_frame, c.window_end_frame), (361 - 62 - 59, 361 - 62));
+    assert_eq!(c.cross_frame, Some(361));
+    assert!((c.window_end_from_cross_s.unwrap() + 62.0 / 30.0).abs() < 1e-12);
+    let keep: Vec<_> =
+        a.cases.iter().filter(|c| c.label == 0).map(|c| (c.track_id, c.window_start_frame)).collect();
+    assert_eq!(
+        keep,
+        vec![(2, 121)],
+        "track 1 crosses at row 360, inside its first 12.04 s = 361 rows (301 rows would let it in)"
+    );
+    // A recording whose frame rate is not positive is an error naming it, not an assumed 25 Hz.
+    let mut bad = load_recording(&store, 1, &[SeriesColumn::VLat]).unwrap();
+    bad.frame_rate = 0.0;
+    let err = label_recording(&bad, &LabelConfig::default()).unwrap_err().to_string();
+    assert!(err.contains("recording 1") && err.contains("frameRate 0"), "{err}");
+}
+
+#[test]
+fn label_store_records_horizon_facts_and_subsamples_keeps() {
+    let (_d, store_dir) = scene();
+    let cfg = LabelConfig::from_toml_str("horizon_offset_s = 0.4\nkeep_every = 3").unwrap();
+    let r = label_store(&store_dir, &cfg, None, false, &|_| {}).unwrap();
+    // The wobble track's 8 keep windows: the 1st, 4th and 7th are kept.
+    assert_eq!((r.totals.cases.get("keep"), r.totals.keep_windows_skipped), (Some(&3), 5));
+    let store = Store::open_read(&store_dir).unwrap();
+    let cases = dlc_label::schema::read_cases(&store.table_files("cases").unwrap()).unwrap();
+    let keeps: Vec<i32> = cases.iter().filter(|c| c.label == 0).map(|c| c.window_start_frame).collect();
+    assert_eq!(keeps, vec![1, 151, 301]);
+    let events = dlc_label::schema::read_events(&store.table_files("events").unwrap()).unwrap();
+    let lc: Vec<_> = cases.iter().filter(|c| c.label != 0).collect();
+    assert!(!lc.is_empty());
+    for c in lc {
+        let e = events.iter().find(|e| Some(e.event_id) == c.event_id).unwrap();
+        assert_eq!((c.start_frame, c.cross_frame), (Some(e.start_frame), Some(e.cross_frame)));
+        assert_eq!(c.window_end_frame, e.start_frame + 10, "t_start + 0.4 s");
+        assert_eq!(c.window_end_from_start_s, Some(0.4));
+        assert_eq!(c.window_end_from_cross_s, Some(f64::from(c.window_end_frame - e.cross_frame) / 25.0));
+        assert_eq!(c.overlaps_manoeuvre, Some(true));
+    }
+    let file: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(store_dir.join("labelling.json")).unwrap()).unwrap();
+    assert_eq!((file["keep_every"].as_u64(), file["keep_windows_skipped"].as_u64()), (Some(3), Some(5)));
+    assert_eq!(file["horizon"]["anchor"], "start");
+    assert_eq!(file["horizon"]["offset_s"].as_f64(), Some(0.4));
 }
