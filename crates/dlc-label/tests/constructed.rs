@@ -212,4 +212,15 @@ fn label_store_records_horizon_facts_and_subsamples_keeps() {
     assert_eq!((file["keep_every"].as_u64(), file["keep_windows_skipped"].as_u64()), (Some(3), Some(5)));
     assert_eq!(file["horizon"]["anchor"], "start");
     assert_eq!(file["horizon"]["offset_s"].as_f64(), Some(0.4));
+    // The lineage holds the resolved horizon: spelling out the default anchor relabels nothing, and neither
+    // does the deprecated alias of the default horizon; another keep_every does.
+    let same =
+        LabelConfig::from_toml_str("horizon_anchor = \"start\"\nhorizon_offset_s = 0.4\nkeep_every = 3");
+    let again = label_store(&store_dir, &same.unwrap(), None, false, &|_| {}).unwrap();
+    assert!(again.relabelled.is_empty(), "{:?}", again.reasons);
+    let all = LabelConfig::from_toml_str("horizon_offset_s = 0.4").unwrap();
+    assert_eq!(label_store(&store_dir, &all, None, false, &|_| {}).unwrap().relabelled, vec![1, 2]);
+    label_store(&store_dir, &LabelConfig::default(), None, false, &|_| {}).unwrap();
+    let alias = LabelConfig::from_toml_str("t_react = 1").unwrap();
+    assert!(label_store(&store_dir, &alias, None, false, &|_| {}).unwrap().relabelled.is_empty());
 }
