@@ -25,7 +25,9 @@ fn arm_experiment(dir: &Path) -> std::path::PathBuf {
     let text = experiment(dir, "paper").replace("duration_s = 120", "duration_s = 240")
         + "\n[[arm]]\nname = \"paper\"\nseeds = [5, 6]\n\
            \n[[arm]]\nname = \"authors\"\n[arm.labelling]\nprotocol = \"authors\"\n[arm.features]\nprotocol = \"authors\"\n\
-           [arm.train]\ntest_fraction = 0.3\n";
+           [arm.train]\ntest_fraction = 0.3\n\
+           \n[sweep]\nhorizons = [{ anchor = \"start\", offset_s = -1.0 }, { anchor = \"start\", offset_s = 0.52 }]\n\
+           [sweep.train]\nmodels = [\"gap_acceptance\", \"mobil\"]\nsplit = \"vehicle\"\ntest_fraction = 0.3\n";
     let exp = dir.join("arms.toml");
     std::fs::write(&exp, text).unwrap();
     exp
@@ -49,8 +51,12 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
             serde_json::from_slice(&std::fs::read(store.join("manifest.json")).unwrap()).unwrap();
         assert_eq!(m["linked"]["tracks"], "../..", "{arm}: {m}");
         assert!(!store.join("tracks").exists(), "{arm} copied the tracks");
-        let tracks_here = &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))[0][0];
-        let tracks_base = &csv_rows(&ok(&["sql", "--store", s(&base), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))[0][0];
+        let tracks_here =
+            &csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))
+                [0][0];
+        let tracks_base =
+            &csv_rows(&ok(&["sql", "--store", s(&base), "--format", "csv", "SELECT COUNT(*) FROM tracks"]))
+                [0][0];
         assert_eq!(tracks_here, tracks_base);
     }
     // The comparison's confusion counts and accuracies are each arm's predictions ⋈ cases.
@@ -58,7 +64,7 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
         serde_json::from_slice(&std::fs::read(report.join("comparison.json")).unwrap()).unwrap();
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     let arms = cmp["arms"].as_array().unwrap();
-    assert_eq!(arms.len(), 2);
+    assert_eq!(arms.len(), 4, "two arms and two sweep points");
     for a in arms {
         let name = a["name"].as_str().unwrap();
         let from_sql = confusion_from_sql(&base.join("arms").join(name));
@@ -74,26 +80,53 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
             assert!((m["metrics"]["accuracy"].as_f64().unwrap() - acc).abs() < 1e-12);
             // balanced accuracy: mean recall over the classes present
             let present: Vec<usize> = (0..3).filter(|&k| counts[k].iter().sum::<u64>() > 0).collect();
-            let bal = present.iter().map(|&k| counts[k][k] as f64 / counts[k].iter().sum::<u64>() as f64).sum::<f64>()
+            let bal = present
+                .iter()
+                .map(|&k| counts[k][k] as f64 / counts[k].iter().sum::<u64>() as f64)
+                .sum::<f64>()
                 / present.len() as f64;
             assert!((m["metrics"]["balanced_accuracy"].as_f64().unwrap() - bal).abs() < 1e-12);
-            assert!(md.contains(&format!("{acc:.4}")), "report.md lacks {name} {key:?} accuracy {acc:.4}");
+            // the main table prints accuracy; the sweep table balanced accuracy
+            let printed = if a["horizon"].is_null() { acc } else { bal };
+            assert!(md.contains(&format!("{printed:.4}")), "report.md lacks {name} {key:?}: {printed:.4}");
         }
         // each arm has its own full report beside the comparison
         assert!(report.join("arms").join(name).join("report.md").is_file());
     }
+    // The sweep: the overlap share is the cases' own flag, a window ending after t_start always overlaps, and
+    // the shared-case scores count exactly the shared cases.
+    let shared: [u64; 3] = serde_json::from_value(cmp["shared_cases"].clone()).unwrap();
+    for (a, expect_overlap) in arms[2..].iter().zip([false, true]) {
+        let name = a["name"].as_str().unwrap();
+        let store = base.join("arms").join(name);
+        let q = "SELECT AVG(CASE WHEN overlaps_manoeuvre THEN 1.0 ELSE 0.0 END) FROM cases WHERE label > 0";
+        let share: f64 =
+            csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]))[0][0].parse().unwrap();
+        assert!((a["overlap_share"].as_f64().unwrap() - share).abs() < 1e-12, "{name}");
+        assert_eq!(share, if expect_overlap { 1.0 } else { 0.0 }, "{name}");
+        for m in a["models"].as_array().unwrap() {
+            let n = m["shared"]["n"].as_u64().unwrap();
+            assert_eq!(n, shared.iter().sum::<u64>(), "{name}");
+            assert!(n <= m["metrics"]["n"].as_u64().unwrap());
+        }
+    }
+    assert!(report.join("figures/horizon.png").is_file() || !md.contains("figures/horizon"));
     // The quoted paper row is marked as quoted.
     assert!(md.contains("paper (quoted)") && md.contains("0.9866"), "{md}");
     // The paper arm's second seed retrained only the network, on the arm's own labels and features.
     let replica = base.join("arms").join("paper.seed-6");
     let rows = confusion_from_sql(&replica);
     assert_eq!(rows.keys().map(|k| k.0.as_str()).collect::<Vec<_>>(), vec!["dsa_dlc_no_ds"]);
-    let paper = &arms[0]["models"].as_array().unwrap().iter().find(|m| m["name"] == "dsa_dlc_no_ds").unwrap()["seeds"];
+    let paper = &arms[0]["models"].as_array().unwrap().iter().find(|m| m["name"] == "dsa_dlc_no_ds").unwrap()
+        ["seeds"];
     assert_eq!(paper["seeds"], 2, "{paper}");
     assert!(md.contains("## Seeds"));
     // A rerun changes nothing and is skipped stage by stage.
     let again = ok(&["run", s(&exp)]);
-    assert!(again.contains("train [paper]: unchanged") && again.contains("train [paper seed 6]: unchanged"), "{again}");
+    assert!(
+        again.contains("train [paper]: unchanged") && again.contains("train [paper seed 6]: unchanged"),
+        "{again}"
+    );
     let cmp2: serde_json::Value =
         serde_json::from_slice(&std::fs::read(report.join("comparison.json")).unwrap()).unwrap();
     assert_eq!(cmp, cmp2);

@@ -29,5 +29,6 @@ pub use config::{Horizon, HorizonAnchor, KeepWindows, LabelConfig, Protocol};
 pub use error::{LabelError, Result};
 pub use events::{Direction, EventKind, LaneChangeEvent};
 pub use report::LabellingReport;
+pub use run::LABELLING_FILE;
 pub use run::label_store;
 pub use truth::{TruthComparison, compare_with_truth};

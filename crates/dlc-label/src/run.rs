@@ -23,6 +23,9 @@ use crate::schema::{
 use crate::truth::{compare_with_truth, read_truth};
 use dlc_core::quantiles;
 
+/// The labelling report's file at the store root (read by the report).
+pub const LABELLING_FILE: &str = "labelling.json";
+
 /// Stride of ids per recording: `id = recording · 10⁷ + n`.
 pub const ID_STRIDE: i64 = 10_000_000;
 
@@ -297,7 +300,7 @@ pub fn label_store(
     };
     let s = store.lock().map_err(|_| poisoned())?;
     let json = serde_json::to_vec_pretty(&crate::report::LabellingFile::from(&report)).unwrap_or_default();
-    dlc_store::write_atomic(&s.root().join("labelling.json"), &json)?;
+    dlc_store::write_atomic(&s.root().join(LABELLING_FILE), &json)?;
     Ok(report)
 }
 

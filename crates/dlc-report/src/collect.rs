@@ -325,7 +325,7 @@ pub fn metrics_json(d: &ReportData) -> serde_json::Value {
 }
 
 fn labelling_summary(store_dir: &Path) -> Result<(LabellingSummary, Option<TruthSummary>)> {
-    let path = store_dir.join("labelling.json");
+    let path = store_dir.join(dlc_label::LABELLING_FILE);
     let r: dlc_label::report::LabellingFile = read_json_file(&path)?;
     let q = |q: &Quantiles| (q.n > 0).then_some(*q);
     let labelling = LabellingSummary {

@@ -4,8 +4,8 @@
 //! the manoeuvre, the scores on the events every sweep arm shares, and the horizon figure.
 //!
 //! Inputs are each arm's own [`ReportData`] (built by `collect`) plus what this module reads from the arm's
-//! store: the test predictions joined with the cases (for the shared-events scores) and the events' start
-//! frames (for the overlap share).
+//! store: the test predictions joined with the cases (for the shared-events scores) and the cases'
+//! `overlaps_manoeuvre` flags (for the overlap share).
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
@@ -219,12 +219,6 @@ fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
     let store = Store::open_read(store_dir).map_err(|e| err("store", e))?;
     let files = store.table_files(dlc_label::schema::CASES).map_err(|e| err("cases", e))?;
     let cases = dlc_label::schema::read_cases(&files).map_err(|e| err("cases", e))?;
-    let event_files = store.table_files(dlc_label::schema::EVENTS).map_err(|e| err("events", e))?;
-    let events: BTreeMap<i64, i32> = dlc_label::schema::read_events(&event_files)
-        .map_err(|e| err("events", e))?
-        .into_iter()
-        .map(|e| (e.event_id, e.start_frame))
-        .collect();
     let mut counts = [0u64; N_CLASSES];
     let (mut lc, mut overlapping) = (0u64, 0u64);
     let mut by_id = BTreeMap::new();
@@ -234,7 +228,7 @@ fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
         let key = match c.event_id {
             Some(e) if label > 0 => {
                 lc += 1;
-                if events.get(&e).is_some_and(|&start| c.window_end_frame > start) {
+                if c.overlaps_manoeuvre == Some(true) {
                     overlapping += 1;
                 }
                 CaseKey::Event(e)
@@ -287,7 +281,12 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
 }
 
 /// Builds the comparison of `arms` (reads each arm's store for the overlap share and the shared events).
-pub fn build_comparison(experiment: &str, data_source: &str, seed: u64, arms: &[ArmInput]) -> Result<Comparison> {
+pub fn build_comparison(
+    experiment: &str,
+    data_source: &str,
+    seed: u64,
+    arms: &[ArmInput],
+) -> Result<Comparison> {
     let mut facts = Vec::with_capacity(arms.len());
     for a in arms {
         facts.push(read_store_facts(&a.store)?);
@@ -351,6 +350,15 @@ pub fn build_comparison(experiment: &str, data_source: &str, seed: u64, arms: &[
 }
 
 impl Comparison {
+    /// The models of the sweep (honest selections of its first arm, in table order).
+    pub fn sweep_models(&self) -> Vec<String> {
+        self.arms
+            .iter()
+            .find(|a| a.horizon.is_some())
+            .map(|a| a.models.iter().filter(|m| !m.flagged).map(|m| m.name.clone()).collect())
+            .unwrap_or_default()
+    }
+
     /// The honest results of one model across the sweep arms, in sweep order: (arm, horizon, metrics).
     pub fn sweep_of(&self, model: &str) -> Vec<(&ArmResult, &ArmModel)> {
         self.arms
@@ -393,19 +401,28 @@ pub fn write_comparison(
     use crate::error::ReportError;
     dlc_core::write_dir_atomic(dir, |tmp| -> Result<()> {
         for a in arms {
-            crate::collect::write_report(&tmp.join(crate::compare::ARMS_DIR).join(a.name), a.store, a.built, figures, &a.extra)?;
+            crate::collect::write_report(
+                &tmp.join(crate::compare::ARMS_DIR).join(a.name),
+                a.store,
+                a.built,
+                figures,
+                &a.extra,
+            )?;
         }
         let mut figs = Vec::new();
         let sweep: Vec<&ArmResult> = comparison.arms.iter().filter(|a| a.horizon.is_some()).collect();
         if figures && !sweep.is_empty() {
             let labels: Vec<String> =
                 sweep.iter().map(|a| a.horizon.as_ref().map(|h| h.label()).unwrap_or_default()).collect();
-            let series: Vec<crate::figures::HorizonSeries> = crate::render::compare::SWEEP_MODELS
+            let series: Vec<crate::figures::HorizonSeries> = comparison
+                .sweep_models()
                 .iter()
-                .filter(|m| !comparison.sweep_of(m).is_empty())
-                .map(|&m| {
+                .map(|m| {
                     let at = |a: &ArmResult, f: fn(&Metrics) -> f64| {
-                        a.models.iter().find(|x| x.name == m && !x.flagged).map_or(f64::NAN, |x| f(&x.metrics))
+                        a.models
+                            .iter()
+                            .find(|x| &x.name == m && !x.flagged)
+                            .map_or(f64::NAN, |x| f(&x.metrics))
                     };
                     crate::figures::HorizonSeries {
                         model: m.to_string(),
@@ -416,9 +433,10 @@ pub fn write_comparison(
                 .collect();
             crate::figures::horizon_curves(&tmp.join("figures/horizon"), &labels, &series)?;
             figs.push(crate::data::Figure {
-                caption: "Balanced accuracy and lane-change recall (test split, honest selection) against where \
+                caption:
+                    "Balanced accuracy and lane-change recall (test split, honest selection) against where \
                           the lane-change window ends"
-                    .into(),
+                        .into(),
                 path: "figures/horizon".into(),
             });
         }

@@ -12,8 +12,8 @@ use crate::error::Result;
 mod draw;
 
 pub use draw::{
-    FigureFiles, HorizonSeries, TrajectoryExample, horizon_curves, confusion_heatmap, speed_change_histogram, training_curves,
-    trajectory_example,
+    FigureFiles, HorizonSeries, TrajectoryExample, confusion_heatmap, horizon_curves, speed_change_histogram,
+    training_curves, trajectory_example,
 };
 
 /// File stem (under `figures/`) of the confusion heat map of one result.

@@ -12,6 +12,8 @@ use dlc_core::tables;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+use dlc_label::HorizonAnchor;
+
 use crate::TrainConfig;
 use crate::experiment::Experiment;
 
@@ -52,29 +54,9 @@ pub struct ArmSpec {
 #[serde(deny_unknown_fields)]
 pub struct HorizonPoint {
     /// `start` (detected t_start) or `cross` (t_cross).
-    pub anchor: Anchor,
+    pub anchor: HorizonAnchor,
     /// Signed seconds after the anchor.
     pub offset_s: f64,
-}
-
-/// The anchor of a horizon (mirrors `[labelling] horizon_anchor`).
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
-pub enum Anchor {
-    /// The detected start of the lateral motion.
-    Start,
-    /// The crossing of the lane marking.
-    Cross,
-}
-
-impl Anchor {
-    /// The spelling in configs and tables.
-    pub fn name(self) -> &'static str {
-        match self {
-            Anchor::Start => "start",
-            Anchor::Cross => "cross",
-        }
-    }
 }
 
 impl HorizonPoint {
@@ -179,7 +161,8 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
 /// `section` with `overrides` applied (one or more layers), read back as its type; the message of a
 /// failure names the bad key as serde reports it.
 fn overlay<T: Serialize + DeserializeOwned>(section: &T, overrides: &[&toml::Table]) -> Result<T, String> {
-    let mut table = toml::Table::try_from(section).map_err(|e| format!("cannot serialise the section: {e}"))?;
+    let mut table =
+        toml::Table::try_from(section).map_err(|e| format!("cannot serialise the section: {e}"))?;
     for o in overrides {
         merge(&mut table, o);
     }
@@ -217,7 +200,12 @@ pub fn resolve(exp: &Experiment) -> Result<Vec<Arm>, Vec<ConfigIssue>> {
             let mut lab = sw.labelling.clone();
             lab.insert("horizon_anchor".into(), toml::Value::String(h.anchor.name().into()));
             lab.insert("horizon_offset_s".into(), toml::Value::Float(h.offset_s));
-            specs.push((h.arm_name(), ArmKind::Horizon(*h), vec![lab, sw.features.clone(), sw.train.clone()], vec![]));
+            specs.push((
+                h.arm_name(),
+                ArmKind::Horizon(*h),
+                vec![lab, sw.features.clone(), sw.train.clone()],
+                vec![],
+            ));
         }
     }
     for (k, (name, ..)) in specs.iter().enumerate() {
@@ -236,9 +224,7 @@ pub fn resolve(exp: &Experiment) -> Result<Vec<Arm>, Vec<ConfigIssue>> {
         let (labelling, features, train) = match (labelling, features, train) {
             (Ok(l), Ok(f), Ok(t)) => (l, f, t),
             (l, f, t) => {
-                for (section, r) in
-                    [("labelling", l.err()), ("features", f.err()), ("train", t.err())]
-                {
+                for (section, r) in [("labelling", l.err()), ("features", f.err()), ("train", t.err())] {
                     if let Some(m) = r {
                         issues.push(&format!("{key}.{section}"), m);
                     }
@@ -274,7 +260,10 @@ pub fn resolve(exp: &Experiment) -> Result<Vec<Arm>, Vec<ConfigIssue>> {
             })
             .collect();
         if !replicas.is_empty() && dsa_models.is_empty() {
-            issues.push(&format!("{key}.seeds"), "further seeds retrain the DSA models, but train.models has none");
+            issues.push(
+                &format!("{key}.seeds"),
+                "further seeds retrain the DSA models, but train.models has none",
+            );
         }
         if main_train.model_dir.is_some() {
             issues.push(&format!("{key}.train.model_dir"), "arms keep their models in their own store");

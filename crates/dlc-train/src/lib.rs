@@ -16,9 +16,9 @@ mod experiment;
 mod pipeline;
 mod registry;
 
+pub use arms::{Arm, ArmKind, HorizonPoint, Replica};
 pub use config::{EvalCases, TrainConfig};
 pub use error::{Result, TrainError};
-pub use arms::{Arm, ArmKind, HorizonPoint, Replica};
 pub use experiment::{DataSection, Experiment, IngestSection, ReportSection, Source};
 pub use pipeline::{
     Progress, TRAIN_STAGE, TRAIN_STAGE_VERSION, TrainedRun, companion_dir_name, evaluate, train,

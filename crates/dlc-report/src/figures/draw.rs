@@ -681,7 +681,9 @@ impl Drawing for HorizonCurves<'_> {
 /// tick per sweep arm), one colour per model. Every series must have one value per horizon.
 pub fn horizon_curves(stem: &Path, horizons: &[String], series: &[HorizonSeries]) -> Result<FigureFiles> {
     for s in series {
-        for (name, len) in [("balanced_accuracy", s.balanced_accuracy.len()), ("lc_recall", s.lc_recall.len())] {
+        for (name, len) in
+            [("balanced_accuracy", s.balanced_accuracy.len()), ("lc_recall", s.lc_recall.len())]
+        {
             if len != horizons.len() {
                 return Err(ReportError::LengthMismatch {
                     left_name: "horizons",

@@ -8,9 +8,6 @@ use super::{Figure, Format};
 use crate::compare::{ArmModel, ArmResult, Comparison, Spread};
 use crate::metrics::N_CLASSES;
 
-/// Models drawn in the horizon figure and tabulated in the sweep tables, when present.
-pub const SWEEP_MODELS: [&str; 3] = ["dsa_dlc", "dsa_dlc_no_ds", "mobil"];
-
 fn model_cell(f: Format, m: &ArmModel) -> String {
     format!("{}{}", f.text(&m.display), if m.flagged { f.dagger() } else { "" })
 }
@@ -115,25 +112,24 @@ fn sweep_arms(c: &Comparison) -> Vec<&ArmResult> {
     c.arms.iter().filter(|a| a.horizon.is_some()).collect()
 }
 
-fn sweep_model_names(c: &Comparison) -> Vec<&'static str> {
-    SWEEP_MODELS.iter().copied().filter(|m| !c.sweep_of(m).is_empty()).collect()
+fn sweep_model_names(c: &Comparison) -> Vec<String> {
+    c.sweep_models()
 }
 
 /// Sweep table: horizon, cases (keep/left/right), test n, overlap share, then per model balanced accuracy
-/// and LC recall (honest selection), all test cases or only the shared ones.
+/// and LC recall (honest selection) on all test cases; with `shared`, the horizon and the models' scores
+/// on the shared cases only.
 fn sweep_rows(f: Format, c: &Comparison, shared: bool) -> Vec<Vec<String>> {
     let models = sweep_model_names(c);
     sweep_arms(c)
         .into_iter()
         .map(|a| {
-            let mut row = vec![
-                a.horizon.as_ref().map(|h| f.text(&h.label())).unwrap_or_default(),
-                counts(&a.cases),
-                counts(&a.test_cases),
-                f.pct(a.overlap_share),
-            ];
+            let mut row = vec![a.horizon.as_ref().map(|h| f.text(&h.label())).unwrap_or_default()];
+            if !shared {
+                row.extend([counts(&a.cases), counts(&a.test_cases), f.pct(a.overlap_share)]);
+            }
             for name in &models {
-                let m = a.models.iter().find(|m| m.name == *name && !m.flagged);
+                let m = a.models.iter().find(|m| &m.name == name && !m.flagged);
                 let metrics = m.and_then(|m| if shared { m.shared.as_ref() } else { Some(&m.metrics) });
                 row.push(metrics.map_or(f.dash().into(), |x| f.num(x.balanced_accuracy, 4)));
                 row.push(metrics.map_or(f.dash().into(), |x| f.num(x.lc_recall, 4)));
@@ -143,11 +139,15 @@ fn sweep_rows(f: Format, c: &Comparison, shared: bool) -> Vec<Vec<String>> {
         .collect()
 }
 
-fn sweep_header(c: &Comparison) -> Vec<String> {
-    let mut h: Vec<String> = ["LC window ends at", "cases (keep/left/right)", "test n", "LC windows overlapping t_start"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+fn sweep_header(c: &Comparison, shared: bool) -> Vec<String> {
+    let mut h = vec!["LC window ends at".to_string()];
+    if !shared {
+        h.extend(
+            ["cases (keep/left/right)", "test n", "LC windows overlapping t_start"]
+                .iter()
+                .map(|s| s.to_string()),
+        );
+    }
     for m in sweep_model_names(c) {
         h.push(format!("{m} bal. acc."));
         h.push(format!("{m} LC recall"));
@@ -197,7 +197,8 @@ pub fn comparison_markdown(
     simulated: bool,
 ) -> String {
     let f = Format::Markdown;
-    let mut out = format!("# Experiment report: {} — {} arms compared\n\n", f.text(&c.experiment), c.arms.len());
+    let mut out =
+        format!("# Experiment report: {} — {} arms compared\n\n", f.text(&c.experiment), c.arms.len());
     out.push_str(&format!("Data: {}. Seed {}.\n\n", f.text(&c.data_source), c.seed));
     out.push_str("## Comparison (test split)\n\n");
     md_table(&mut out, &strings(&COMPARISON_HEADER), &comparison_rows(f, c));
@@ -212,11 +213,13 @@ pub fn comparison_markdown(
         md_table(&mut out, &strings(&SEED_HEADER), &seeds);
     }
     if !sweep_arms(c).is_empty() {
-        out.push_str("## Prediction horizon\n\nEach sweep arm ends the lane-change history window at another \
+        out.push_str(
+            "## Prediction horizon\n\nEach sweep arm ends the lane-change history window at another \
                       moment (t_start: detected start of lateral motion; t_cross: lane-marking crossing). \
                       \"overlapping\" = share of the arm's lane-change windows that end after t_start, i.e. \
-                      already contain the manoeuvre. Scores: honest selection, test split.\n\n");
-        md_table(&mut out, &sweep_header(c), &sweep_rows(f, c, false));
+                      already contain the manoeuvre. Scores: honest selection, test split.\n\n",
+        );
+        md_table(&mut out, &sweep_header(c, false), &sweep_rows(f, c, false));
         if let Some(shared) = c.shared_cases {
             out.push_str(&format!(
                 "### On the cases every sweep arm shares\n\nOffsets change which events survive (a window \
@@ -225,10 +228,13 @@ pub fn comparison_markdown(
                  all sweep arms have (same lane-change event or keep window).\n\n",
                 shared[0], shared[1], shared[2]
             ));
-            md_table(&mut out, &sweep_header(c), &sweep_rows(f, c, true));
+            md_table(&mut out, &sweep_header(c, true), &sweep_rows(f, c, true));
         }
         for fig in figures {
-            out.push_str(&format!("![{}]({}.png)\n\n*{}* ([SVG]({}.svg))\n\n", fig.caption, fig.path, fig.caption, fig.path));
+            out.push_str(&format!(
+                "![{}]({}.png)\n\n*{}* ([SVG]({}.svg))\n\n",
+                fig.caption, fig.path, fig.caption, fig.path
+            ));
         }
     }
     out.push_str("## Arms\n\n");
@@ -297,7 +303,7 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
     if !sweep_arms(c).is_empty() {
         tex_table(
             &mut out,
-            &esc(sweep_header(c)),
+            &esc(sweep_header(c, false)),
             &sweep_rows(f, c, false),
             "Prediction horizon: where the lane-change window ends, cases, share of windows overlapping the \
              manoeuvre, and test scores (honest selection).",
@@ -306,7 +312,7 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
         if c.shared_cases.is_some() {
             tex_table(
                 &mut out,
-                &esc(sweep_header(c)),
+                &esc(sweep_header(c, true)),
                 &sweep_rows(f, c, true),
                 "Prediction horizon, scored on the test cases every sweep arm shares.",
                 "tab:horizon-shared",

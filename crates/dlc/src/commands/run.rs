@@ -28,7 +28,9 @@ impl Timings {
 
 /// The numbered plan `dlc run` prints before it starts.
 fn plan(exp: &Experiment) -> Vec<String> {
-    let train_line = |labelling: &dlc_label::LabelConfig, features: &dlc_features::FeaturesConfig, train: &dlc_train::TrainConfig| {
+    let train_line = |labelling: &dlc_label::LabelConfig,
+                      features: &dlc_features::FeaturesConfig,
+                      train: &dlc_train::TrainConfig| {
         format!(
             "label ({} protocol) → features ({} protocol) → train {} ({} split, {} epochs)",
             labelling.protocol,
@@ -53,7 +55,11 @@ fn plan(exp: &Experiment) -> Vec<String> {
                 } else {
                     format!(" + {} more DSA seeds", a.replicas.len())
                 };
-                plan.push(format!("arm {}: {}{seeds}", a.name, train_line(&a.labelling, &a.features, &a.train)));
+                plan.push(format!(
+                    "arm {}: {}{seeds}",
+                    a.name,
+                    train_line(&a.labelling, &a.features, &a.train)
+                ));
             }
         }
         _ => plan.push(train_line(&exp.labelling, &exp.features, &exp.train_config())),
@@ -161,7 +167,13 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
         timings.0.push(("report (metrics)".into(), t_report.elapsed().as_secs_f64()));
         timings.0.push(("total".into(), t_all.elapsed().as_secs_f64()));
         let manifest = super::manifest::manifest(path, exp, &store_dir, &timings.0)?;
-        dlc_report::write_report(&out, &store_dir, &built, exp.report.figures, &[("manifest.json", manifest)])?;
+        dlc_report::write_report(
+            &out,
+            &store_dir,
+            &built,
+            exp.report.figures,
+            &[("manifest.json", manifest)],
+        )?;
         stages.finish();
         print_summary(&built.data, &out);
         return Ok(());
@@ -191,6 +203,9 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
             let mut tables: Vec<&str> = dlc_train::arms::REPLICA_LINKED.to_vec();
             tables.push(dlc_core::tables::FEATURES);
             dlc_store::Store::open(&r.store)?.link_tables(&arm_store, &tables)?;
+            // The labelling report lives beside the manifest; the replica reports the arm's labels.
+            let report = std::fs::read(arm.store.join(dlc_label::LABELLING_FILE))?;
+            dlc_core::write_atomic(&r.store.join(dlc_label::LABELLING_FILE), &report)?;
             train_stage(&label, &r.store, &r.train, &stages, &why, &mut timings, quiet)?;
         }
     }
@@ -201,11 +216,21 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
     let mut built = Vec::with_capacity(arms.len());
     let mut inputs = Vec::with_capacity(arms.len());
     for arm in &arms {
-        let opts = report_options(exp, &format!("{} / {}", exp.name, arm.name), &arm.protocol_label(), exp.report.bootstrap_resamples);
+        let opts = report_options(
+            exp,
+            &format!("{} / {}", exp.name, arm.name),
+            &arm.protocol_label(),
+            exp.report.bootstrap_resamples,
+        );
         let b = dlc_report::build_report(&arm.store, &arm.train.model_root(&arm.store), &opts)?;
         let mut replicas = Vec::with_capacity(arm.replicas.len());
         for r in &arm.replicas {
-            let opts = report_options(exp, &format!("{} / {} seed {}", exp.name, arm.name, r.seed), &arm.protocol_label(), 0);
+            let opts = report_options(
+                exp,
+                &format!("{} / {} seed {}", exp.name, arm.name, r.seed),
+                &arm.protocol_label(),
+                0,
+            );
             replicas.push(dlc_report::build_report(&r.store, &r.train.model_root(&r.store), &opts)?.data);
         }
         inputs.push(dlc_report::ArmInput {
@@ -355,7 +380,12 @@ fn data_source(exp: &Experiment) -> String {
     }
 }
 
-fn report_options(exp: &Experiment, name: &str, protocol: &str, resamples: usize) -> dlc_report::ReportOptions {
+fn report_options(
+    exp: &Experiment,
+    name: &str,
+    protocol: &str,
+    resamples: usize,
+) -> dlc_report::ReportOptions {
     dlc_report::ReportOptions {
         experiment: name.to_string(),
         data_source: data_source(exp),
@@ -371,16 +401,28 @@ fn report_options(exp: &Experiment, name: &str, protocol: &str, resamples: usize
 fn arm_notes(arm: &dlc_train::Arm) -> Vec<String> {
     let t = &arm.train;
     let mut notes = vec![format!(
-        "split {} with test fraction {} and validation fraction {}; lane changes ×{} in training; DSA          selection: {}",
+        "split {} with test fraction {} and validation fraction {}; lane changes ×{} in training; DSA selection: {}",
         t.split.name(),
         t.test_fraction,
         t.valid_fraction,
         t.oversample_lc,
         t.dsa.selection.label()
     )];
+    let h = arm.labelling.horizon();
+    notes.push(format!(
+        "lane-change windows end at t_{} {:+} s; lane-keep windows: {}",
+        h.anchor.name(),
+        h.offset_s,
+        match arm.labelling.keep_every {
+            0 | 1 => "all".to_string(),
+            n => format!("one in {n} kept (keep_every = {n})"),
+        }
+    ));
     if !arm.replicas.is_empty() {
-        let seeds: Vec<String> =
-            std::iter::once(t.dsa.seed).chain(arm.replicas.iter().map(|r| r.seed)).map(|s| s.to_string()).collect();
+        let seeds: Vec<String> = std::iter::once(t.dsa.seed)
+            .chain(arm.replicas.iter().map(|r| r.seed))
+            .map(|s| s.to_string())
+            .collect();
         notes.push(format!("DSA networks trained with seeds {} (same split)", seeds.join(", ")));
     }
     notes
