@@ -1,7 +1,7 @@
 //! Config of the DSA-DLC network and its training (`[train.dsa]`), checked ([`Check`]) before training.
 
 use dlc_core::check::{Check, ConfigIssue, Issues};
-use dlc_models::Selection;
+use dlc_models::{Selection, SelectionMetric};
 use serde::{Deserialize, Serialize};
 
 /// Which parts of the network exist (SPEC §7 ablations).
@@ -51,6 +51,29 @@ impl Variant {
     }
 }
 
+/// Per-class weights of the cross-entropy loss (`class_weight`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ClassWeight {
+    /// Every sample weighs 1 (the paper's loss; default).
+    #[default]
+    None,
+    /// Inverse class frequency of the training samples as the network sees them, i.e. after the lane-change
+    /// oversampling: `w_k = n / (K · n_k)` over the `K` classes present (sklearn's `"balanced"`); a class
+    /// without training samples gets 1 (it never enters the loss).
+    Balanced,
+}
+
+impl ClassWeight {
+    /// The config spelling (`none`, `balanced`).
+    pub fn name(self) -> &'static str {
+        match self {
+            ClassWeight::None => "none",
+            ClassWeight::Balanced => "balanced",
+        }
+    }
+}
+
 /// Network and training settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -69,6 +92,13 @@ pub struct DsaConfig {
     pub seed: u64,
     /// Model selection, default `best_validation`.
     pub selection: Selection,
+    /// The validation metric of `best_validation`: `accuracy` (the paper), `macro_f1` (default) or
+    /// `balanced_accuracy`. Unset means the default; setting it under another selection is an error (it would
+    /// have no effect).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub selection_metric: Option<SelectionMetric>,
+    /// Class weights of the loss: `none` (default) or `balanced`.
+    pub class_weight: ClassWeight,
     /// Under `max_test_over_steps`: evaluate the test split every this many optimiser steps (1 = after every
     /// step, as the authors' code), default 1.
     pub eval_every_steps: usize,
@@ -90,6 +120,8 @@ impl Default for DsaConfig {
             adam_epsilon: 1e-8,
             seed: 42,
             selection: Selection::BestValidation,
+            selection_metric: None,
+            class_weight: ClassWeight::None,
             eval_every_steps: 1,
             also_max_test_over_steps: false,
             predict_batch: 1024,
@@ -106,16 +138,56 @@ impl Check for DsaConfig {
         i.at_least_one("eval_every_steps", self.eval_every_steps);
         i.positive("learning_rate", self.learning_rate);
         i.positive("adam_epsilon", f64::from(self.adam_epsilon));
+        if let Some(m) = self.selection_metric {
+            i.require(
+                self.selection == Selection::BestValidation,
+                "selection_metric",
+                format!(
+                    "selection_metric = \"{}\" only applies to selection = \"best_validation\" (the selection is \"{}\"{}); \
+                     remove it or select by validation",
+                    m.name(),
+                    self.selection.name(),
+                    if self.selection.uses_test() { ", which keeps the maximum test accuracy" } else { "" },
+                ),
+            );
+        }
         i.into_vec()
     }
 }
 
 impl DsaConfig {
+    /// The validation metric of `best_validation` (default `macro_f1`).
+    pub fn selection_metric(&self) -> SelectionMetric {
+        self.selection_metric.unwrap_or_default()
+    }
+
     /// The model's kind name: `dsa_dlc` or `dsa_dlc_<variant>`.
     pub fn kind(&self) -> String {
         match self.variant {
             Variant::Full => crate::KIND.to_string(),
             v => format!("{}_{}", crate::KIND, v.name()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn selection_metric_is_refused_where_it_would_have_no_effect() {
+        let ok = DsaConfig { selection_metric: Some(SelectionMetric::Accuracy), ..DsaConfig::default() };
+        assert!(ok.check().is_empty(), "{:?}", ok.check());
+        assert_eq!(ok.selection_metric(), SelectionMetric::Accuracy);
+        assert_eq!(DsaConfig::default().selection_metric(), SelectionMetric::MacroF1);
+        for selection in [Selection::LastEpoch, Selection::MaxTestOverSteps] {
+            let bad = DsaConfig { selection, ..ok.clone() };
+            let issues = bad.check();
+            assert_eq!(issues.len(), 1, "{issues:?}");
+            assert_eq!(issues[0].key, "selection_metric");
+            assert!(issues[0].message.contains(selection.name()), "{}", issues[0].message);
+            // Unset, the default applies silently under any selection.
+            assert!(DsaConfig { selection, ..DsaConfig::default() }.check().is_empty());
         }
     }
 }

@@ -2,6 +2,7 @@
 
 use burn::tensor::Device;
 use burn::tensor::activation::softmax;
+use dlc_core::metrics::Metrics;
 use dlc_models::{ModelError, N_CLASSES, Result, argmax3};
 
 use crate::data::{Prepared, batch};
@@ -27,6 +28,15 @@ pub fn predict_proba(
         out.extend(v.chunks_exact(N_CLASSES).map(|c| [c[0], c[1], c[2]]));
     }
     Ok(out)
+}
+
+/// Confusion-based metrics of `net` on `p` (argmax predictions against the labels).
+pub fn metrics(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> Result<Metrics> {
+    let pred: Vec<u8> = predict_proba(net, p, chunk, device)?.iter().map(argmax3).collect();
+    Metrics::from_labels(&p.labels, &pred).map_err(|e| ModelError::Fit {
+        model: crate::KIND.into(),
+        message: format!("validation metrics: {e}"),
+    })
 }
 
 /// Accuracy of `net` on `p`.

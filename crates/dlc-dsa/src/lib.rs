@@ -25,7 +25,7 @@ use dlc_models::{
 };
 use serde::{Deserialize, Serialize};
 
-pub use config::{DsaConfig, Variant};
+pub use config::{ClassWeight, DsaConfig, Variant};
 pub use data::{Prepared, fit_standardizer};
 pub use model::DsaNet;
 
@@ -172,6 +172,7 @@ impl Model for DsaModel {
         let (net, report) = self.max_test.as_ref()?;
         let config = DsaConfig {
             selection: dlc_models::Selection::MaxTestOverSteps,
+            selection_metric: None,
             also_max_test_over_steps: false,
             ..self.config.clone()
         };

@@ -1,5 +1,6 @@
-//! The training loop: Adam on cross-entropy, seeded shuffling, per-epoch curves and model selection
-//! (best validation epoch, last epoch, or the authors' `max_test_over_steps`).
+//! The training loop: Adam on cross-entropy (optionally class-weighted), seeded shuffling, per-epoch curves
+//! and model selection (best validation epoch by accuracy, macro-F1 or balanced accuracy, last epoch, or the
+//! authors' `max_test_over_steps`).
 
 use std::time::Instant;
 
@@ -7,12 +8,63 @@ use burn::module::Module;
 use burn::nn::loss::CrossEntropyLossConfig;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::Device;
-use dlc_models::{EpochStats, FitReport, ModelError, Result, Selection, SplitMix64};
+use dlc_core::metrics::Metrics;
+use dlc_models::{
+    EpochStats, FitReport, ModelError, N_CLASSES, Result, Selection, SelectionMetric, SplitMix64,
+};
 
-use crate::DsaConfig;
 use crate::data::{Prepared, batch};
-use crate::inference::accuracy;
+use crate::inference::{accuracy, metrics};
 use crate::model::DsaNet;
+use crate::{ClassWeight, DsaConfig};
+
+/// The best validation score so far under one [`SelectionMetric`]: an epoch is kept when it scores strictly
+/// higher than every earlier one (ties keep the earlier epoch); a number always beats NaN.
+#[derive(Debug, Clone, Copy)]
+pub struct BestScore {
+    metric: SelectionMetric,
+    best: Option<f64>,
+}
+
+impl BestScore {
+    /// Nothing seen yet.
+    pub fn new(metric: SelectionMetric) -> Self {
+        Self { metric, best: None }
+    }
+
+    /// Offers the metrics of one epoch; true (and remembered) when they beat every earlier offer.
+    pub fn offer(&mut self, m: &Metrics) -> bool {
+        let score = self.metric.of(m);
+        let better = match self.best {
+            None => true,
+            Some(b) => score > b || (b.is_nan() && !score.is_nan()),
+        };
+        if better {
+            self.best = Some(score);
+        }
+        better
+    }
+
+    /// The best score offered (None before any offer).
+    pub fn best(&self) -> Option<f64> {
+        self.best
+    }
+}
+
+/// Loss weights of `class_weight = "balanced"`: `w_k = n / (K · n_k)` over the `K` classes present in
+/// `labels` (the training samples after oversampling); an absent class gets 1 (it never enters the loss, and
+/// burn requires positive weights).
+pub fn balanced_class_weights(labels: &[u8]) -> [f32; N_CLASSES] {
+    let mut counts = [0usize; N_CLASSES];
+    for &l in labels {
+        if let Some(c) = counts.get_mut(usize::from(l)) {
+            *c += 1;
+        }
+    }
+    let present = counts.iter().filter(|&&c| c > 0).count().max(1);
+    let n: usize = counts.iter().sum();
+    counts.map(|c| if c == 0 { 1.0 } else { (n as f64 / (present * c) as f64) as f32 })
+}
 
 /// What training produced: the selected network and its report.
 #[derive(Debug)]
@@ -44,7 +96,13 @@ pub fn train(
     let mut net = DsaNet::new(cfg.variant, cfg.seed, &device);
     let (s, e) = (net.has_surround(), net.has_ego());
     let mut opt = AdamConfig::new().with_epsilon(cfg.adam_epsilon).init();
-    let loss_fn = CrossEntropyLossConfig::new().init(&device);
+    let weights = match cfg.class_weight {
+        ClassWeight::None => None,
+        ClassWeight::Balanced => Some(balanced_class_weights(&train.labels).to_vec()),
+    };
+    let loss_fn = CrossEntropyLossConfig::new().with_weights(weights).init(&device);
+    let metric = cfg.selection_metric();
+    let mut best_valid = BestScore::new(metric);
     let mut rng = SplitMix64::new(cfg.seed ^ 0xA5A5_5A5A_0F0F_F0F0);
     let mut order: Vec<usize> = (0..train.len()).collect();
 
@@ -101,14 +159,15 @@ pub fn train(
                 }
             }
         }
-        let valid_accuracy = match valid {
-            Some(v) => Some(accuracy(&net.valid(), v, cfg.predict_batch, &eval_device)?),
+        let valid_metrics = match valid {
+            Some(v) => Some(metrics(&net.valid(), v, cfg.predict_batch, &eval_device)?),
             None => None,
         };
-        if let (Selection::BestValidation, Some(a)) = (selection, valid_accuracy)
-            && best.as_ref().is_none_or(|(b, ..)| a > *b)
+        let valid_accuracy = valid_metrics.as_ref().map(|m| m.accuracy);
+        if let (Selection::BestValidation, Some(m)) = (selection, &valid_metrics)
+            && best_valid.offer(m)
         {
-            best = Some((a, net.clone(), epoch, None));
+            best = Some((m.accuracy, net.clone(), epoch, None));
         }
         let stats = EpochStats {
             epoch,
@@ -125,6 +184,10 @@ pub fn train(
         curves.push(stats.clone());
         progress(stats);
     }
+    let selected_by = match (selection, best_valid.best()) {
+        (Selection::BestValidation, Some(score)) => Some((metric, score)),
+        _ => None,
+    };
     let (net, selected_epoch, selected_step, reported) = match (selection, best) {
         (Selection::LastEpoch, _) | (_, None) => (net, cfg.epochs, None, None),
         (Selection::BestValidation, Some((a, n, ep, _))) => {
@@ -140,6 +203,7 @@ pub fn train(
             selected_epoch: ep,
             selected_step: st,
             reported_accuracy: Some(("test".to_string(), a)),
+            selected_by: None,
             curves: curves.clone(),
             train_cases: train.len(),
             seconds,
@@ -152,9 +216,79 @@ pub fn train(
         selected_epoch,
         selected_step,
         reported_accuracy: reported,
+        selected_by,
         curves,
         train_cases: train.len(),
         seconds,
     };
     Ok(Trained { net, report, max_test })
+}
+
+#[cfg(test)]
+mod tests {
+    use dlc_core::metrics::Confusion;
+
+    use super::*;
+
+    /// Metrics of a constructed confusion matrix (rows real keep/left/right, columns predicted).
+    fn scores(counts: [[u64; 3]; 3]) -> Metrics {
+        Metrics::from_confusion(&Confusion { counts })
+    }
+
+    /// The epoch `BestScore` keeps over `epochs` (1-based), as the training loop offers them.
+    fn selected(metric: SelectionMetric, epochs: &[Metrics]) -> usize {
+        let mut best = BestScore::new(metric);
+        let mut kept = 0;
+        for (k, m) in epochs.iter().enumerate() {
+            if best.offer(m) {
+                kept = k + 1;
+            }
+        }
+        kept
+    }
+
+    #[test]
+    fn macro_f1_selection_picks_the_epoch_that_finds_lane_changes_where_accuracy_picks_always_keep() {
+        // 990 keeps, 5 left, 5 right on validation.
+        let epochs = [
+            // Epoch 1: catches most lane changes at the cost of 20 false alarms: accuracy 0.978.
+            scores([[970, 10, 10], [1, 4, 0], [1, 0, 4]]),
+            // Epoch 2: always keep: accuracy 0.990, macro-F1 ≈ 0.33.
+            scores([[990, 0, 0], [5, 0, 0], [5, 0, 0]]),
+            // Epoch 3: in between: accuracy 0.985, one lane change found.
+            scores([[984, 4, 2], [4, 1, 0], [5, 0, 0]]),
+        ];
+        assert!(epochs[1].accuracy > epochs[2].accuracy && epochs[2].accuracy > epochs[0].accuracy);
+        assert!(epochs[0].macro_f1 > epochs[2].macro_f1 && epochs[2].macro_f1 > epochs[1].macro_f1);
+        assert_eq!(selected(SelectionMetric::Accuracy, &epochs), 2);
+        assert_eq!(selected(SelectionMetric::MacroF1, &epochs), 1);
+        assert_eq!(selected(SelectionMetric::BalancedAccuracy, &epochs), 1);
+    }
+
+    #[test]
+    fn ties_keep_the_earlier_epoch_and_a_number_beats_nan() {
+        let m = scores([[8, 1, 1], [1, 1, 0], [0, 0, 2]]);
+        assert_eq!(selected(SelectionMetric::MacroF1, &[m.clone(), m.clone()]), 1);
+        let none = scores([[0; 3]; 3]);
+        assert!(none.macro_f1.is_nan());
+        assert_eq!(selected(SelectionMetric::MacroF1, &[none, m]), 2);
+    }
+
+    #[test]
+    fn balanced_weights_are_inverse_frequency_over_present_classes() {
+        let mut labels = vec![0u8; 90];
+        labels.extend([1; 6]);
+        labels.extend([2; 4]);
+        let w = balanced_class_weights(&labels);
+        let expect = [100.0 / 270.0, 100.0 / 18.0, 100.0 / 12.0];
+        for k in 0..3 {
+            assert!((w[k] - expect[k]).abs() < 1e-6, "class {k}: {} vs {}", w[k], expect[k]);
+        }
+        // Every class then carries the same total weight n / K.
+        let totals = [90.0 * w[0], 6.0 * w[1], 4.0 * w[2]];
+        assert!(totals.iter().all(|t| (t - 100.0 / 3.0).abs() < 1e-4), "{totals:?}");
+        // Without right changes: K = 2 and the absent class gets 1.
+        let w = balanced_class_weights(&[0, 0, 0, 1]);
+        assert!((w[0] - 4.0 / 6.0).abs() < 1e-6 && (w[1] - 2.0).abs() < 1e-6 && w[2] == 1.0, "{w:?}");
+    }
 }

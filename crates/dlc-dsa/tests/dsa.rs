@@ -4,7 +4,7 @@
 
 use std::cell::RefCell;
 
-use dlc_dsa::{DsaConfig, DsaModel, Variant};
+use dlc_dsa::{ClassWeight, DsaConfig, DsaModel, Variant};
 use dlc_models::synthetic::lane_change_problem;
 use dlc_models::*;
 
@@ -55,6 +55,11 @@ fn learns_a_separable_problem_and_reports_curves() {
     assert_eq!(report.curves.len(), 3);
     assert_eq!(report.selection, Selection::BestValidation);
     assert!(report.curves.iter().all(|e| e.train_loss.is_finite() && e.valid_accuracy.is_some()));
+    // The default selection metric is macro-F1, recorded and named in the summary.
+    let (metric, score) = report.selected_by.unwrap();
+    assert_eq!(metric, SelectionMetric::MacroF1);
+    assert!((0.0..=1.0).contains(&score), "{score}");
+    assert!(report.summary().contains("best validation macro-F1"), "{}", report.summary());
     let probs = m.predict_proba(&test).unwrap();
     assert_eq!(probs.len(), test.len());
     assert!(probs.iter().all(|p| (p.iter().sum::<f32>() - 1.0).abs() < 1e-4));
@@ -73,6 +78,19 @@ fn same_seed_same_predictions_different_seed_different() {
     let a = run(5);
     assert_eq!(a, run(5));
     assert_ne!(a, run(6));
+}
+
+#[test]
+fn balanced_class_weights_change_the_training() {
+    let data = lane_change_problem(160, 2, 3);
+    let counts = (0..3u8).map(|k| data.label.iter().filter(|&&l| l == k).count()).collect::<Vec<_>>();
+    assert!(counts[0] != counts[1] || counts[1] != counts[2], "{counts:?}: balanced weights would all be 1");
+    let run = |class_weight| {
+        let mut m = DsaModel::new(DsaConfig { class_weight, ..cfg(Variant::Full, 1, 5) });
+        m.fit(FitData::train(&data), &|_| {}).unwrap();
+        m.predict_proba(&data).unwrap()
+    };
+    assert_ne!(run(ClassWeight::None), run(ClassWeight::Balanced));
 }
 
 #[test]

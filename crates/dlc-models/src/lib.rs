@@ -42,8 +42,8 @@ pub use input::{
 pub use logistic::{LogisticConfig, LogisticModel};
 pub use mobil::{IdmConfig, MobilConfig, MobilModel};
 pub use model::{
-    EpochStats, FitData, FitReport, MODEL_JSON, Model, Selection, model_kind, read_f32_file, read_json,
-    softmax3, write_f32_file, write_json, write_model_dir,
+    EpochStats, FitData, FitReport, MODEL_JSON, Model, Selection, SelectionMetric, model_kind, read_f32_file,
+    read_json, softmax3, write_f32_file, write_json, write_model_dir,
 };
 pub use predictions::{
     PREDICTIONS, PredictionSet, SPLITS, SplitSide, StoredPredictions, prediction_commits, predictions_batch,
@@ -55,7 +55,7 @@ pub use scene::SceneConfig;
 pub use split::{Split, SplitKind, oversample_lc, split, split_indices};
 pub use summary::{
     Generations, ModelFileHead, ModelSummary, PredictionsInfo, SplitSummary, TRAIN_SUMMARY,
-    TRAIN_SUMMARY_VERSION, TrainSummary,
+    TRAIN_SUMMARY_VERSION, TrainSummary, selection_label,
 };
 
 /// `Ok` when `config` has no [`dlc_core::Check`] issue; else the first one as a [`ModelError::Config`] with

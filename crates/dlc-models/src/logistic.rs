@@ -195,6 +195,7 @@ pub(crate) fn one_shot_report(kind: &str, n: usize, start: Instant) -> FitReport
         selected_epoch: 1,
         selected_step: None,
         reported_accuracy: None,
+        selected_by: None,
         curves: Vec::new(),
         train_cases: n,
         seconds: start.elapsed().as_secs_f64(),

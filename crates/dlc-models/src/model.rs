@@ -17,8 +17,9 @@ pub const MODEL_JSON: &str = "model.json";
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Selection {
-    /// The epoch with the best accuracy on the validation split carved from training data (default; needs a
-    /// validation split, otherwise the last epoch is kept and [`FitReport::selection`] says `last_epoch`).
+    /// The epoch with the best [`SelectionMetric`] on the validation split carved from training data
+    /// (default; needs a validation split, otherwise the last epoch is kept and [`FitReport::selection`] says
+    /// `last_epoch`).
     #[default]
     BestValidation,
     /// The weights after the last epoch.
@@ -72,6 +73,49 @@ impl Selection {
     }
 }
 
+/// The validation score that picks the epoch under [`Selection::BestValidation`] (`[train.dsa]
+/// selection_metric`). Computed with [`dlc_core::metrics::Metrics`], the same definitions the report prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectionMetric {
+    /// Overall accuracy (the paper's selection; on 99 % keep data it favours the most keep-heavy epoch).
+    Accuracy,
+    /// Mean F1 over the classes present (default).
+    #[default]
+    MacroF1,
+    /// Mean recall over the classes present.
+    BalancedAccuracy,
+}
+
+impl SelectionMetric {
+    /// The config spelling (`accuracy`, `macro_f1`, `balanced_accuracy`).
+    pub fn name(self) -> &'static str {
+        match self {
+            SelectionMetric::Accuracy => "accuracy",
+            SelectionMetric::MacroF1 => "macro_f1",
+            SelectionMetric::BalancedAccuracy => "balanced_accuracy",
+        }
+    }
+
+    /// The name tables print (`accuracy`, `macro-F1`, `balanced accuracy`).
+    pub fn label(self) -> &'static str {
+        match self {
+            SelectionMetric::Accuracy => "accuracy",
+            SelectionMetric::MacroF1 => "macro-F1",
+            SelectionMetric::BalancedAccuracy => "balanced accuracy",
+        }
+    }
+
+    /// This metric's value in `m` (NaN without cases).
+    pub fn of(self, m: &dlc_core::metrics::Metrics) -> f64 {
+        match self {
+            SelectionMetric::Accuracy => m.accuracy,
+            SelectionMetric::MacroF1 => m.macro_f1,
+            SelectionMetric::BalancedAccuracy => m.balanced_accuracy,
+        }
+    }
+}
+
 /// One epoch of training (iterative models) or the single fit of a one-shot model (epoch 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpochStats {
@@ -121,6 +165,9 @@ pub struct FitReport {
     pub selected_step: Option<usize>,
     /// The accuracy the selection reports, and on which split (`"validation"`, `"test"`, `"train"`).
     pub reported_accuracy: Option<(String, f64)>,
+    /// Under [`Selection::BestValidation`]: the validation metric that picked the epoch and its value there.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selected_by: Option<(SelectionMetric, f64)>,
     /// Training curves.
     pub curves: Vec<EpochStats>,
     /// Training cases seen per epoch.
@@ -136,7 +183,11 @@ impl FitReport {
             Some((on, a)) => format!(", {on} accuracy {:.2} %", a * 100.0),
             None => String::new(),
         };
-        format!("{}: epoch {} [{}]{acc}", self.model, self.selected_epoch, self.selection.label())
+        let rule = match self.selected_by {
+            Some((m, v)) => format!("best validation {} {v:.4}", m.label()),
+            None => self.selection.label().to_string(),
+        };
+        format!("{}: epoch {} [{rule}]{acc}", self.model, self.selected_epoch)
     }
 }
 

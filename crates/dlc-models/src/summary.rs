@@ -8,7 +8,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::{FitReport, MODEL_JSON, ModelError, N_CLASSES, Result, Selection, read_json};
+use crate::{FitReport, MODEL_JSON, ModelError, N_CLASSES, Result, Selection, SelectionMetric, read_json};
 
 /// File name of the training summary in a model folder.
 pub const TRAIN_SUMMARY: &str = "train.json";
@@ -63,6 +63,23 @@ pub struct ModelSummary {
     pub test_recall: [f64; N_CLASSES],
     /// Wall seconds of the fit (0 for a companion selection of the same run).
     pub seconds: f64,
+}
+
+/// The selection rule as every table prints it ([`ModelSummary::selection_label`]): [`Selection::label`], naming
+/// the validation metric that picked the epoch (`best validation macro-F1`) and, for `max_test_over_steps`, the
+/// evaluation interval when known.
+pub fn selection_label(
+    selection: Selection,
+    metric: Option<SelectionMetric>,
+    eval_every_steps: Option<usize>,
+) -> String {
+    match (selection, metric, eval_every_steps) {
+        (Selection::BestValidation, Some(m), _) => format!("best validation {}", m.label()),
+        (Selection::MaxTestOverSteps, _, Some(n)) => {
+            format!("{}, test accuracy every {n} steps", selection.label())
+        }
+        _ => selection.label().to_string(),
+    }
 }
 
 /// `<models>/train.json`. `C` is the config type (the training crate writes its `TrainConfig`; readers that do
@@ -131,4 +148,22 @@ pub struct PredictionsInfo {
     /// The model folder evaluated, when not the training run's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub evaluated_from: Option<String>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn selection_label_names_the_validation_metric_and_the_test_interval() {
+        let l = selection_label(Selection::BestValidation, Some(SelectionMetric::MacroF1), Some(5));
+        assert_eq!(l, "best validation macro-F1");
+        let l = selection_label(Selection::BestValidation, Some(SelectionMetric::Accuracy), None);
+        assert_eq!(l, "best validation accuracy");
+        // A model directory written before the metric was recorded keeps the plain label.
+        assert_eq!(selection_label(Selection::BestValidation, None, None), Selection::BestValidation.label());
+        let l = selection_label(Selection::MaxTestOverSteps, None, Some(100));
+        assert!(l.starts_with(Selection::MaxTestOverSteps.label()) && l.ends_with("every 100 steps"), "{l}");
+        assert_eq!(selection_label(Selection::LastEpoch, None, Some(3)), "last epoch");
+    }
 }

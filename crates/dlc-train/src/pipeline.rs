@@ -98,14 +98,15 @@ fn dir_name(p: &Path) -> String {
     p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
 }
 
-/// The selection label every table prints for `selection` under this config.
-fn selection_label(selection: Selection, cfg: Option<&TrainConfig>) -> String {
-    match (selection, cfg) {
-        (Selection::MaxTestOverSteps, Some(c)) => {
-            format!("{}, test accuracy every {} steps", selection.label(), c.dsa.eval_every_steps)
-        }
-        _ => selection.label().to_string(),
-    }
+/// The selection label every table prints for `selection` under this config (naming the validation metric
+/// the fit recorded).
+fn selection_label(
+    selection: Selection,
+    report: Option<&dlc_models::FitReport>,
+    cfg: Option<&TrainConfig>,
+) -> String {
+    let metric = report.and_then(|r| r.selected_by).map(|(m, _)| m);
+    dlc_models::selection_label(selection, metric, cfg.map(|c| c.dsa.eval_every_steps))
 }
 
 /// One summary row of a fitted or loaded model predicting `input`.
@@ -125,7 +126,7 @@ fn summarise(
         rank: registry::rank(name),
         dir: dir.to_string(),
         selection,
-        selection_label: selection_label(selection, cfg),
+        selection_label: selection_label(selection, model.fit_report(), cfg),
         params: model.param_count(),
         test_accuracy: accuracy(probs, &input.label),
         test_recall: recall_per_class(probs, &input.label),
