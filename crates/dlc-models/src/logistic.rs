@@ -103,6 +103,113 @@ pub(crate) fn not_fitted(model: &str) -> ModelError {
     ModelError::Fit { model: model.into(), message: "predict before fit".into() }
 }
 
+/// Fits multinomial coefficients on `x` (`labels.len() × d`, row-major, already standardised) and returns
+/// the classes present, the `d × classes` weights (row-major) and the intercepts.
+///
+/// linfa minimises the *sum* `−Σ log softmax(x·W + b) + α/2·|W|²` by L-BFGS from `initial_params`, so its
+/// first step is the raw gradient, whose size grows with the number of cases and with the number of
+/// columns that carry the same signal: at 10⁴–10⁵ cases the More–Thuente line search failed on that first
+/// step, L-BFGS exited, and linfa returned its all-zero start (all scores tie, so every case was `keep`)
+/// after wasting the iteration budget on line-search evaluations. Hence:
+/// - the solve is in f64 (f32 sums of 10⁵ terms cannot resolve the line search's sufficient decrease);
+/// - columns that are constant in training (`std == 0`, all zeros after standardisation) are left out
+///   (their L2-penalised weights are exactly 0), which shrinks every product;
+/// - the start is `W = 0` with intercepts at the log class frequencies, so the intercepts' gradient is 0;
+/// - `gradient_tolerance` is per case (multiplied by the number of cases for linfa's summed gradient);
+/// - a fit whose training loss is not below the start's is an error, never a silent all-keep model.
+pub(crate) fn fit_coefficients(
+    x: &[f32],
+    d: usize,
+    labels: &[u8],
+    std: &[f32],
+    config: &LogisticConfig,
+) -> Result<(Vec<u8>, Vec<f64>, Vec<f64>)> {
+    let n = labels.len();
+    if x.len() != n * d || std.len() != d {
+        return Err(ModelError::Input(format!(
+            "{KIND}: {} values and {} column scales for {n} cases × {d} columns",
+            x.len(),
+            std.len()
+        )));
+    }
+    let present: Vec<u8> = (0..N_CLASSES as u8).filter(|c| labels.contains(c)).collect();
+    if present.len() < 2 {
+        return Err(ModelError::Input(format!(
+            "{KIND}: training data hold fewer than two classes ({present:?})"
+        )));
+    }
+    let kept: Vec<usize> = (0..d).filter(|&j| std[j] > 0.0).collect();
+    let k = present.len();
+    let mut records = ndarray016::Array2::<f64>::zeros((n, kept.len()));
+    for (mut out, row) in records.rows_mut().into_iter().zip(x.chunks_exact(d.max(1))) {
+        for (o, &j) in out.iter_mut().zip(&kept) {
+            *o = f64::from(row[j]);
+        }
+    }
+    // Column order of linfa's classes is ascending, as `present`.
+    let targets = ndarray016::Array1::from_iter(labels.iter().map(|&l| l as usize));
+    let mut init = ndarray016::Array2::<f64>::zeros((kept.len() + 1, k));
+    for (c, &class) in present.iter().enumerate() {
+        let count = labels.iter().filter(|&&l| l == class).count();
+        init[[kept.len(), c]] = (count as f64 / n as f64).ln();
+    }
+    let ds = Dataset::new(records, targets);
+    let start_loss = mean_log_loss(&ds, &init, &present);
+    let fitted = MultiLogisticRegression::default()
+        .alpha(config.alpha)
+        .max_iterations(config.max_iterations)
+        .gradient_tolerance(config.gradient_tolerance * n as f64)
+        .initial_params(init)
+        .fit(&ds)
+        .map_err(|e| ModelError::Fit { model: KIND.into(), message: e.to_string() })?;
+    let classes: Vec<u8> = fitted.classes().iter().map(|&c| c as u8).collect();
+    if classes != present {
+        return Err(ModelError::Fit {
+            model: KIND.into(),
+            message: format!("linfa ordered the classes {classes:?}, expected {present:?}"),
+        });
+    }
+    let mut weights = vec![0f64; d * k];
+    for (r, &j) in kept.iter().enumerate() {
+        for c in 0..k {
+            weights[j * k + c] = fitted.params()[[r, c]];
+        }
+    }
+    let intercept: Vec<f64> = fitted.intercept().to_vec();
+    let mut params = ndarray016::Array2::<f64>::zeros((kept.len() + 1, k));
+    params.slice_mut(ndarray016::s![..kept.len(), ..]).assign(fitted.params());
+    params.row_mut(kept.len()).assign(fitted.intercept());
+    let end_loss = mean_log_loss(&ds, &params, &present);
+    if !(end_loss < start_loss) || weights.iter().chain(&intercept).any(|w| !w.is_finite()) {
+        return Err(ModelError::Fit {
+            model: KIND.into(),
+            message: format!(
+                "L-BFGS did not improve on the class priors (mean training log-loss {end_loss:.6} vs {start_loss:.6} at the start)"
+            ),
+        });
+    }
+    Ok((classes, weights, intercept))
+}
+
+/// Mean cross-entropy of `params` (`(columns + 1) × classes`, intercepts last) on `ds`.
+fn mean_log_loss(
+    ds: &Dataset<f64, usize, ndarray016::Ix1>,
+    params: &ndarray016::Array2<f64>,
+    classes: &[u8],
+) -> f64 {
+    let x = ds.records();
+    let m = x.ncols();
+    let scores = x.dot(&params.slice(ndarray016::s![..m, ..])) + &params.row(m);
+    let mut total = 0.0;
+    for (s, &y) in scores.rows().into_iter().zip(ds.targets().iter()) {
+        let max = s.fold(f64::NEG_INFINITY, |a, &b| a.max(b));
+        let lse = max + s.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
+        let c = classes.iter().position(|&c| usize::from(c) == y).unwrap_or(0);
+        total += lse - s[c];
+    }
+    total / x.nrows().max(1) as f64
+}
+
 impl Model for LogisticModel {
     fn kind(&self) -> String {
         KIND.into()
@@ -118,27 +225,8 @@ impl Model for LogisticModel {
         let st = Standardizer::fit(&flat, FLAT_LEN);
         let mut x = flat;
         st.apply(&mut x);
-        let present: Vec<u8> = (0..N_CLASSES as u8).filter(|c| train.label.contains(c)).collect();
-        if present.len() < 2 {
-            return Err(ModelError::Input(format!(
-                "{KIND}: training data hold fewer than two classes ({present:?})"
-            )));
-        }
-        // f32 records: L-BFGS time is dominated by matrixmultiply packing `x` for every cost/gradient
-        // evaluation; in f32 a 5.6k × 465 fit took 4.3 s against 16.0 s in f64 (same accuracy ±0.2 pp).
-        let records = ndarray016::Array2::from_shape_vec((n, FLAT_LEN), x)
-            .map_err(|e| ModelError::Input(e.to_string()))?;
-        let targets = ndarray016::Array1::from_iter(train.label.iter().map(|&l| l as usize));
-        let ds = Dataset::new(records, targets);
-        let fitted = MultiLogisticRegression::default()
-            .alpha(self.config.alpha as f32)
-            .max_iterations(self.config.max_iterations)
-            .gradient_tolerance(self.config.gradient_tolerance as f32)
-            .fit(&ds)
-            .map_err(|e| ModelError::Fit { model: KIND.into(), message: e.to_string() })?;
-        let classes: Vec<u8> = fitted.classes().iter().map(|&c| c as u8).collect();
-        let weights = fitted.params().iter().map(|&w| w as f64).collect();
-        let intercept = fitted.intercept().iter().map(|&b| b as f64).collect();
+        let (classes, weights, intercept) =
+            fit_coefficients(&x, FLAT_LEN, &train.label, &st.std, &self.config)?;
         self.fitted = Some(Fitted { standardizer: st, classes, weights, intercept });
         let mut report = one_shot_report(KIND, n, start);
         let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
@@ -228,4 +316,94 @@ pub(crate) fn finish_one_shot(
     report.curves.push(e.clone());
     progress(e);
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::SplitMix64;
+    use dlc_core::metrics::Metrics;
+
+    /// `n` cases × `d` columns, 98 % keep, 1 % each left and right. Columns 0 and 1 and every other column
+    /// from 2 on carry the signal (a +3 shift for left on even, for right on odd columns, as the DOP
+    /// statistics of one quantity all move together), at scales from 0.01 to 1000 and offset by 7.
+    fn imbalanced(n: usize, d: usize, seed: u64) -> (Vec<f32>, Vec<u8>) {
+        let mut r = SplitMix64::new(seed);
+        let mut gauss = move || {
+            let u1 = r.next_f64().max(1e-12);
+            (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * r.next_f64()).cos()
+        };
+        let mut x = Vec::with_capacity(n * d);
+        let mut y = Vec::with_capacity(n);
+        for i in 0..n {
+            let l: u8 = match i % 100 {
+                0 => 1,
+                50 => 2,
+                _ => 0,
+            };
+            for j in 0..d {
+                let signal = (l == 1 && j % 2 == 0) || (l == 2 && j % 2 == 1);
+                let v = gauss() + if signal { 3.0 } else { 0.0 };
+                x.push((v * [1000.0, 0.01, 5.0, 1.0][j % 4] + 7.0) as f32);
+            }
+            y.push(l);
+        }
+        (x, y)
+    }
+
+    fn predict(x: &[f32], d: usize, classes: &[u8], w: &[f64], b: &[f64]) -> Vec<u8> {
+        x.chunks_exact(d)
+            .map(|row| {
+                let score = |c: usize| {
+                    b[c] + row
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &v)| v as f64 * w[i * classes.len() + c])
+                        .sum::<f64>()
+                };
+                let best = (0..classes.len()).max_by(|&a, &c| score(a).total_cmp(&score(c))).unwrap_or(0);
+                classes[best]
+            })
+            .collect()
+    }
+
+    /// The old solve (f32, zero start, tolerance on the summed gradient) returned its all-zero start on this
+    /// set — every case `keep`, macro-F1 0.330 = the majority class's.
+    #[test]
+    fn learns_both_lane_change_classes_on_100k_imbalanced_cases() {
+        let d = 40;
+        let (mut x, y) = imbalanced(100_000, d, 7);
+        let st = Standardizer::fit(&x, d);
+        st.apply(&mut x);
+        let (classes, w, b) = fit_coefficients(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
+        assert_eq!(classes, [0, 1, 2]);
+        let (mut tx, ty) = imbalanced(20_000, d, 8);
+        st.apply(&mut tx);
+        let m = Metrics::from_labels(&ty, &predict(&tx, d, &classes, &w, &b)).unwrap();
+        let majority = Metrics::from_labels(&ty, &vec![0; ty.len()]).unwrap();
+        assert!(m.recall[1] > 0.0 && m.recall[2] > 0.0, "recall {:?}", m.recall);
+        assert!(
+            m.macro_f1 > majority.macro_f1 + 0.2,
+            "macro-F1 {} vs majority {}",
+            m.macro_f1,
+            majority.macro_f1
+        );
+    }
+
+    #[test]
+    fn constant_columns_get_zero_weight_and_a_failed_fit_is_an_error() {
+        let d = 3;
+        let (mut x, y) = imbalanced(2_000, d, 1);
+        for row in x.chunks_exact_mut(d) {
+            row[2] = 5.0;
+        }
+        let st = Standardizer::fit(&x, d);
+        st.apply(&mut x);
+        let (classes, w, _) = fit_coefficients(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
+        assert!(w[2 * classes.len()..].iter().all(|&v| v == 0.0), "weights of the constant column: {w:?}");
+        // Nothing to learn: every column constant, so the loss cannot go below the priors'.
+        let flat = vec![0f32; x.len()];
+        let err = fit_coefficients(&flat, d, &y, &[0.0; 3], &LogisticConfig::default()).unwrap_err();
+        assert!(err.to_string().contains("did not improve"), "{err}");
+    }
 }
