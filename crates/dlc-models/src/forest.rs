@@ -1,12 +1,14 @@
-//! Random forest (smartcore `RandomForestClassifier`, seeded) on the standardised flattened input.
+//! Random forest on the flattened input (smartcore's CART trees, seeded), fitted tree by tree in parallel.
 //!
-//! smartcore 0.7 gives a forest's votes only as the winning class and cannot serialise a fitted forest
-//! without its `serde` feature (which pulls `typetag`, not in this workspace). So the forest is built as
-//! `n_trees` smartcore forests of one tree each (each with smartcore's stratified bootstrap and its
-//! per-split random feature subset of size `m`, seed `seed + 7919·t`), fitted in parallel; the class
-//! probabilities are the vote fractions. Saving writes the standardised training rows (`train_x.f32`,
-//! little-endian) and the labels; loading refits, which reproduces the same trees because every tree is
-//! seeded.
+//! smartcore 0.7 gives a forest's votes only as the winning class, and its splitter walks the sorted order of
+//! *all* rows of its matrix at every node for every candidate feature (cost ∝ rows × nodes). So each tree is
+//! a one-tree smartcore forest (smartcore's stratified bootstrap and its per-split random feature subset of
+//! size `m`) fitted on its own matrix: a stratified random `max_samples` share of the training rows, drawn
+//! without replacement, over the columns that are not constant in training. Every tree's seed is drawn from
+//! one [`SplitMix64`] stream seeded with `seed`, so the forest does not depend on how rayon schedules trees.
+//! A fitted tree is converted (through smartcore's `serde` representation) into a [`FlatTree`] of node arrays
+//! with exact `f64` thresholds: prediction walks those, the class probabilities are the vote fractions, and
+//! saving writes them to `trees.json`, so loading needs neither the training data nor a refit.
 
 use std::path::Path;
 use std::time::Instant;
@@ -19,17 +21,18 @@ use smartcore::ensemble::random_forest_classifier::{
 };
 use smartcore::linalg::basic::matrix::DenseMatrix;
 
-use crate::logistic::{finish_one_shot, not_fitted, one_shot_report, standardised_flat};
-use crate::model::{
-    FORMAT_VERSION, MODEL_JSON, read_f32_file, read_json, write_f32_file, write_json, write_model_dir,
-};
+use crate::logistic::{finish_one_shot, not_fitted, one_shot_report};
+use crate::model::{FORMAT_VERSION, MODEL_JSON, read_json, write_json, write_model_dir};
 use crate::{
-    EpochStats, FLAT_LEN, FitData, FitReport, Model, ModelError, ModelInput, N_CLASSES, Result, Standardizer,
+    EpochStats, FLAT_LEN, FitData, FitReport, Model, ModelError, ModelInput, N_CLASSES, Result, SplitMix64,
 };
 
 /// Kind name of the random-forest baseline.
 pub const KIND: &str = "random_forest";
-const TRAIN_X: &str = "train_x.f32";
+/// The fitted trees of a saved forest.
+const TREES_JSON: &str = "trees.json";
+/// `FlatTree::feature` of a leaf.
+const LEAF: u32 = u32::MAX;
 
 /// Config of the random forest (`[models.random_forest]`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,13 +48,24 @@ pub struct ForestConfig {
     pub min_samples_split: usize,
     /// Features tried per split (None = ⌊√465⌋ = 21), default None.
     pub m: Option<usize>,
+    /// Share of each class's training rows each tree is fitted on (drawn without replacement, then
+    /// bootstrapped by smartcore), in (0, 1]; default 1.
+    pub max_samples: f64,
     /// Seed, default 42.
     pub seed: u64,
 }
 
 impl Default for ForestConfig {
     fn default() -> Self {
-        Self { n_trees: 100, max_depth: None, min_samples_leaf: 1, min_samples_split: 2, m: None, seed: 42 }
+        Self {
+            n_trees: 100,
+            max_depth: None,
+            min_samples_leaf: 1,
+            min_samples_split: 2,
+            m: None,
+            max_samples: 1.0,
+            seed: 42,
+        }
     }
 }
 
@@ -71,94 +85,250 @@ impl Check for ForestConfig {
         if let Some(d) = self.max_depth {
             i.require(d >= 1, "max_depth", "must be ≥ 1");
         }
+        i.require(
+            self.max_samples > 0.0 && self.max_samples <= 1.0,
+            "max_samples",
+            format!("must be in (0, 1], found {}", self.max_samples),
+        );
         i.into_vec()
     }
 }
 
-type Tree = RandomForestClassifier<f32, u32, DenseMatrix<f32>, Vec<u32>>;
+/// One fitted tree as node arrays (node 0 is the root).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct FlatTree {
+    /// Split column (index into the flattened input), or [`LEAF`].
+    feature: Vec<u32>,
+    /// Split value as `f64` bits: a row goes to `left` when `x[feature] as f64 <= value`.
+    threshold: Vec<u64>,
+    /// Child for `x ≤ value` (0 at a leaf).
+    left: Vec<u32>,
+    /// Child for `x > value` (0 at a leaf).
+    right: Vec<u32>,
+    /// Class voted for at the node (used at leaves).
+    class: Vec<u8>,
+}
+
+impl FlatTree {
+    /// Checks that every child index is in range and points forward (so walking always ends) and that
+    /// every split column and class exists.
+    fn validate(&self) -> std::result::Result<(), String> {
+        let n = self.feature.len();
+        if n == 0 || [self.threshold.len(), self.left.len(), self.right.len(), self.class.len()] != [n; 4] {
+            return Err(format!("a tree's node arrays are empty or differ in length ({n} features)"));
+        }
+        for i in 0..n {
+            if usize::from(self.class[i]) >= N_CLASSES {
+                return Err(format!("node {i}: class {} is not 0, 1 or 2", self.class[i]));
+            }
+            if self.feature[i] == LEAF {
+                continue;
+            }
+            if self.feature[i] as usize >= FLAT_LEN {
+                return Err(format!("node {i}: split column {} ≥ {FLAT_LEN}", self.feature[i]));
+            }
+            for c in [self.left[i], self.right[i]] {
+                if c as usize <= i || c as usize >= n {
+                    return Err(format!("node {i}: child {c} is not a later node of {n}"));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The class this tree votes for on one flattened row.
+    fn vote(&self, row: &[f32]) -> u8 {
+        let mut i = 0;
+        loop {
+            let f = self.feature[i];
+            if f == LEAF {
+                return self.class[i];
+            }
+            i = if f64::from(row[f as usize]) <= f64::from_bits(self.threshold[i]) {
+                self.left[i]
+            } else {
+                self.right[i]
+            } as usize;
+        }
+    }
+}
+
+/// The part of smartcore's `serde` form of a one-tree forest that [`FlatTree`] needs.
+#[derive(Deserialize)]
+struct SmartForest {
+    trees: Option<Vec<SmartTree>>,
+}
+
+#[derive(Deserialize)]
+struct SmartTree {
+    nodes: Vec<SmartNode>,
+    classes: Vec<u32>,
+}
+
+#[derive(Deserialize)]
+struct SmartNode {
+    output: usize,
+    split_feature: usize,
+    split_value: Option<f64>,
+    true_child: Option<usize>,
+    false_child: Option<usize>,
+}
+
+type Smart = RandomForestClassifier<f32, u32, DenseMatrix<f32>, Vec<u32>>;
+
+/// Converts a fitted one-tree smartcore forest whose columns are `columns` of the flattened input.
+fn flatten(forest: &Smart, columns: &[u32]) -> std::result::Result<FlatTree, String> {
+    let value = serde_json::to_value(forest).map_err(|e| e.to_string())?;
+    let sf: SmartForest = serde_json::from_value(value).map_err(|e| e.to_string())?;
+    let tree = match sf.trees.as_deref() {
+        Some([t]) => t,
+        _ => return Err("smartcore forest does not hold exactly one tree".into()),
+    };
+    let n = tree.nodes.len();
+    let mut t = FlatTree {
+        feature: Vec::with_capacity(n),
+        threshold: Vec::with_capacity(n),
+        left: Vec::with_capacity(n),
+        right: Vec::with_capacity(n),
+        class: Vec::with_capacity(n),
+    };
+    let index = |c: usize| u32::try_from(c).map_err(|_| format!("node index {c} too large"));
+    for (i, node) in tree.nodes.iter().enumerate() {
+        let class = tree.classes.get(node.output).and_then(|&c| u8::try_from(c).ok());
+        t.class.push(class.ok_or_else(|| format!("node {i}: output {} is no class", node.output))?);
+        match (node.true_child, node.false_child, node.split_value) {
+            (Some(l), Some(r), Some(v)) => {
+                let col = columns.get(node.split_feature).ok_or_else(|| format!("node {i}: no column"))?;
+                t.feature.push(*col);
+                t.threshold.push(v.to_bits());
+                t.left.push(index(l)?);
+                t.right.push(index(r)?);
+            }
+            _ => {
+                t.feature.push(LEAF);
+                t.threshold.push(0);
+                t.left.push(0);
+                t.right.push(0);
+            }
+        }
+    }
+    t.validate()?;
+    Ok(t)
+}
+
+/// Indices of the columns of `x` (`rows × FLAT_LEN`, row-major) that are not constant.
+fn varying_columns(x: &[f32]) -> Vec<u32> {
+    let mut rows = x.chunks_exact(FLAT_LEN);
+    let Some(first) = rows.next() else { return Vec::new() };
+    let mut varies = vec![false; FLAT_LEN];
+    for row in rows {
+        for ((v, a), b) in varies.iter_mut().zip(row).zip(first) {
+            *v |= a != b;
+        }
+    }
+    (0..FLAT_LEN as u32).filter(|&j| varies[j as usize]).collect()
+}
+
+/// A stratified draw without replacement: `⌈share × count⌉` rows of every class, in ascending row order.
+fn subsample(labels: &[u8], share: f64, rng: &mut SplitMix64) -> Vec<usize> {
+    let mut rows = Vec::new();
+    for class in 0..N_CLASSES as u8 {
+        let mut of_class: Vec<usize> = (0..labels.len()).filter(|&i| labels[i] == class).collect();
+        let k = ((of_class.len() as f64 * share).ceil() as usize).min(of_class.len());
+        // Partial Fisher–Yates: the first k positions become a uniform k-subset.
+        for i in 0..k {
+            let j = i + rng.below((of_class.len() - i) as u64) as usize;
+            of_class.swap(i, j);
+        }
+        rows.extend_from_slice(&of_class[..k]);
+    }
+    rows.sort_unstable();
+    rows
+}
+
+fn fit_trees(config: &ForestConfig, x: &[f32], labels: &[u8]) -> Result<Vec<FlatTree>> {
+    let fail = |message: String| ModelError::Fit { model: KIND.into(), message };
+    let columns = varying_columns(x);
+    if columns.is_empty() {
+        return Err(ModelError::Input(format!("{KIND}: every input column is constant in training")));
+    }
+    let mut stream = SplitMix64::new(config.seed);
+    let seeds: Vec<u64> = (0..config.n_trees).map(|_| stream.next_u64()).collect();
+    seeds
+        .into_par_iter()
+        .map(|seed| {
+            let mut rng = SplitMix64::new(seed);
+            let rows = subsample(labels, config.max_samples, &mut rng);
+            let mut sub = Vec::with_capacity(rows.len() * columns.len());
+            for &r in &rows {
+                let row = &x[r * FLAT_LEN..(r + 1) * FLAT_LEN];
+                sub.extend(columns.iter().map(|&c| row[c as usize]));
+            }
+            let y: Vec<u32> = rows.iter().map(|&r| u32::from(labels[r])).collect();
+            let m =
+                DenseMatrix::new(rows.len(), columns.len(), sub, false).map_err(|e| fail(e.to_string()))?;
+            let mut p = RandomForestClassifierParameters::default()
+                .with_n_trees(1)
+                .with_min_samples_leaf(config.min_samples_leaf)
+                .with_min_samples_split(config.min_samples_split)
+                .with_m(config.m.unwrap_or((FLAT_LEN as f64).sqrt() as usize).min(columns.len()))
+                .with_seed(rng.next_u64());
+            if let Some(d) = config.max_depth {
+                p = p.with_max_depth(d);
+            }
+            let forest = RandomForestClassifier::fit(&m, &y, p).map_err(|e| fail(e.to_string()))?;
+            flatten(&forest, &columns).map_err(fail)
+        })
+        .collect()
+}
 
 #[derive(Serialize, Deserialize)]
 struct Saved {
     kind: String,
     format_version: u32,
     config: ForestConfig,
-    standardizer: Standardizer,
-    labels: Vec<u8>,
     report: Option<FitReport>,
-}
-
-struct Fitted {
-    standardizer: Standardizer,
-    trees: Vec<Tree>,
-    /// Standardised training rows and labels, kept for saving.
-    train_x: Vec<f32>,
-    labels: Vec<u8>,
 }
 
 /// Random-forest baseline.
+#[derive(Debug)]
 pub struct ForestModel {
     /// Its config.
     pub config: ForestConfig,
-    fitted: Option<Fitted>,
+    trees: Option<Vec<FlatTree>>,
     report: Option<FitReport>,
-}
-
-impl std::fmt::Debug for ForestModel {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ForestModel")
-            .field("config", &self.config)
-            .field("fitted", &self.fitted.is_some())
-            .finish()
-    }
-}
-
-fn fit_trees(config: &ForestConfig, x: &[f32], labels: &[u8]) -> Result<Vec<Tree>> {
-    let n = labels.len();
-    let fail = |e: smartcore::error::Failed| ModelError::Fit { model: KIND.into(), message: e.to_string() };
-    let m = DenseMatrix::new(n, FLAT_LEN, x.to_vec(), false).map_err(fail)?;
-    let y: Vec<u32> = labels.iter().map(|&l| l as u32).collect();
-    (0..config.n_trees as u64)
-        .into_par_iter()
-        .map(|t| {
-            let mut p = RandomForestClassifierParameters::default()
-                .with_n_trees(1)
-                .with_min_samples_leaf(config.min_samples_leaf)
-                .with_min_samples_split(config.min_samples_split)
-                .with_seed(config.seed.wrapping_add(t.wrapping_mul(7919)));
-            if let Some(d) = config.max_depth {
-                p = p.with_max_depth(d);
-            }
-            if let Some(k) = config.m {
-                p = p.with_m(k);
-            }
-            RandomForestClassifier::fit(&m, &y, p).map_err(fail)
-        })
-        .collect()
 }
 
 impl ForestModel {
     /// An unfitted model.
     pub fn new(config: ForestConfig) -> Self {
-        Self { config, fitted: None, report: None }
+        Self { config, trees: None, report: None }
     }
 
-    /// Loads a model directory (refits the seeded trees on the saved standardised training rows).
+    /// Loads a model directory written by [`Model::save`] (the fitted trees; no refit).
     pub fn load(dir: &Path) -> Result<Self> {
         let s: Saved = read_json(&dir.join(MODEL_JSON))?;
         crate::model::check_kind(dir, &s.kind, KIND)?;
-        let train_x = read_f32_file(&dir.join(TRAIN_X))?;
-        if train_x.len() != s.labels.len() * FLAT_LEN {
+        let path = dir.join(TREES_JSON);
+        if !path.exists() {
             return Err(ModelError::ModelDir {
                 path: dir.into(),
-                message: format!("{TRAIN_X} holds {} values for {} labels", train_x.len(), s.labels.len()),
+                message: format!(
+                    "no {TREES_JSON} (a forest saved by an older dlc that refitted on load: retrain it)"
+                ),
             });
         }
-        let trees = fit_trees(&s.config, &train_x, &s.labels)?;
-        Ok(Self {
-            config: s.config,
-            fitted: Some(Fitted { standardizer: s.standardizer, trees, train_x, labels: s.labels }),
-            report: s.report,
-        })
+        let trees: Vec<FlatTree> = read_json(&path)?;
+        for (i, t) in trees.iter().enumerate() {
+            t.validate().map_err(|m| ModelError::ModelDir {
+                path: path.clone(),
+                message: format!("tree {i}: {m}"),
+            })?;
+        }
+        if trees.is_empty() {
+            return Err(ModelError::ModelDir { path, message: "no trees".into() });
+        }
+        Ok(Self { config: s.config, trees: Some(trees), report: s.report })
     }
 }
 
@@ -175,12 +345,8 @@ impl Model for ForestModel {
             return Err(ModelError::Input(format!("{KIND}: no training cases")));
         }
         let start = Instant::now();
-        let flat = train.flat();
-        let standardizer = Standardizer::fit(&flat, FLAT_LEN);
-        let mut x = flat;
-        standardizer.apply(&mut x);
-        let trees = fit_trees(&self.config, &x, &train.label)?;
-        self.fitted = Some(Fitted { standardizer, trees, train_x: x, labels: train.label.clone() });
+        let trees = fit_trees(&self.config, &train.flat(), &train.label)?;
+        self.trees = Some(trees);
         let mut report = one_shot_report(KIND, train.len(), start);
         let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
         finish_one_shot(&mut report, self, data, acc, progress)?;
@@ -189,56 +355,103 @@ impl Model for ForestModel {
     }
 
     fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>> {
-        let f = self.fitted.as_ref().ok_or_else(|| not_fitted(KIND))?;
-        let n = input.len();
-        let mut votes = vec![[0f32; N_CLASSES]; n];
-        if n == 0 {
-            return Ok(votes);
-        }
-        let x = standardised_flat(input, &f.standardizer);
-        let fail =
-            |e: smartcore::error::Failed| ModelError::Fit { model: KIND.into(), message: e.to_string() };
-        let m = DenseMatrix::new(n, FLAT_LEN, x, false).map_err(fail)?;
-        let preds: Vec<Vec<u32>> =
-            f.trees.par_iter().map(|t| t.predict(&m).map_err(fail)).collect::<Result<_>>()?;
-        for p in &preds {
-            for (v, &c) in votes.iter_mut().zip(p) {
-                if let Some(slot) = v.get_mut(c as usize) {
-                    *slot += 1.0;
+        let trees = self.trees.as_ref().ok_or_else(|| not_fitted(KIND))?;
+        let x = input.flat();
+        let k = trees.len().max(1) as f32;
+        Ok(x.par_chunks_exact(FLAT_LEN)
+            .map(|row| {
+                let mut votes = [0f32; N_CLASSES];
+                for t in trees {
+                    votes[usize::from(t.vote(row))] += 1.0;
                 }
-            }
-        }
-        let k = f.trees.len().max(1) as f32;
-        for v in &mut votes {
-            for p in v.iter_mut() {
-                *p /= k;
-            }
-        }
-        Ok(votes)
+                votes.map(|v| v / k)
+            })
+            .collect())
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
-        let f = self.fitted.as_ref().ok_or_else(|| not_fitted(KIND))?;
+        let trees = self.trees.as_ref().ok_or_else(|| not_fitted(KIND))?;
         let s = Saved {
             kind: KIND.into(),
             format_version: FORMAT_VERSION,
             config: self.config.clone(),
-            standardizer: f.standardizer.clone(),
-            labels: f.labels.clone(),
             report: self.report.clone(),
         };
         write_model_dir(dir, |tmp| {
             write_json(&tmp.join(MODEL_JSON), &s)?;
-            write_f32_file(&tmp.join(TRAIN_X), &f.train_x)
+            write_json(&tmp.join(TREES_JSON), trees)
         })
     }
 
-    /// Number of trees (smartcore does not expose node counts).
+    /// Number of tree nodes.
     fn param_count(&self) -> usize {
-        self.fitted.as_ref().map(|f| f.trees.len()).unwrap_or(0)
+        self.trees.as_ref().map(|t| t.iter().map(|t| t.feature.len()).sum()).unwrap_or(0)
     }
 
     fn fit_report(&self) -> Option<&FitReport> {
         self.report.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::lane_change_problem;
+
+    fn small() -> ForestConfig {
+        ForestConfig { n_trees: 8, max_samples: 0.5, ..ForestConfig::default() }
+    }
+
+    #[test]
+    fn saved_forest_predicts_identically_without_training_data() {
+        let train = lane_change_problem(600, 4, 3);
+        let test = lane_change_problem(300, 4, 99);
+        let mut m = ForestModel::new(small());
+        m.fit(FitData::train(&train), &|_| {}).unwrap();
+        let before = m.predict_proba(&test).unwrap();
+        assert!(crate::accuracy(&before, &test.label) > 0.8, "the forest learns the synthetic rule");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("forest");
+        m.save(&path).unwrap();
+        drop(m);
+        let names: Vec<String> = std::fs::read_dir(&path)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into())
+            .collect();
+        assert!(
+            names.iter().all(|n| n == MODEL_JSON || n == TREES_JSON),
+            "no training rows saved: {names:?}"
+        );
+        let loaded = ForestModel::load(&path).unwrap();
+        assert_eq!(loaded.predict_proba(&test).unwrap(), before);
+    }
+
+    #[test]
+    fn same_seed_same_forest_whatever_the_thread_count() {
+        let train = lane_change_problem(400, 4, 5);
+        let fit = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| fit_trees(&small(), &train.flat(), &train.label).unwrap())
+        };
+        let one = fit(1);
+        assert_eq!(one, fit(2));
+        let other = fit_trees(&ForestConfig { seed: 43, ..small() }, &train.flat(), &train.label).unwrap();
+        assert_ne!(one, other, "the seed matters");
+    }
+
+    #[test]
+    fn subsample_is_stratified_and_distinct() {
+        let labels: Vec<u8> = (0..1000).map(|i| if i % 10 == 0 { 1 } else { 0 }).collect();
+        let rows = subsample(&labels, 0.25, &mut SplitMix64::new(1));
+        assert_eq!(rows.len(), 225 + 25);
+        assert_eq!(rows.iter().filter(|&&r| labels[r] == 1).count(), 25);
+        assert!(rows.windows(2).all(|w| w[0] < w[1]), "sorted, no repeats");
+    }
+
+    #[test]
+    fn corrupt_tree_is_rejected_on_load() {
+        let t =
+            FlatTree { feature: vec![0], threshold: vec![0], left: vec![0], right: vec![0], class: vec![0] };
+        assert!(t.validate().is_err(), "a split whose child is itself would loop");
     }
 }
