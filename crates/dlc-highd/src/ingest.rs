@@ -232,20 +232,28 @@ fn ingest_one(
 ) -> Result<RecordingReport> {
     let started = Instant::now();
     let key = format!("{:02}", rec.id);
-    let mut inputs = BTreeMap::new();
-    inputs.insert("recordingMeta".to_string(), hash_file(&rec.recording_meta)?);
-    inputs.insert("tracksMeta".to_string(), hash_file(&rec.tracks_meta)?);
-    inputs.insert("tracks".to_string(), hash_file(&rec.tracks)?);
-    inputs.insert(
-        "reader".to_string(),
-        format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
-    );
-    let reason = {
+    let hash_inputs = || -> Result<BTreeMap<String, String>> {
+        let mut inputs = BTreeMap::new();
+        inputs.insert("recordingMeta".to_string(), hash_file(&rec.recording_meta)?);
+        inputs.insert("tracksMeta".to_string(), hash_file(&rec.tracks_meta)?);
+        inputs.insert("tracks".to_string(), hash_file(&rec.tracks)?);
+        inputs.insert(
+            "reader".to_string(),
+            format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
+        );
+        Ok(inputs)
+    };
+    let tables = [tables::RECORDINGS, tables::TRACKS_META, tables::TRACKS];
+    // Only a recording with all three partitions can be skipped: hash it first, and read it only when it
+    // changed. Any other recording is read whatever its hashes, so they are computed while it is read.
+    let may_skip = !opts.force && {
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
-        let unchanged = [tables::RECORDINGS, tables::TRACKS_META, tables::TRACKS]
-            .iter()
-            .all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs));
-        if unchanged && !opts.force {
+        tables.iter().all(|t| s.partition(t, &key).is_some())
+    };
+    let (inputs, read) = if may_skip {
+        let inputs = hash_inputs()?;
+        let s = store.lock().map_err(|_| HighdError::Cancelled)?;
+        if tables.iter().all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs)) {
             on_bytes(rec.total_bytes());
             let p = s.partition(tables::TRACKS, &key);
             return Ok(RecordingReport {
@@ -259,16 +267,82 @@ fn ingest_one(
                 seconds: started.elapsed().as_secs_f64(),
             });
         }
-        if opts.force {
-            "forced".to_string()
-        } else {
-            match s.partition(tables::TRACKS, &key) {
-                None => "not ingested yet".to_string(),
-                Some(p) => dlc_store::lineage::input_differences(&p.inputs, &inputs, "ingest").join("; "),
-            }
+        drop(s);
+        (inputs, read_recording(rec, store, opts, abort, on_bytes))
+    } else {
+        // A hashing error is reported before any error of the read, as when hashing came first; the read's
+        // temporary files are then removed with `read`.
+        let (inputs, read) = rayon::join(hash_inputs, || read_recording(rec, store, opts, abort, on_bytes));
+        (inputs?, read)
+    };
+    let mut read = read?;
+    let reason = if opts.force {
+        "forced".to_string()
+    } else {
+        let s = store.lock().map_err(|_| HighdError::Cancelled)?;
+        match s.partition(tables::TRACKS, &key) {
+            None => "not ingested yet".to_string(),
+            Some(p) => dlc_store::lineage::input_differences(&p.inputs, &inputs, "ingest").join("; "),
         }
     };
 
+    let info = serde_json::json!({
+        "source": rec.tracks.parent().map(|p| p.display().to_string()),
+        "lane_layout": &read.layout,
+        "warnings": read.issues.counts.iter().map(|(k, v)| (k.name(), *v)).collect::<BTreeMap<_, _>>(),
+        "warning_examples": read.issues.examples.iter().map(ToString::to_string).collect::<Vec<_>>(),
+    });
+    let commit = |table: &str, files: Vec<std::path::PathBuf>, rows: u64| PartitionCommit {
+        table: table.to_string(),
+        key: key.clone(),
+        tmp_files: files,
+        rows,
+        inputs: inputs.clone(),
+        info: info.clone(),
+    };
+    let commits = vec![
+        commit(tables::TRACKS, read.parts.clone(), read.rows),
+        commit(tables::TRACKS_META, vec![read.meta_file.clone()], read.tracks),
+        commit(tables::RECORDINGS, vec![read.recordings_file.clone()], 1),
+    ];
+    store.lock().map_err(|_| HighdError::Cancelled)?.commit(commits)?;
+    read.tmp.0.clear();
+    Ok(RecordingReport {
+        id: rec.id,
+        status: RecordingStatus::Ingested,
+        reason,
+        tracks: read.tracks,
+        rows: read.rows,
+        warnings: read.issues.counts.clone(),
+        warning_examples: read.issues.examples.iter().map(ToString::to_string).collect(),
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// One recording read into temporary Parquet files, not yet committed (they are removed when this is
+/// dropped uncommitted).
+struct ReadRecording {
+    layout: crate::lanes::LaneLayout,
+    /// `tracks` parts in row order.
+    parts: Vec<std::path::PathBuf>,
+    rows: u64,
+    meta_file: std::path::PathBuf,
+    recordings_file: std::path::PathBuf,
+    /// tracksMeta rows.
+    tracks: u64,
+    issues: IssueSink,
+    tmp: TmpFiles,
+}
+
+/// Parses and validates a recording's three files and writes its three tables' temporary files; the two
+/// small tables are written while the tracks file is read.
+fn read_recording(
+    rec: &RecordingFiles,
+    store: &Mutex<Store>,
+    opts: &IngestOptions,
+    abort: &AtomicBool,
+    on_bytes: &(dyn Fn(u64) + Sync),
+) -> Result<ReadRecording> {
     let mut sink = IssueSink::default();
     let mut issues = Vec::new();
     let rm_bytes = read_small(&rec.recording_meta)?;
@@ -302,53 +376,36 @@ fn ingest_one(
         abort,
         on_bytes,
     };
-    let out = read_tracks(&job, &root)?;
-    tmp.0.extend(out.parts.iter().map(|(p, _)| p.clone()));
-    let mut sink_all = sink;
-    sink_all.merge(out.issues, 0);
-
-    let (p_r, _) = write_parquet_file(
-        tmp_recordings,
-        recordings_schema(),
-        &[recordings_batch(&meta, &layout)?],
-        opts.zstd_level,
-    )?;
-    let (p_m, _) = write_parquet_file(
-        tmp_meta,
-        tracks_meta_schema(),
-        &[tracks_meta_batch(rec.id, &tracks_meta)?],
-        opts.zstd_level,
-    )?;
-    let info = serde_json::json!({
-        "source": rec.tracks.parent().map(|p| p.display().to_string()),
-        "lane_layout": &layout,
-        "warnings": sink_all.counts.iter().map(|(k, v)| (k.name(), *v)).collect::<BTreeMap<_, _>>(),
-        "warning_examples": sink_all.examples.iter().map(ToString::to_string).collect::<Vec<_>>(),
-    });
-    let commit = |table: &str, files: Vec<std::path::PathBuf>, rows: u64| PartitionCommit {
-        table: table.to_string(),
-        key: key.clone(),
-        tmp_files: files,
-        rows,
-        inputs: inputs.clone(),
-        info: info.clone(),
+    let write_small = || -> Result<(std::path::PathBuf, std::path::PathBuf)> {
+        let (p_r, _) = write_parquet_file(
+            tmp_recordings.clone(),
+            recordings_schema(),
+            &[recordings_batch(&meta, &layout)?],
+            opts.zstd_level,
+        )?;
+        let (p_m, _) = write_parquet_file(
+            tmp_meta.clone(),
+            tracks_meta_schema(),
+            &[tracks_meta_batch(rec.id, &tracks_meta)?],
+            opts.zstd_level,
+        )?;
+        Ok((p_r, p_m))
     };
-    let commits = vec![
-        commit(tables::TRACKS, out.parts.iter().map(|(p, _)| p.clone()).collect(), out.rows),
-        commit(tables::TRACKS_META, vec![p_m], tracks_meta.len() as u64),
-        commit(tables::RECORDINGS, vec![p_r], 1),
-    ];
-    store.lock().map_err(|_| HighdError::Cancelled)?.commit(commits)?;
-    tmp.0.clear();
-    Ok(RecordingReport {
-        id: rec.id,
-        status: RecordingStatus::Ingested,
-        reason,
-        tracks: tracks_meta.len() as u64,
+    // The tracks file's errors come first, as when the small tables were written after it.
+    let (out, small) = rayon::join(|| read_tracks(&job, &root), write_small);
+    let out = out?;
+    tmp.0.extend(out.parts.iter().map(|(p, _)| p.clone()));
+    let (recordings_file, meta_file) = small?;
+    sink.merge(out.issues, 0);
+    Ok(ReadRecording {
+        layout,
+        parts: out.parts.into_iter().map(|(p, _)| p).collect(),
         rows: out.rows,
-        warnings: sink_all.counts.clone(),
-        warning_examples: sink_all.examples.iter().map(ToString::to_string).collect(),
-        seconds: started.elapsed().as_secs_f64(),
+        meta_file,
+        recordings_file,
+        tracks: tracks_meta.len() as u64,
+        issues: sink,
+        tmp,
     })
 }
 

@@ -504,7 +504,6 @@ fn shift_line(e: HighdError, base: u64) -> HighdError {
 }
 
 /// Column buffers of one batch.
-#[derive(Default)]
 struct Columns {
     ints: [Vec<i32>; 11],
     floats: [Vec<f64>; 14],
@@ -514,29 +513,46 @@ struct Columns {
 }
 
 impl Columns {
+    /// Buffers for up to `rows` rows (at most a batch), allocated once.
+    fn with_capacity(rows: usize) -> Columns {
+        let n = rows.min(BATCH_ROWS);
+        Columns {
+            ints: std::array::from_fn(|_| Vec::with_capacity(n)),
+            floats: std::array::from_fn(|_| Vec::with_capacity(n)),
+            road: std::array::from_fn(|_| Vec::with_capacity(n)),
+            lane_from_right: Vec::with_capacity(n),
+            accel: Vec::with_capacity(n),
+        }
+    }
+
     fn len(&self) -> usize {
         self.accel.len()
     }
 
     fn take_batch(&mut self, recording: i32, schema: &SchemaRef) -> Result<RecordBatch> {
+        // Each buffer is handed to Arrow as is and replaced by one of a full batch's capacity, so filling the
+        // next batch neither reallocates nor copies.
+        fn take<T>(v: &mut Vec<T>) -> Vec<T> {
+            std::mem::replace(v, Vec::with_capacity(BATCH_ROWS))
+        }
         let n = self.len();
         let mut cols: Vec<ArrayRef> = Vec::with_capacity(36);
         cols.push(Arc::new(Int32Array::from(vec![recording; n])));
         let (mut ii, mut fi) = (0, 0);
         for i in 0..TRACKS.len() {
             if TRACKS_INT.contains(&i) {
-                cols.push(Arc::new(Int32Array::from(std::mem::take(&mut self.ints[ii]))));
+                cols.push(Arc::new(Int32Array::from(take(&mut self.ints[ii]))));
                 ii += 1;
             } else {
-                cols.push(Arc::new(Float64Array::from(std::mem::take(&mut self.floats[fi]))));
+                cols.push(Arc::new(Float64Array::from(take(&mut self.floats[fi]))));
                 fi += 1;
             }
         }
         for r in &mut self.road {
-            cols.push(Arc::new(Float64Array::from(std::mem::take(r))));
+            cols.push(Arc::new(Float64Array::from(take(r))));
         }
-        cols.push(Arc::new(Int32Array::from(std::mem::take(&mut self.lane_from_right))));
-        cols.push(Arc::new(BooleanArray::from(std::mem::take(&mut self.accel))));
+        cols.push(Arc::new(Int32Array::from(take(&mut self.lane_from_right))));
+        cols.push(Arc::new(BooleanArray::from(take(&mut self.accel))));
         Ok(RecordBatch::try_new(Arc::clone(schema), cols)?)
     }
 }
@@ -594,7 +610,7 @@ fn read_range(
         issues: IssueSink::default(),
     };
     let mut writer: Option<PartWriter> = None;
-    let mut cols = Columns::default();
+    let mut cols = Columns::with_capacity(((end - start) / MIN_ROW_BYTES + 1) as usize);
     let mut buf = vec![0u8; BLOCK];
     let mut filled = 0usize;
     let mut fields = Vec::with_capacity(32);
