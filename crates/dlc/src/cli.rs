@@ -291,17 +291,23 @@ pub struct BenchArgs {
 /// Benchmarks.
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
-    /// dlc ingest vs polars (read_csv → write_parquet zstd) and DuckDB (COPY … TO parquet zstd).
+    /// dlc ingest vs polars (read_csv → write_parquet zstd), optionally DuckDB (COPY … TO parquet zstd).
     Ingest {
-        /// Size of the generated tracks file in MB.
-        #[arg(long, default_value_t = 1000)]
-        size_mb: u64,
+        /// Sizes of the generated tracks files in MB, one table each (comma-separated).
+        #[arg(long, value_delimiter = ',', default_value = "100,1000")]
+        size_mb: Vec<u64>,
+        /// Measured rounds per size (dlc and the peers in turn), after one warm-up round.
+        #[arg(long, default_value_t = 5, value_parser = clap::value_parser!(u64).range(1..=100))]
+        pairs: u64,
         /// Working folder (generated data, virtualenv, outputs).
         #[arg(long, default_value = ".bench")]
         work: PathBuf,
         /// Skip the Python peers (no virtualenv).
         #[arg(long)]
         no_peers: bool,
+        /// Also run DuckDB in every round.
+        #[arg(long)]
+        duckdb: bool,
     },
     /// Features of a labelled store vs a pandas/numpy DOP implementation on one recording.
     Features {

@@ -7,11 +7,13 @@ use crate::cli::{BenchArgs, BenchCommand};
 pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
     let exe = std::env::current_exe()?;
     match a.which {
-        BenchCommand::Ingest { size_mb, work, no_peers } => {
+        BenchCommand::Ingest { size_mb, pairs, work, no_peers, duckdb } => {
             let r = dlc_bench::ingest::run(&dlc_bench::ingest::IngestBench {
-                size_mb,
+                sizes_mb: size_mb,
+                pairs: pairs as usize,
                 work,
                 peers: !no_peers,
+                duckdb,
                 dlc_exe: exe,
                 quiet,
             })?;
