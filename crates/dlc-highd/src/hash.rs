@@ -21,31 +21,41 @@ pub fn hash_bytes(bytes: &[u8]) -> String {
     finish(bytes.len() as u64, &digests)
 }
 
-/// Hash of a file's content, as `xxh3-128:<hex>`.
+/// Hash of a file's content, as `xxh3-128:<hex>`, its blocks hashed in parallel on rayon's pool.
 pub fn hash_file(path: &Path) -> Result<String> {
     let len = std::fs::metadata(path).map_err(io("stat", path))?.len();
     let blocks = len.div_ceil(BLOCK).max(1);
-    let digests = (0..blocks)
-        .into_par_iter()
-        .map(|b| {
-            use std::io::{Seek, SeekFrom};
-            let mut f = File::open(path).map_err(io("open", path))?;
-            f.seek(SeekFrom::Start(b * BLOCK)).map_err(io("seek", path))?;
-            let mut r = f.take(BLOCK);
-            let mut buf = vec![0u8; READ.min(len.max(1) as usize)];
-            let mut h = Xxh3Default::new();
-            loop {
-                match r.read(&mut buf) {
-                    Ok(0) => break,
-                    Ok(n) => h.update(&buf[..n]),
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                    Err(e) => return Err(io("read", path)(e)),
-                }
-            }
-            Ok(h.digest128())
-        })
-        .collect::<Result<Vec<u128>>>()?;
+    let digests =
+        (0..blocks).into_par_iter().map(|b| hash_block(path, len, b)).collect::<Result<Vec<u128>>>()?;
     Ok(finish(len, &digests))
+}
+
+/// [`hash_file`] on the calling thread alone (the same digest): for a thread of its own that hashes while
+/// rayon's workers parse, sharing the cores by the operating system's scheduling.
+pub fn hash_file_serial(path: &Path) -> Result<String> {
+    let len = std::fs::metadata(path).map_err(io("stat", path))?.len();
+    let blocks = len.div_ceil(BLOCK).max(1);
+    let digests = (0..blocks).map(|b| hash_block(path, len, b)).collect::<Result<Vec<u128>>>()?;
+    Ok(finish(len, &digests))
+}
+
+/// The digest of block `b` of the file at `path` (`len` bytes).
+fn hash_block(path: &Path, len: u64, b: u64) -> Result<u128> {
+    use std::io::{Seek, SeekFrom};
+    let mut f = File::open(path).map_err(io("open", path))?;
+    f.seek(SeekFrom::Start(b * BLOCK)).map_err(io("seek", path))?;
+    let mut r = f.take(BLOCK);
+    let mut buf = vec![0u8; READ.min(len.max(1) as usize)];
+    let mut h = Xxh3Default::new();
+    loop {
+        match r.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => h.update(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(io("read", path)(e)),
+        }
+    }
+    Ok(h.digest128())
 }
 
 fn finish(len: u64, digests: &[u128]) -> String {
@@ -84,6 +94,7 @@ mod tests {
             finish(n as u64, &digests)
         };
         assert_eq!(hash_file(&p).unwrap(), expected);
+        assert_eq!(hash_file_serial(&p).unwrap(), expected);
         assert_eq!(hash_bytes(&data), expected);
         let empty = dir.path().join("empty");
         std::fs::write(&empty, b"").unwrap();

@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::columns::{RECORDING_ID, RECORDING_META, TRACKS_META, tables};
 use crate::error::{HighdError, IssueKind, Result};
-use crate::hash::hash_file;
+use crate::hash::{hash_file, hash_file_serial};
 use crate::meta::{RecordingMeta, TrackMeta, parse_recording_meta, parse_tracks_meta, read_small};
 use crate::select::RecordingFiles;
 use crate::tracks::{IssueSink, Mode, TracksJob, WarningBudget, read_tracks};
@@ -232,7 +232,7 @@ fn ingest_one(
 ) -> Result<RecordingReport> {
     let started = Instant::now();
     let key = format!("{:02}", rec.id);
-    let hash_inputs = || -> Result<BTreeMap<String, String>> {
+    let hash_inputs = |hash_file: fn(&Path) -> Result<String>| -> Result<BTreeMap<String, String>> {
         let mut inputs = BTreeMap::new();
         inputs.insert("recordingMeta".to_string(), hash_file(&rec.recording_meta)?);
         inputs.insert("tracksMeta".to_string(), hash_file(&rec.tracks_meta)?);
@@ -251,7 +251,7 @@ fn ingest_one(
         tables.iter().all(|t| s.partition(t, &key).is_some())
     };
     let (inputs, read) = if may_skip {
-        let inputs = hash_inputs()?;
+        let inputs = hash_inputs(hash_file)?;
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
         if tables.iter().all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs)) {
             on_bytes(rec.total_bytes());
@@ -270,9 +270,15 @@ fn ingest_one(
         drop(s);
         (inputs, read_recording(rec, store, opts, abort, on_bytes))
     } else {
-        // A hashing error is reported before any error of the read, as when hashing came first; the read's
-        // temporary files are then removed with `read`.
-        let (inputs, read) = rayon::join(hash_inputs, || read_recording(rec, store, opts, abort, on_bytes));
+        // The hashes are computed on a thread of their own, beside rayon's workers, so that the operating
+        // system shares the cores between hashing and the (fixed) ranges of the read; as a rayon task it would
+        // delay one range by the whole hash. A hashing error is reported before any error of the read, as
+        // when hashing came first; the read's temporary files are then removed with `read`.
+        let (inputs, read) = std::thread::scope(|sc| {
+            let hashing = sc.spawn(|| hash_inputs(hash_file_serial));
+            let read = read_recording(rec, store, opts, abort, on_bytes);
+            (hashing.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)), read)
+        });
         (inputs?, read)
     };
     let mut read = read?;
