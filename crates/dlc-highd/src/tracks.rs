@@ -529,12 +529,22 @@ impl Columns {
         self.accel.len()
     }
 
-    fn take_batch(&mut self, recording: i32, schema: &SchemaRef) -> Result<RecordBatch> {
-        // Each buffer is handed to Arrow as is and replaced by one of a full batch's capacity, so filling the
-        // next batch neither reallocates nor copies.
-        fn take<T>(v: &mut Vec<T>) -> Vec<T> {
-            std::mem::replace(v, Vec::with_capacity(BATCH_ROWS))
+    /// Capacity for a full batch in every buffer, so filling it neither reallocates nor copies.
+    fn reserve_batch(&mut self) {
+        for v in &mut self.ints {
+            v.reserve(BATCH_ROWS);
         }
+        for v in self.floats.iter_mut().chain(&mut self.road) {
+            v.reserve(BATCH_ROWS);
+        }
+        self.lane_from_right.reserve(BATCH_ROWS);
+        self.accel.reserve(BATCH_ROWS);
+    }
+
+    fn take_batch(&mut self, recording: i32, schema: &SchemaRef) -> Result<RecordBatch> {
+        // Each buffer is handed to Arrow as is; [`Columns::reserve_batch`] gives it a batch's capacity again
+        // once the batch is written (and its memory free for reuse).
+        use std::mem::take;
         let n = self.len();
         let mut cols: Vec<ArrayRef> = Vec::with_capacity(36);
         cols.push(Arc::new(Int32Array::from(vec![recording; n])));
@@ -689,6 +699,8 @@ fn flush(
     if let Some(w) = writer.as_mut() {
         w.write(&batch)?;
     }
+    drop(batch);
+    cols.reserve_batch();
     Ok(())
 }
 
