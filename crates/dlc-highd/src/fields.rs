@@ -123,7 +123,7 @@ pub fn parse_i32(bytes: &[u8], at: FieldAt<'_>) -> Result<i32> {
 }
 
 /// Exact powers of ten representable in f64.
-const POW10: [f64; 16] =
+pub(crate) const POW10: [f64; 16] =
     [1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15];
 
 /// Fast path for plain decimals such as `-123.45` with at most 15 digits: the integer mantissa and the power of

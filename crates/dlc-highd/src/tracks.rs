@@ -29,7 +29,7 @@ use crate::columns::{
 };
 use crate::error::{HighdError, Issue, IssueKind, Result, io};
 use crate::fields::{
-    FieldAt, MAX_LINE, header_index, line_too_long, parse_f64, parse_i32, split_fields, trim_cr,
+    FieldAt, MAX_LINE, POW10, header_index, line_too_long, parse_f64, parse_i32, split_fields, trim_cr,
 };
 use crate::lanes::LaneLayout;
 use crate::meta::TrackMeta;
@@ -306,7 +306,9 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     let bit_offset = bound_spans(job, len - body_start)?;
     let total_bits = bit_offset.last().copied().unwrap_or(0);
     let bits: Vec<AtomicU64> = (0..total_bits.div_ceil(64)).map(|_| AtomicU64::new(0)).collect();
-    let shared = Shared { job, index: &index, bit_offset: &bit_offset, bits: &bits, col_idx, width };
+    let in_order = width == TRACKS.len() && col_idx.iter().enumerate().all(|(i, &c)| i == c);
+    let shared =
+        Shared { job, index: &index, bit_offset: &bit_offset, bits: &bits, col_idx, width, in_order };
 
     let results: Vec<std::result::Result<RangeOutput, HighdError>> = ranges
         .par_iter()
@@ -434,6 +436,8 @@ struct Shared<'a> {
     bits: &'a [AtomicU64],
     col_idx: [usize; 25],
     width: usize,
+    /// The header is exactly [`TRACKS`] in order: rows go through [`parse_in_order`] first.
+    in_order: bool,
 }
 
 /// Cuts `[body_start, len)` into `n` ranges that start at line starts.
@@ -704,16 +708,14 @@ fn flush(
     Ok(())
 }
 
-#[inline]
-fn parse_row(
+/// The 25 values of a row, split by [`split_fields`] and parsed column by column through the header's
+/// column positions: the reference reader, whose errors name the line and column.
+fn parse_fields(
     sh: &Shared<'_>,
     line: &[u8],
     line_no: u64,
     fields: &mut Vec<(usize, usize)>,
-    cols: &mut Columns,
-    seg: &mut Option<Segment>,
-    out: &mut RangeOutput,
-) -> Result<()> {
+) -> Result<([i32; 11], [f64; 14])> {
     let job = sh.job;
     split_fields(line, fields);
     if fields.len() != sh.width {
@@ -736,6 +738,129 @@ fn parse_row(
             (false, k) => floats[k] = parse_f64(v, at)?,
         }
     }
+    Ok((ints, floats))
+}
+
+/// One pass over a row of a file whose header is exactly [`TRACKS`] in order: each field parsed as it is
+/// scanned, integers of at most 9 digits and plain decimals of at most 15 digits (the cases whose values are
+/// exact, the same as [`parse_fields`] gives). `None` for anything else (another field count, an exponent, a
+/// long or malformed number): the caller then reads the row with [`parse_fields`], which gives its value or
+/// its error.
+#[inline]
+fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
+    /// An optional sign and 1 to 9 digits, ending at `end` (a comma, or the line's end for the last field).
+    #[inline(always)]
+    fn int(line: &[u8], pos: &mut usize, last: bool) -> Option<i32> {
+        let mut i = *pos;
+        let neg = match line.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let start = i;
+        let mut v: i32 = 0;
+        while let Some(&b) = line.get(i) {
+            if b.is_ascii_digit() {
+                if i - start == 9 {
+                    return None;
+                }
+                v = v * 10 + i32::from(b - b'0');
+                i += 1;
+            } else {
+                break;
+            }
+        }
+        if i == start {
+            return None;
+        }
+        *pos = end_of_field(line, i, last)?;
+        Some(if neg { -v } else { v })
+    }
+    /// An optional sign, then 1 to 15 digits with at most one `.` among or around them.
+    #[inline(always)]
+    fn float(line: &[u8], pos: &mut usize) -> Option<f64> {
+        let mut i = *pos;
+        let neg = match line.get(i) {
+            Some(b'-') => {
+                i += 1;
+                true
+            }
+            Some(b'+') => {
+                i += 1;
+                false
+            }
+            _ => false,
+        };
+        let mut mantissa: u64 = 0;
+        let mut digits = 0u32;
+        let mut frac_digits = 0u32;
+        let mut seen_dot = false;
+        while let Some(&b) = line.get(i) {
+            match b {
+                b'0'..=b'9' => {
+                    if digits == 15 {
+                        return None;
+                    }
+                    mantissa = mantissa * 10 + u64::from(b - b'0');
+                    digits += 1;
+                    frac_digits += u32::from(seen_dot);
+                }
+                b'.' if !seen_dot => seen_dot = true,
+                _ => break,
+            }
+            i += 1;
+        }
+        if digits == 0 {
+            return None;
+        }
+        *pos = end_of_field(line, i, false)?;
+        let v = mantissa as f64 / POW10[frac_digits as usize];
+        Some(if neg { -v } else { v })
+    }
+    /// The start of the next field: a comma must follow (or, for the last field, the line must end).
+    #[inline(always)]
+    fn end_of_field(line: &[u8], i: usize, last: bool) -> Option<usize> {
+        match (line.get(i), last) {
+            (Some(b','), false) => Some(i + 1),
+            (None, true) => Some(i),
+            _ => None,
+        }
+    }
+    let mut pos = 0usize;
+    let mut ints = [0i32; 11];
+    let mut floats = [0f64; 14];
+    ints[0] = int(line, &mut pos, false)?;
+    ints[1] = int(line, &mut pos, false)?;
+    for f in &mut floats {
+        *f = float(line, &mut pos)?;
+    }
+    for (k, v) in ints[2..].iter_mut().enumerate() {
+        *v = int(line, &mut pos, k == 8)?;
+    }
+    Some((ints, floats))
+}
+
+#[inline]
+fn parse_row(
+    sh: &Shared<'_>,
+    line: &[u8],
+    line_no: u64,
+    fields: &mut Vec<(usize, usize)>,
+    cols: &mut Columns,
+    seg: &mut Option<Segment>,
+    out: &mut RangeOutput,
+) -> Result<()> {
+    let job = sh.job;
+    let (ints, floats) = match if sh.in_order { parse_in_order(line) } else { None } {
+        Some(values) => values,
+        None => parse_fields(sh, line, line_no, fields)?,
+    };
     let frame = ints[0];
     let id = ints[1];
     let lane = ints[10];
@@ -1039,7 +1164,65 @@ fn locate_missing(segs: &[&Segment], frame: i32) -> (u64, &'static str) {
 
 #[cfg(test)]
 mod tests {
-    use super::TrackIndex;
+    use super::{TRACKS, TrackIndex, parse_in_order, slot_of};
+    use crate::fields::{FieldAt, parse_f64, parse_i32, split_fields};
+
+    /// The reference reader of a row in header order: split, then each column parsed on its own.
+    fn reference(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
+        let mut fields = Vec::new();
+        split_fields(line, &mut fields);
+        if fields.len() != TRACKS.len() {
+            return None;
+        }
+        let (mut ints, mut floats) = ([0i32; 11], [0f64; 14]);
+        for (i, &(a, b)) in fields.iter().enumerate() {
+            let at = FieldAt { file: std::path::Path::new("t.csv"), line: 2, column: i, name: TRACKS[i] };
+            match slot_of(i) {
+                (true, k) => ints[k] = parse_i32(&line[a..b], at).ok()?,
+                (false, k) => floats[k] = parse_f64(&line[a..b], at).ok()?,
+            }
+        }
+        Some((ints, floats))
+    }
+
+    fn bits(v: &([i32; 11], [f64; 14])) -> (Vec<i32>, Vec<u64>) {
+        (v.0.to_vec(), v.1.iter().map(|f| f.to_bits()).collect())
+    }
+
+    proptest::proptest! {
+        /// The one-pass reader never accepts a row the reference rejects, and every row it accepts gets the
+        /// reference's values bit for bit: rows of 23 to 27 fields drawn from ordinary numbers and from the
+        /// shapes it must hand back (exponents, 10-digit integers, 16-digit decimals, stray signs and dots).
+        #[test]
+        fn one_pass_row_reader_agrees_with_the_reference(tokens in proptest::collection::vec(
+            proptest::sample::select(vec![
+                "0", "12", "-3", "+7", "999999999", "1000000000", "-2147483648", "12345678901",
+                "0.5", "-12.25", "+1.5", "5.", ".5", "1e3", "1.0255e+03", "3.14159265358979", "1234567890123456",
+                ".", "-", "+", "", "abc", "1.2.3", "--1", "7 ", " 7", "0x10", "nan",
+            ]),
+            23..28,
+        )) {
+            let line = tokens.join(",");
+            let want = reference(line.as_bytes());
+            if let Some(got) = parse_in_order(line.as_bytes()) {
+                proptest::prop_assert_eq!(Some(bits(&got)), want.as_ref().map(bits), "{}", line);
+            }
+        }
+    }
+
+    #[test]
+    fn one_pass_row_reader_reads_a_highd_row_and_hands_back_odd_ones() {
+        let row = "1,7,362.11,21.68,4.85,2.12,-32.80,0.01,0.02,0.00,0.00,0.00,0.00,0.00,0.00,0.00,0,0,0,0,0,0,0,0,2";
+        let got = parse_in_order(row.as_bytes()).map(|v| bits(&v));
+        assert_eq!(got, reference(row.as_bytes()).map(|v| bits(&v)));
+        assert_eq!(got.map(|(i, f)| (i[1], f64::from_bits(f[0]), i[10])), Some((7, 362.11, 2)));
+        // An exponent, a 10-digit integer and a 26th field go to the reference reader.
+        for odd in
+            [row.replace("362.11", "3.6211e2"), row.replacen("1,7", "1,1000000007", 1), format!("{row},0")]
+        {
+            assert_eq!(parse_in_order(odd.as_bytes()), None, "{odd}");
+        }
+    }
 
     #[test]
     fn index_handles_dense_sparse_and_negative_ids() {
