@@ -406,7 +406,11 @@ fn arm_notes(arm: &dlc_train::Arm) -> Vec<String> {
         t.test_fraction,
         t.valid_fraction,
         t.oversample_lc,
-        t.dsa.selection.label()
+        dlc_models::selection_label(
+            t.dsa.selection,
+            Some(t.dsa.selection_metric()),
+            Some(t.dsa.eval_every_steps)
+        )
     )];
     let h = arm.labelling.horizon();
     notes.push(format!(
