@@ -13,6 +13,7 @@
 //!   speeds and distances they need from the factors.
 //! - [`predictions`]: the `predictions` and `splits` stores (writers and readers).
 //!
+//! - [`leak`]: the leak probe, one decision stump per input scalar (`leak_probe.json`).
 //! - [`summary`]: what a training run records for reports, as types (`train.json`, `model.json`'s head).
 //!
 //! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; `dlc-train`'s registry builds and
@@ -22,6 +23,7 @@ pub mod error;
 pub mod forest;
 pub mod gap;
 pub mod input;
+pub mod leak;
 pub mod logistic;
 pub mod mobil;
 pub mod model;
@@ -39,6 +41,7 @@ pub use input::{
     CLASS_NAMES, DOP_LEN, DopLayout, FLAT_LEN, ModelInput, N_CLASSES, N_FACTORS, N_FEATURES, N_NEIGHBOURS,
     N_STATS, N_VEHICLES, Standardizer, accuracy, argmax3, recall_per_class,
 };
+pub use leak::{LEAK_PROBE, LEAK_THRESHOLD, LeakProbe};
 pub use logistic::{LogisticConfig, LogisticModel};
 pub use mobil::{IdmConfig, MobilConfig, MobilModel};
 pub use model::{
