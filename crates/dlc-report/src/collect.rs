@@ -265,6 +265,7 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
         labelling,
         truth,
         figures: Vec::new(),
+        leak: dlc_models::LeakProbe::read(models_dir).map_err(|e| err("leak probe", e))?,
     };
     let metrics = metrics_json(&data);
     Ok(BuiltReport { data, metrics })
@@ -282,6 +283,8 @@ struct MetricsFile<'a> {
     impact: &'a Option<ImpactSection>,
     labelling: &'a LabellingSummary,
     truth: &'a Option<TruthSummary>,
+    /// The leak probe's best scalars (the report's table).
+    leak_probe_top: Option<&'a [dlc_models::leak::ScalarResult]>,
 }
 
 #[derive(Serialize)]
@@ -320,6 +323,7 @@ pub fn metrics_json(d: &ReportData) -> serde_json::Value {
         impact: &d.impact,
         labelling: &d.labelling,
         truth: &d.truth,
+        leak_probe_top: d.leak.as_ref().map(|p| &p.results[..p.results.len().min(crate::render::leak::TOP)]),
     };
     serde_json::to_value(f).unwrap_or(serde_json::Value::Null)
 }

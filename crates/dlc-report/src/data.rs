@@ -157,6 +157,9 @@ pub struct ReportData {
     pub truth: Option<TruthSummary>,
     /// Figures.
     pub figures: Vec<Figure>,
+    /// The leak probe of the training run (`leak_probe.json`), when the model folder has one.
+    #[serde(default)]
+    pub leak: Option<dlc_models::LeakProbe>,
 }
 
 impl ModelResult {

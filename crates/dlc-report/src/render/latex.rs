@@ -127,6 +127,9 @@ pub fn latex(data: &ReportData) -> String {
         c.dagger_note(data.models.iter())
     );
     tex_table(&mut out, "table", "llrrr", &SIZE_HEADER, &body, &caption, "tab:models");
+    if let Some(p) = &data.leak {
+        out.push_str(&super::leak_latex(p, "tab:leak_probe"));
+    }
 
     let honest = c.honest_rows();
     if !honest.is_empty() {

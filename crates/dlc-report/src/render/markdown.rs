@@ -85,6 +85,10 @@ pub fn markdown(data: &ReportData) -> String {
     out.push_str("## Test cases, parameters and fit time\n\n");
     md_table(&mut out, &SIZE_HEADER, &[L, L, R, R, R], &c.size_rows());
 
+    if let Some(p) = &data.leak {
+        out.push_str(&super::leak_markdown(p, "## Leak probe"));
+    }
+
     let honest = c.honest_rows();
     if !honest.is_empty() {
         out.push_str("## Honest selection vs max_test_over_steps\n\n");

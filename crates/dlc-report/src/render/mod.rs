@@ -13,6 +13,8 @@
 //! have a fixed number of decimals).
 
 //!
+//! The leak probe (when the store has one) follows the test cases / parameters table ([`leak`](mod@leak)).
+//!
 //! This module holds what both formats share (number formatting, the rows of every table, the notes);
 //! [`markdown`](mod@markdown) and [`latex`](mod@latex) lay them out.
 
@@ -25,9 +27,11 @@ use crate::metrics::{BootstrapCi, CLASS_NAMES, N_CLASSES};
 pub use crate::data::*;
 
 pub mod latex;
+pub mod leak;
 pub mod markdown;
 
 pub use latex::{latex, latex_escape};
+pub use leak::{leak_latex, leak_markdown, leak_sentence};
 pub use markdown::markdown;
 
 /// The two output formats.
@@ -663,6 +667,7 @@ mod tests {
                     path: "figures/confusion-dsa_dlc-best_validation".into(),
                 },
             ],
+            leak: None,
         }
     }
 
