@@ -81,6 +81,7 @@ fn report_numbers_are_the_predictions_recomputed() {
             && tex.contains("max\\_test\\_over\\_steps"),
         "{tex}"
     );
+    leak_probe_is_the_stores_recomputed(&d.path().join("store"), &md, &tex, &metrics);
     // Impact: every TN/FP case is a test lane-change case of the reference model.
     let q = "SELECT SUM(CASE WHEN p.predicted = 0 THEN 1 ELSE 0 END), SUM(CASE WHEN p.predicted <> 0 THEN 1 ELSE 0 END) \
              FROM predictions p JOIN cases c ON p.case_id = c.case_id \
@@ -146,6 +147,58 @@ fn report_numbers_are_the_predictions_recomputed() {
     let err = String::from_utf8_lossy(&err.stderr);
     assert!(err.contains("re-run `dlc train`"), "{err}");
     assert!(again.join("report.md").is_file(), "a failed report leaves the previous one in place");
+}
+
+/// The leak probe written by training (`models/leak_probe.json`: all 458 scalars, sorted) is in the report
+/// (top five, the sentence, the LaTeX table, `metrics.json`), and the best ego scalar's train and test
+/// balanced accuracies are its stump recomputed from `features` ⋈ `splits` over SQL.
+fn leak_probe_is_the_stores_recomputed(store: &Path, md: &str, tex: &str, metrics: &serde_json::Value) {
+    let probe: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(store.join("models/leak_probe.json")).unwrap()).unwrap();
+    let results = probe["results"].as_array().unwrap();
+    assert_eq!(results.len(), 458);
+    let test_ba = |r: &serde_json::Value| r["test_balanced_accuracy"].as_f64().unwrap_or(f64::NAN);
+    assert!(results.windows(2).all(|w| !(test_ba(&w[0]) < test_ba(&w[1]))), "sorted best first");
+    assert!(md.contains("## Leak probe"), "{md}");
+    let best = &results[0];
+    let (name, ba) = (best["name"].as_str().unwrap(), test_ba(best));
+    let line = if ba >= 0.9 {
+        format!(
+            "One scalar alone ({name}) separates lane changes from keeps with balanced accuracy {ba:.3} on the test split."
+        )
+    } else {
+        format!(
+            "No single scalar reaches balanced accuracy 0.9 on the test split (the best, {name}, reaches {ba:.3})."
+        )
+    };
+    assert_eq!(md.matches(&line).count(), 1, "{line}\n{md}");
+    assert!(md.contains(&format!("| 1 | {name} | {} |", best["code"].as_str().unwrap())), "{md}");
+    assert!(tex.contains("\\label{tab:leak_probe}"), "{tex}");
+    let top = metrics["leak_probe_top"].as_array().unwrap();
+    let index = |r: &serde_json::Value| r["index"].as_u64().unwrap();
+    assert_eq!(top.iter().map(index).collect::<Vec<_>>(), results[..5].iter().map(index).collect::<Vec<_>>());
+    // The best scalar of the ego (never missing), recomputed.
+    let ego = results.iter().find(|r| r["code"].as_str().unwrap().starts_with("E.")).unwrap();
+    let k = ego["index"].as_u64().unwrap() + 1;
+    let stump = &ego["stump"];
+    let pred = match (stump["threshold"].as_f64(), stump["direction"].as_str().unwrap()) {
+        (Some(t), "above") => format!("array_element(f.dop, {k}) > {t:?}"),
+        (Some(t), _) => format!("array_element(f.dop, {k}) <= {t:?}"),
+        (None, d) => (d == "above").to_string(),
+    };
+    for (side, key) in [("train", "train_balanced_accuracy"), ("test", "test_balanced_accuracy")] {
+        let q = format!(
+            "SELECT SUM(CASE WHEN f.label <> 0 AND ({pred}) THEN 1 ELSE 0 END), SUM(CASE WHEN f.label <> 0 THEN 1 ELSE 0 END), \
+             SUM(CASE WHEN f.label = 0 AND NOT ({pred}) THEN 1 ELSE 0 END), SUM(CASE WHEN f.label = 0 THEN 1 ELSE 0 END) \
+             FROM features f JOIN splits s ON f.case_id = s.case_id WHERE s.split = '{side}'"
+        );
+        let r: Vec<f64> = csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", &q]))[0]
+            .iter()
+            .map(|x| x.parse().unwrap())
+            .collect();
+        let ba = 0.5 * (r[0] / r[1] + r[2] / r[3]);
+        assert!((ba - ego[key].as_f64().unwrap()).abs() < 1e-12, "{side}: {ba} vs {ego}");
+    }
 }
 
 #[test]

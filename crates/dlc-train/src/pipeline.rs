@@ -166,6 +166,8 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     let train_idx = oversample_lc(&input, &inner.train, cfg.oversample_lc);
     let (train_in, valid_in, test_in) =
         (input.select(&train_idx), input.select(&inner.test), input.select(&outer.test));
+    // The leak probe: one stump per input scalar, fitted on the training side, scored on the test side.
+    let leak = dlc_models::leak::probe(&input, &inner.train, &outer.test);
     drop(input);
     if test_in.is_empty() || train_in.is_empty() {
         return Err(TrainError::Data(format!(
@@ -210,6 +212,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
         config: cfg.clone(),
     };
     write_summary(&model_root, &summary)?;
+    leak.write(&model_root)?;
     for dir in model_dirs(&model_root)? {
         if !summary.models.iter().any(|m| m.dir == dir_name(&dir)) {
             std::fs::remove_dir_all(&dir).map_err(dlc_core::atomic::io("remove stale model", &dir))?;

@@ -9,6 +9,15 @@ use dlc_models::{LEAK_PROBE, LEAK_THRESHOLD};
 
 use super::Format;
 
+/// Scalar names as text of format `f`; in LaTeX the non-ASCII signs of the names in math mode, so that
+/// pdfLaTeX without Unicode setup compiles them.
+fn words(f: Format, s: &str) -> String {
+    match f {
+        Format::Markdown => f.text(s),
+        Format::Latex => f.text(s).replace('−', "$-$").replace('×', "$\\times$").replace('·', "$\\cdot$"),
+    }
+}
+
 /// Rows the report lists.
 pub const TOP: usize = 5;
 
@@ -63,7 +72,7 @@ fn rows(f: Format, p: &LeakProbe) -> Vec<Vec<String>> {
         .map(|(k, r)| {
             vec![
                 (k + 1).to_string(),
-                f.text(&r.name),
+                words(f, &r.name),
                 f.text(&r.code),
                 rule(f, r),
                 missing(f, r),
@@ -79,12 +88,12 @@ fn sentence(f: Format, p: &LeakProbe) -> String {
     match p.best() {
         Some(b) if b.test_balanced_accuracy >= LEAK_THRESHOLD => format!(
             "One scalar alone ({}) separates lane changes from keeps with balanced accuracy {} on the test split.",
-            f.text(&b.name),
+            words(f, &b.name),
             f.num(b.test_balanced_accuracy, 3)
         ),
         Some(b) => format!(
             "No single scalar reaches balanced accuracy {LEAK_THRESHOLD} on the test split (the best, {}, reaches {}).",
-            f.text(&b.name),
+            words(f, &b.name),
             f.num(b.test_balanced_accuracy, 3)
         ),
         None => "The test split lacks lane changes or keeps: the leak probe is undefined.".to_string(),
@@ -227,5 +236,11 @@ mod tests {
         );
         assert!(tex.contains("\\label{tab:leak_probe}") && tex.contains("\\texttt{leak\\_probe.json}"));
         assert_eq!(tex.matches(" \\\\\n").count(), 1 + TOP, "{tex}");
+        // Unicode signs of the names go to math mode (pdfLaTeX has no − or × without setup).
+        let mut p = probe(0.95);
+        p.results[0].name = "distance to the preceding vehicle minus ego speed × t_h (dP−vE·t_h)".into();
+        let tex = leak_latex(&p, "tab:x");
+        assert!(tex.contains("speed $\\times$ t\\_h (dP$-$vE$\\cdot$t\\_h)"), "{tex}");
+        assert!(!tex.contains(['−', '×', '·']), "{tex}");
     }
 }
