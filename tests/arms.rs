@@ -111,6 +111,10 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
         }
     }
     assert!(report.join("figures/horizon.png").is_file() || !md.contains("figures/horizon"));
+    // Every arm states its leak probe's best scalar (the arm reports list the top 5).
+    for a in arms {
+        assert!(a["leak_sentence"].as_str().is_some_and(|l| l.contains("balanced accuracy") || l.contains("undefined")), "{a}");
+    }
     // The quoted paper row is marked as quoted.
     assert!(md.contains("paper (quoted)") && md.contains("0.9866"), "{md}");
     // The paper arm's second seed retrained only the network, on the arm's own labels and features.

@@ -150,6 +150,10 @@ pub struct ArmResult {
     pub notes: Vec<String>,
     /// Link to the arm's own report.
     pub link: String,
+    /// The leak probe's best scalar: (name in words, test balanced accuracy), when the arm has a probe.
+    pub leak_best: Option<(String, f64)>,
+    /// The leak probe's one-line statement.
+    pub leak_sentence: Option<String>,
 }
 
 /// A published number, quoted (never measured here).
@@ -305,6 +309,8 @@ pub fn build_comparison(
             models: a.report.models.iter().map(|m| arm_model(m, &a.replicas)).collect(),
             notes: a.notes.clone(),
             link: a.link.clone(),
+            leak_best: a.report.leak.as_ref().and_then(|p| p.best()).map(|b| (b.name.clone(), b.test_balanced_accuracy)),
+            leak_sentence: a.report.leak.as_ref().map(crate::render::leak::leak_sentence),
         })
         .collect();
     // Shared events: the test cases (by event / keep window) present in every sweep arm's predictions of

@@ -237,6 +237,33 @@ pub fn comparison_markdown(
             ));
         }
     }
+    let leaks: Vec<Vec<String>> = c
+        .arms
+        .iter()
+        .filter_map(|a| {
+            a.leak_best.as_ref().map(|(name, bal)| {
+                vec![
+                    f.text(&a.name),
+                    f.text(name),
+                    f.num(*bal, 3),
+                    if *bal >= dlc_models::LEAK_THRESHOLD { "yes".into() } else { "no".into() },
+                ]
+            })
+        })
+        .collect();
+    if !leaks.is_empty() {
+        out.push_str(&format!(
+            "## Leak probe\n\nPer arm, the single input scalar whose best threshold (fitted on the training split) \
+             separates lane changes from keeps best on the test split, and whether it alone reaches balanced \
+             accuracy {}; each arm's report lists its top 5.\n\n",
+            dlc_models::LEAK_THRESHOLD
+        ));
+        md_table(
+            &mut out,
+            &strings(&["arm", "best single scalar", "test balanced accuracy", "alone ≥ threshold"]),
+            &leaks,
+        );
+    }
     out.push_str("## Arms\n\n");
     for a in &c.arms {
         out.push_str(&format!("### {}\n\n", f.text(&a.name)));
@@ -253,6 +280,9 @@ pub fn comparison_markdown(
         ));
         for n in &a.notes {
             out.push_str(&format!("- {}\n", f.text(n)));
+        }
+        if let Some(l) = &a.leak_sentence {
+            out.push_str(&format!("- Leak probe: {l}\n"));
         }
         if let Some((_, lines)) = arm_lines.iter().find(|(n, _)| n == &a.name) {
             for l in lines {
