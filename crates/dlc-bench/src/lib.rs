@@ -2,6 +2,7 @@
 //! in tests. Each benchmark prints its figures side by side with the peer's, measured in the same run.
 
 pub mod features;
+pub mod forest;
 pub mod ingest;
 pub mod label;
 pub mod measure;

@@ -49,7 +49,10 @@ pub struct ForestConfig {
     /// Features tried per split (None = ⌊√465⌋ = 21), default None.
     pub m: Option<usize>,
     /// Share of each class's training rows each tree is fitted on (drawn without replacement, then
-    /// bootstrapped by smartcore), in (0, 1]; default 1.
+    /// bootstrapped by smartcore), in (0, 1]; default 0.25. smartcore's fit time is about proportional to
+    /// it (30 trees on a 13.8 k-row store: 14.0 / 6.8 / 2.9 CPU s at 1 / 0.5 / 0.25), and on two simulated
+    /// stores (paper and authors protocols, `dlc bench forest`) test accuracy and balanced accuracy were
+    /// the same at all three shares (within one test case) and equal to scikit-learn's full bootstrap.
     pub max_samples: f64,
     /// Seed, default 42.
     pub seed: u64,
@@ -63,7 +66,7 @@ impl Default for ForestConfig {
             min_samples_leaf: 1,
             min_samples_split: 2,
             m: None,
-            max_samples: 1.0,
+            max_samples: 0.25,
             seed: 42,
         }
     }

@@ -1,5 +1,6 @@
-//! Multinomial logistic regression (linfa-logistic `MultiLogisticRegression`) on the standardised flattened
-//! input (10 factors, 7 mask values, 448 DOP values = 465 columns).
+//! Multinomial logistic regression (linfa-logistic `MultiLogisticRegression`, solved in f64) on the
+//! standardised flattened input (10 factors, 7 mask values, 448 DOP values = 465 columns); see
+//! `fit_coefficients` for how the solve is set up so that it converges at 10⁵ cases.
 
 use std::path::Path;
 use std::time::Instant;
@@ -24,15 +25,19 @@ pub const KIND: &str = "logistic";
 pub struct LogisticConfig {
     /// L2 penalty (linfa `alpha`), default 1.0.
     pub alpha: f64,
-    /// Maximum L-BFGS iterations, default 100.
+    /// Maximum L-BFGS iterations, default 30. linfa's More–Thuente line search has no cap on its
+    /// evaluations (linfa neither exposes one nor the count), and on near-separable data (lane changes ×16)
+    /// the time per iteration grows sharply after 15–20 iterations: on a 13.8 k-case store, 15 iterations
+    /// took 2.2 s, 30 took 8.7 s and 100 more than 100 s (a loaded 2-core machine), test recalls alike.
     pub max_iterations: u64,
-    /// Gradient tolerance, default 1e-4.
+    /// Gradient tolerance per training case: L-BFGS stops when the L2 norm of the summed loss's gradient is
+    /// below this × the number of cases (the mean loss's gradient below this), default 1e-4.
     pub gradient_tolerance: f64,
 }
 
 impl Default for LogisticConfig {
     fn default() -> Self {
-        Self { alpha: 1.0, max_iterations: 100, gradient_tolerance: 1e-4 }
+        Self { alpha: 1.0, max_iterations: 30, gradient_tolerance: 1e-4 }
     }
 }
 
@@ -180,7 +185,8 @@ pub(crate) fn fit_coefficients(
     params.slice_mut(ndarray016::s![..kept.len(), ..]).assign(fitted.params());
     params.row_mut(kept.len()).assign(fitted.intercept());
     let end_loss = mean_log_loss(&ds, &params, &present);
-    if !(end_loss < start_loss) || weights.iter().chain(&intercept).any(|w| !w.is_finite()) {
+    let improved = end_loss < start_loss; // false for NaN too
+    if !improved || weights.iter().chain(&intercept).any(|w| !w.is_finite()) {
         return Err(ModelError::Fit {
             model: KIND.into(),
             message: format!(
@@ -199,7 +205,7 @@ fn mean_log_loss(
 ) -> f64 {
     let x = ds.records();
     let m = x.ncols();
-    let scores = x.dot(&params.slice(ndarray016::s![..m, ..])) + &params.row(m);
+    let scores = x.dot(&params.slice(ndarray016::s![..m, ..])) + params.row(m);
     let mut total = 0.0;
     for (s, &y) in scores.rows().into_iter().zip(ds.targets().iter()) {
         let max = s.fold(f64::NEG_INFINITY, |a, &b| a.max(b));

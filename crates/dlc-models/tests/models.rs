@@ -35,7 +35,8 @@ fn forest_beats_majority() {
     let mut m = ForestModel::new(ForestConfig { n_trees: 15, ..ForestConfig::default() });
     let (acc, maj) = fit_and_score(&mut m);
     assert!(acc > maj + 0.2, "forest {acc} vs majority {maj}");
-    assert_eq!(m.param_count(), 15);
+    // Tree nodes: every one of the 15 trees splits its three classes at least twice (5 nodes).
+    assert!(m.param_count() >= 15 * 5, "{} nodes", m.param_count());
 }
 
 #[test]

@@ -324,6 +324,30 @@ pub enum BenchCommand {
         #[arg(long, default_value = ".bench")]
         work: PathBuf,
     },
+    /// Random forest (fit + predict) vs scikit-learn on the same rows, and the logistic fit time.
+    Forest {
+        /// A featurised store (default: synthetic cases).
+        #[arg(long)]
+        store: Option<PathBuf>,
+        /// Synthetic training rows (without --store).
+        #[arg(long, default_value_t = 33_000)]
+        cases: usize,
+        /// Trees (both sides).
+        #[arg(long, default_value_t = 30)]
+        trees: u16,
+        /// dlc's per-tree share of each class's training rows (default: the model's, 0.25).
+        #[arg(long)]
+        max_samples: Option<f64>,
+        /// dlc / scikit-learn pairs (medians are reported).
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Working folder (matrix files, virtualenv).
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+        /// Skip scikit-learn (no virtualenv).
+        #[arg(long)]
+        no_peers: bool,
+    },
     /// Time to label a store (e.g. a highD-scale simulated one).
     Label {
         /// An ingested store.

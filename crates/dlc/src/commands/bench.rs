@@ -25,6 +25,22 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             let r = dlc_bench::train::run(&work, samples, epochs)?;
             print!("{r}");
         }
+        BenchCommand::Forest { store, cases, trees, max_samples, pairs, work, no_peers } => {
+            let mut forest = dlc_models::ForestConfig::default();
+            if let Some(share) = max_samples {
+                forest.max_samples = share;
+            }
+            let r = dlc_bench::forest::run(&dlc_bench::forest::ForestBench {
+                store,
+                cases,
+                trees,
+                pairs,
+                forest,
+                work,
+                no_peers,
+            })?;
+            print!("{r}");
+        }
         BenchCommand::Label { store } => {
             let r = dlc_bench::label::run(&store)?;
             print!("{r}");
