@@ -157,8 +157,9 @@ fn leak_probe_is_the_stores_recomputed(store: &Path, md: &str, tex: &str, metric
         serde_json::from_slice(&std::fs::read(store.join("models/leak_probe.json")).unwrap()).unwrap();
     let results = probe["results"].as_array().unwrap();
     assert_eq!(results.len(), 458);
-    let test_ba = |r: &serde_json::Value| r["test_balanced_accuracy"].as_f64().unwrap_or(f64::NAN);
-    assert!(results.windows(2).all(|w| !(test_ba(&w[0]) < test_ba(&w[1]))), "sorted best first");
+    // Undefined (null) accuracies sort last.
+    let test_ba = |r: &serde_json::Value| r["test_balanced_accuracy"].as_f64().unwrap_or(f64::NEG_INFINITY);
+    assert!(results.windows(2).all(|w| test_ba(&w[0]) >= test_ba(&w[1])), "sorted best first");
     assert!(md.contains("## Leak probe"), "{md}");
     let best = &results[0];
     let (name, ba) = (best["name"].as_str().unwrap(), test_ba(best));
