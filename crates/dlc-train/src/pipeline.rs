@@ -23,7 +23,7 @@ use crate::registry;
 pub const TRAIN_STAGE: &str = "train";
 /// Version of the train stage: bump it when the models trained from the same features and config change
 /// (a new split draw, a changed loss, a new selection), so stores trained before retrain.
-pub const TRAIN_STAGE_VERSION: u32 = 2;
+pub const TRAIN_STAGE_VERSION: u32 = 3;
 
 /// What a caller sees of a run as it goes (progress bars, logs). Every method has an empty default.
 pub trait Progress {
