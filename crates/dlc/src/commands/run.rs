@@ -442,7 +442,11 @@ fn print_summary(d: &dlc_report::ReportData, out: &Path) {
             m.metrics.accuracy,
             m.metrics.macro_f1,
             m.metrics.balanced_accuracy,
-            dlc_models::Selection::from_name(&m.selection).map_or(m.selection.as_str(), |s| s.short_label()),
+            if m.uses_test {
+                dlc_models::Selection::from_name(&m.selection).map_or(m.selection.as_str(), |s| s.short_label())
+            } else {
+                m.selection_label.as_str()
+            },
             if m.uses_test { " † (selected on the test split)" } else { "" }
         );
     }
