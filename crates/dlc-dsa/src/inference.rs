@@ -1,14 +1,83 @@
-//! Inference: class probabilities in batches on the plain (non-autodiff) device.
+//! Inference: class probabilities in batches on the plain (non-autodiff) device, and [`EvalSet`], a split
+//! assembled into tensors once for the repeated scoring during training (validation every epoch, the test
+//! split every `eval_every_steps` steps under `max_test_over_steps`).
 
 use burn::tensor::Device;
 use burn::tensor::activation::softmax;
 use dlc_core::metrics::Metrics;
 use dlc_models::{ModelError, N_CLASSES, Result, argmax3};
 
-use crate::data::{Prepared, batch};
+use crate::data::{Batch, Prepared, batch};
 use crate::model::DsaNet;
 
-/// Probabilities `[keep, left, right]` for every case of `p`, `chunk` cases at a time.
+/// A split as inference batches of `chunk` cases, built once on one device, with its labels.
+#[derive(Debug, Clone)]
+pub struct EvalSet {
+    batches: Vec<Batch>,
+    labels: Vec<u8>,
+}
+
+impl EvalSet {
+    /// The cases of `p` in order, `chunk` at a time, with only the branches `net` reads.
+    pub fn new(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> EvalSet {
+        let (s, e) = (net.has_surround(), net.has_ego());
+        let all: Vec<usize> = (0..p.len()).collect();
+        let batches = all.chunks(chunk.max(1)).map(|idx| batch(p, idx, s, e, device)).collect();
+        EvalSet { batches, labels: p.labels.clone() }
+    }
+
+    /// Number of cases.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// True without cases.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// Probabilities `[keep, left, right]` for every case, in order.
+    pub fn predict_proba(&self, net: &DsaNet) -> Result<Vec<[f32; N_CLASSES]>> {
+        let mut out = Vec::with_capacity(self.len());
+        for b in &self.batches {
+            push_proba(net, b, &mut out)?;
+        }
+        Ok(out)
+    }
+
+    /// Confusion-based metrics of `net` (argmax predictions against the labels).
+    pub fn metrics(&self, net: &DsaNet) -> Result<Metrics> {
+        let pred: Vec<u8> = self.predict_proba(net)?.iter().map(argmax3).collect();
+        Metrics::from_labels(&self.labels, &pred).map_err(|e| ModelError::Fit {
+            model: crate::KIND.into(),
+            message: format!("validation metrics: {e}"),
+        })
+    }
+
+    /// Accuracy of `net` (0 without cases).
+    pub fn accuracy(&self, net: &DsaNet) -> Result<f64> {
+        if self.is_empty() {
+            return Ok(0.0);
+        }
+        let probs = self.predict_proba(net)?;
+        let ok = probs.iter().zip(&self.labels).filter(|(q, l)| argmax3(q) == **l).count();
+        Ok(ok as f64 / self.len() as f64)
+    }
+}
+
+/// Appends the probabilities of batch `b` to `out`.
+fn push_proba(net: &DsaNet, b: &Batch, out: &mut Vec<[f32; N_CLASSES]>) -> Result<()> {
+    let probs = softmax(net.forward(b), 1);
+    let v = probs.into_data().try_to_vec::<f32>().map_err(|e| ModelError::Fit {
+        model: crate::KIND.into(),
+        message: format!("read probabilities: {e:?}"),
+    })?;
+    out.extend(v.chunks_exact(N_CLASSES).map(|c| [c[0], c[1], c[2]]));
+    Ok(())
+}
+
+/// Probabilities `[keep, left, right]` for every case of `p`, `chunk` cases at a time (each batch built just
+/// before it is used, so memory stays at one batch of tensors).
 pub fn predict_proba(
     net: &DsaNet,
     p: &Prepared,
@@ -19,32 +88,40 @@ pub fn predict_proba(
     let mut out = Vec::with_capacity(p.len());
     let all: Vec<usize> = (0..p.len()).collect();
     for idx in all.chunks(chunk.max(1)) {
-        let b = batch(p, idx, s, e, device);
-        let probs = softmax(net.forward(&b), 1);
-        let v = probs.into_data().try_to_vec::<f32>().map_err(|e| ModelError::Fit {
-            model: crate::KIND.into(),
-            message: format!("read probabilities: {e:?}"),
-        })?;
-        out.extend(v.chunks_exact(N_CLASSES).map(|c| [c[0], c[1], c[2]]));
+        push_proba(net, &batch(p, idx, s, e, device), &mut out)?;
     }
     Ok(out)
 }
 
-/// Confusion-based metrics of `net` on `p` (argmax predictions against the labels).
-pub fn metrics(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> Result<Metrics> {
-    let pred: Vec<u8> = predict_proba(net, p, chunk, device)?.iter().map(argmax3).collect();
-    Metrics::from_labels(&p.labels, &pred).map_err(|e| ModelError::Fit {
-        model: crate::KIND.into(),
-        message: format!("validation metrics: {e}"),
-    })
-}
-
 /// Accuracy of `net` on `p`.
 pub fn accuracy(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> Result<f64> {
-    if p.is_empty() {
-        return Ok(0.0);
+    EvalSet::new(net, p, chunk, device).accuracy(net)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use crate::Variant;
+
+    #[test]
+    fn eval_set_scores_every_case_like_the_lazy_predictions() {
+        let data = dlc_models::synthetic::lane_change_problem(103, 2, 5);
+        let st = crate::fit_standardizer(&data);
+        let p = Prepared::new(&data, &st);
+        let device = Device::flex();
+        let net = DsaNet::new(Variant::Full, 3, &device);
+        // 103 cases in chunks of 10: the last, short chunk must be scored too.
+        let set = EvalSet::new(&net, &p, 10, &device);
+        assert_eq!(set.len(), 103);
+        // Same chunks, same tensors: bit-identical probabilities.
+        let lazy = predict_proba(&net, &p, 10, &device).unwrap();
+        assert_eq!(lazy.len(), 103);
+        assert_eq!(set.predict_proba(&net).unwrap(), lazy);
+        let pred: Vec<u8> = lazy.iter().map(argmax3).collect();
+        let want = Metrics::from_labels(&p.labels, &pred).unwrap();
+        let got = set.metrics(&net).unwrap();
+        assert_eq!(got.confusion, want.confusion);
+        assert_eq!(set.accuracy(&net).unwrap(), want.accuracy);
     }
-    let probs = predict_proba(net, p, chunk, device)?;
-    let ok = probs.iter().zip(&p.labels).filter(|(q, l)| argmax3(q) == **l).count();
-    Ok(ok as f64 / p.len() as f64)
 }

@@ -14,7 +14,7 @@ use dlc_models::{
 };
 
 use crate::data::{Prepared, batch};
-use crate::inference::{accuracy, metrics};
+use crate::inference::EvalSet;
 use crate::model::DsaNet;
 use crate::{ClassWeight, DsaConfig};
 
@@ -124,6 +124,13 @@ pub fn train(
         (true, Selection::BestValidation | Selection::LastEpoch) => test,
         _ => None,
     };
+    // The splits scored during training, assembled into inference tensors once (not at every evaluation).
+    let valid_set = valid.map(|v| EvalSet::new(&net, v, cfg.predict_batch, &eval_device));
+    let test_set = match (selection, shadow_test) {
+        (Selection::MaxTestOverSteps, _) => test,
+        (_, t) => t,
+    }
+    .map(|t| EvalSet::new(&net, t, cfg.predict_batch, &eval_device));
     let mut curves = Vec::with_capacity(cfg.epochs);
     let mut best: Option<(f64, DsaNet, usize, Option<usize>)> = None;
     let mut shadow: Option<(f64, DsaNet, usize, Option<usize>)> = None;
@@ -142,25 +149,25 @@ pub fn train(
             let grads = GradientsParams::from_grads(loss.backward(), &net);
             net = opt.step(cfg.learning_rate, net, grads);
             step += 1;
-            if let (Selection::MaxTestOverSteps, Some(t)) = (selection, test)
+            if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
-                let acc = accuracy(&net.valid(), t, cfg.predict_batch, &eval_device)?;
+                let acc = t.accuracy(&net.valid())?;
                 if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     best = Some((acc, net.clone(), epoch, Some(step)));
                 }
             }
-            if let Some(t) = shadow_test
+            if let (Some(t), true) = (&test_set, shadow_test.is_some())
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
-                let acc = accuracy(&net.valid(), t, cfg.predict_batch, &eval_device)?;
+                let acc = t.accuracy(&net.valid())?;
                 if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     shadow = Some((acc, net.clone(), epoch, Some(step)));
                 }
             }
         }
-        let valid_metrics = match valid {
-            Some(v) => Some(metrics(&net.valid(), v, cfg.predict_batch, &eval_device)?),
+        let valid_metrics = match &valid_set {
+            Some(v) => Some(v.metrics(&net.valid())?),
             None => None,
         };
         let valid_accuracy = valid_metrics.as_ref().map(|m| m.accuracy);
