@@ -1,6 +1,9 @@
-//! `dlc bench train`: DSA-DLC training throughput (samples/s at batch 16) on burn's flex CPU backend versus
-//! PyTorch on the CPU with the same architecture, optimiser, batch size, data and number of threads; target
-//! ratio (burn / PyTorch) ≥ 1.0.
+//! `dlc bench train`: DSA-DLC training throughput (samples/s) on burn's flex CPU backend versus PyTorch on the
+//! CPU with the same architecture, optimiser, batch size, data and number of threads, at one or more batch
+//! sizes; target ratio (burn / PyTorch) ≥ 3 at batch 16 (issue 14), the other batch sizes reported. Each
+//! batch size runs `pairs` pairs (burn, then PyTorch) and prints the medians and the median of the per-pair
+//! ratios. `project` also times the four DSA variants at batch 16 and projects the paper's protocol at highD
+//! scale (620 k samples per epoch × 50 epochs × 4 variants; target ≤ 2 h on 2 cores).
 //!
 //! Both sides train on the same standardised synthetic cases (`dlc_models::synthetic`), written once to
 //! `<work>/train-bench/*.f32` for PyTorch. Timed: the epochs of the training loop only (shuffle, batch
@@ -11,62 +14,179 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
+use dlc_dsa::Variant;
+
 use crate::{BenchError, Result, io};
+
+/// Samples per epoch of the paper's protocol at highD scale: 706 k cases, lane changes ×16 (issue 14).
+pub const PAPER_SAMPLES_PER_EPOCH: f64 = 620_000.0;
+/// Epochs of the paper's protocol.
+pub const PAPER_EPOCHS: f64 = 50.0;
+/// The projection's target: the four DSA variants in 2 h.
+pub const PAPER_TARGET_S: f64 = 7_200.0;
+/// Target ratio burn / PyTorch at batch 16.
+pub const TARGET_RATIO_16: f64 = 3.0;
+
+/// What to run.
+#[derive(Debug, Clone)]
+pub struct TrainBench {
+    /// Synthetic training cases.
+    pub samples: usize,
+    /// Epochs per timed run.
+    pub epochs: usize,
+    /// Batch sizes, each timed against PyTorch.
+    pub batches: Vec<usize>,
+    /// Pairs (burn, PyTorch) per batch size; medians are printed.
+    pub pairs: usize,
+    /// Also time the four variants at batch 16 and project the paper's protocol.
+    pub project: bool,
+}
+
+/// One batch size: every pair's throughput.
+#[derive(Debug, Clone)]
+pub struct BatchRow {
+    /// Batch size.
+    pub batch_size: usize,
+    /// burn samples/s, one per pair.
+    pub burn_sps: Vec<f64>,
+    /// PyTorch samples/s, one per pair.
+    pub torch_sps: Vec<f64>,
+    /// burn's final-epoch mean training loss (last pair).
+    pub burn_loss: f64,
+    /// PyTorch's final-epoch mean training loss (last pair).
+    pub torch_loss: f64,
+}
+
+impl BatchRow {
+    /// Median burn throughput.
+    pub fn burn_median(&self) -> f64 {
+        median(&self.burn_sps)
+    }
+
+    /// Median PyTorch throughput.
+    pub fn torch_median(&self) -> f64 {
+        median(&self.torch_sps)
+    }
+
+    /// Median of the per-pair ratios burn / PyTorch.
+    pub fn ratio_median(&self) -> f64 {
+        let r: Vec<f64> = self.burn_sps.iter().zip(&self.torch_sps).map(|(b, t)| b / t.max(1e-9)).collect();
+        median(&r)
+    }
+}
+
+/// One variant's training throughput at batch 16 and its share of the projected paper run.
+#[derive(Debug, Clone)]
+pub struct VariantRow {
+    /// The variant.
+    pub variant: Variant,
+    /// Median samples/s.
+    pub sps: f64,
+}
+
+impl VariantRow {
+    /// Projected seconds of 50 epochs × 620 k samples.
+    pub fn projected_s(&self) -> f64 {
+        PAPER_SAMPLES_PER_EPOCH * PAPER_EPOCHS / self.sps.max(1e-9)
+    }
+}
 
 /// Result of the training benchmark.
 #[derive(Debug, Clone)]
 pub struct TrainBenchResult {
     /// Training cases.
     pub samples: usize,
-    /// Epochs timed.
+    /// Epochs timed per run.
     pub epochs: usize,
-    /// Batch size.
-    pub batch_size: usize,
     /// Threads (rayon's pool for burn-flex; `torch.set_num_threads` for PyTorch).
     pub threads: usize,
-    /// Parameters of the network (both sides).
+    /// Parameters of the full network (both sides).
     pub params: usize,
-    /// burn seconds.
-    pub burn_s: f64,
-    /// burn samples per second.
-    pub burn_sps: f64,
-    /// PyTorch seconds.
-    pub torch_s: f64,
-    /// PyTorch samples per second.
-    pub torch_sps: f64,
     /// PyTorch version.
     pub torch_version: String,
-    /// burn's final-epoch mean training loss.
-    pub burn_loss: f64,
-    /// PyTorch's final-epoch mean training loss.
-    pub torch_loss: f64,
+    /// One row per batch size.
+    pub rows: Vec<BatchRow>,
+    /// With `project`: the four variants at batch 16.
+    pub variants: Vec<VariantRow>,
 }
 
-impl TrainBenchResult {
-    /// burn throughput / PyTorch throughput.
-    pub fn ratio(&self) -> f64 {
-        self.burn_sps / self.torch_sps
+/// Median of `v` (NaN when empty).
+pub fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
     }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let m = s.len() / 2;
+    if !s.len().is_multiple_of(2) { s[m] } else { (s[m - 1] + s[m]) / 2.0 }
 }
 
 impl fmt::Display for TrainBenchResult {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let pairs = self.rows.first().map_or(0, |r| r.burn_sps.len());
         writeln!(
             f,
-            "train benchmark: DSA-DLC ({} parameters), {} samples × {} epochs, batch {}, {} threads",
-            self.params, self.samples, self.epochs, self.batch_size, self.threads
+            "train benchmark: DSA-DLC full ({} parameters), {} samples × {} epochs, {} threads, medians of {pairs} pairs",
+            self.params, self.samples, self.epochs, self.threads
         )?;
         writeln!(
             f,
-            "  burn 0.22 flex:  {:>8.2} s  {:>10.0} samples/s  (final loss {:.4})",
-            self.burn_s, self.burn_sps, self.burn_loss
+            "  {:>5}  {:>16}  {:>16}  {:>8}  target",
+            "batch",
+            "burn 0.22 flex/s",
+            format!("PyTorch {}/s", self.torch_version),
+            "ratio"
         )?;
-        writeln!(
-            f,
-            "  PyTorch {:<8} {:>8.2} s  {:>10.0} samples/s  (final loss {:.4})",
-            self.torch_version, self.torch_s, self.torch_sps, self.torch_loss
-        )?;
-        writeln!(f, "  ratio burn/PyTorch: {:.2} (target ≥ 1.0)", self.ratio())
+        for r in &self.rows {
+            let target = if r.batch_size == 16 {
+                let ok = if r.ratio_median() >= TARGET_RATIO_16 { "met" } else { "missed" };
+                format!("≥ {TARGET_RATIO_16:.0} ({ok})")
+            } else {
+                "reported".to_string()
+            };
+            writeln!(
+                f,
+                "  {:>5}  {:>16.0}  {:>16.0}  {:>8.2}  {target}   (final loss burn {:.4}, PyTorch {:.4})",
+                r.batch_size,
+                r.burn_median(),
+                r.torch_median(),
+                r.ratio_median(),
+                r.burn_loss,
+                r.torch_loss
+            )?;
+        }
+        if !self.variants.is_empty() {
+            writeln!(
+                f,
+                "  projection of the paper's protocol at highD scale: {PAPER_SAMPLES_PER_EPOCH:.0} samples/epoch \
+                 (706 k cases, lane changes ×16) × {PAPER_EPOCHS:.0} epochs per variant, batch 16, {} threads, \
+                 training steps only (per-epoch validation inference not included)",
+                self.threads
+            )?;
+            let mut total = 0.0;
+            for v in &self.variants {
+                total += v.projected_s();
+                writeln!(
+                    f,
+                    "    {:<15} {:>8.0} samples/s  →  {:>6.2} h",
+                    v.variant.name(),
+                    v.sps,
+                    v.projected_s() / 3600.0
+                )?;
+            }
+            let ok = if total <= PAPER_TARGET_S { "met" } else { "missed" };
+            writeln!(
+                f,
+                "    all four        {:>6.2} h  (target ≤ {:.0} h: {ok}; the full net needs ≈ {:.0} samples/s for its share)",
+                total / 3600.0,
+                PAPER_TARGET_S / 3600.0,
+                self.variants.first().map_or(f64::NAN, |v| {
+                    // The full net's required speed if the others keep their measured cost relative to it.
+                    v.sps * total / PAPER_TARGET_S
+                })
+            )?;
+        }
+        Ok(())
     }
 }
 
@@ -132,28 +252,37 @@ fn model_err(e: dlc_models::ModelError) -> BenchError {
     BenchError::Command { what: "burn training".into(), detail: e.to_string() }
 }
 
-/// Runs the benchmark with `samples` synthetic cases for `epochs` epochs (PyTorch installed into
-/// `<work>/venv` when missing).
-pub fn run(work: &Path, samples: usize, epochs: usize) -> Result<TrainBenchResult> {
-    let samples = samples.max(16);
-    let epochs = epochs.max(1);
-    let batch_size = 16;
-    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
-    let data = dlc_models::synthetic::lane_change_problem(samples, 8, 1);
-    let st = dlc_dsa::fit_standardizer(&data);
-    let prepared = dlc_dsa::Prepared::new(&data, &st);
-
+/// Trains `variant` on `prepared` for `epochs` epochs at `batch_size`; returns (samples/s, final loss).
+fn burn_run(
+    prepared: &dlc_dsa::Prepared,
+    variant: Variant,
+    epochs: usize,
+    batch_size: usize,
+) -> Result<(f64, f64)> {
     let cfg = dlc_dsa::DsaConfig {
+        variant,
         epochs,
         batch_size,
         selection: dlc_models::Selection::LastEpoch,
         ..dlc_dsa::DsaConfig::default()
     };
     let start = Instant::now();
-    let trained = dlc_dsa::training::train(&cfg, &prepared, None, None, &|_| {}).map_err(model_err)?;
-    let burn_s = start.elapsed().as_secs_f64();
-    let burn_loss = trained.report.curves.last().map(|e| e.train_loss).unwrap_or(f64::NAN);
-    let params = dlc_dsa::DsaModel::param_count_of(dlc_dsa::Variant::Full);
+    let trained = dlc_dsa::training::train(&cfg, prepared, None, None, &|_| {}).map_err(model_err)?;
+    let s = start.elapsed().as_secs_f64();
+    let loss = trained.report.curves.last().map(|e| e.train_loss).unwrap_or(f64::NAN);
+    Ok(((prepared.len() * epochs) as f64 / s.max(1e-9), loss))
+}
+
+/// Runs the benchmark (PyTorch installed into `<work>/venv` when missing).
+pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
+    let samples = b.samples.max(16);
+    let epochs = b.epochs.max(1);
+    let pairs = b.pairs.max(1);
+    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let data = dlc_models::synthetic::lane_change_problem(samples, 8, 1);
+    let st = dlc_dsa::fit_standardizer(&data);
+    let prepared = dlc_dsa::Prepared::new(&data, &st);
+    let params = dlc_dsa::DsaModel::param_count_of(Variant::Full);
 
     let dir = work.join("train-bench");
     std::fs::create_dir_all(&dir).map_err(io(format!("create {}", dir.display())))?;
@@ -165,11 +294,56 @@ pub fn run(work: &Path, samples: usize, epochs: usize) -> Result<TrainBenchResul
     std::fs::write(dir.join("n.txt"), samples.to_string()).map_err(io("write n.txt"))?;
     let script = dir.join("torch_train.py");
     std::fs::write(&script, TORCH_TRAIN).map_err(io("write torch_train.py"))?;
+    let py = if b.batches.is_empty() { None } else { Some(crate::peers::python_with(work, &["torch"])?) };
 
-    let py = crate::peers::python_with(work, &["torch"])?;
+    let mut torch_version = String::from("?");
+    let mut rows = Vec::new();
+    for &batch_size in &b.batches {
+        let batch_size = batch_size.max(1);
+        let mut row = BatchRow {
+            batch_size,
+            burn_sps: Vec::new(),
+            torch_sps: Vec::new(),
+            burn_loss: f64::NAN,
+            torch_loss: f64::NAN,
+        };
+        for _ in 0..pairs {
+            let (sps, loss) = burn_run(&prepared, Variant::Full, epochs, batch_size)?;
+            row.burn_sps.push(sps);
+            row.burn_loss = loss;
+            let Some(py) = &py else { continue };
+            let (torch_s, torch_loss, version) = torch_run(py, &script, &dir, epochs, batch_size, threads)?;
+            row.torch_sps.push((samples * epochs) as f64 / torch_s.max(1e-9));
+            row.torch_loss = torch_loss;
+            torch_version = version;
+        }
+        rows.push(row);
+    }
+    let mut variants = Vec::new();
+    if b.project {
+        for variant in Variant::ALL {
+            let mut sps = Vec::new();
+            for _ in 0..pairs {
+                sps.push(burn_run(&prepared, variant, epochs, 16)?.0);
+            }
+            variants.push(VariantRow { variant, sps: median(&sps) });
+        }
+    }
+    Ok(TrainBenchResult { samples, epochs, threads, params, torch_version, rows, variants })
+}
+
+/// One PyTorch run: (seconds, final loss, version).
+fn torch_run(
+    py: &Path,
+    script: &Path,
+    dir: &Path,
+    epochs: usize,
+    batch_size: usize,
+    threads: usize,
+) -> Result<(f64, f64, String)> {
     let mut cmd = Command::new(py);
-    cmd.arg(&script)
-        .arg(&dir)
+    cmd.arg(script)
+        .arg(dir)
         .arg(epochs.to_string())
         .arg(batch_size.to_string())
         .arg(threads.to_string())
@@ -177,29 +351,42 @@ pub fn run(work: &Path, samples: usize, epochs: usize) -> Result<TrainBenchResul
     let out = crate::measure::run("pytorch training", cmd)?;
     let mut it = out.stdout.split_whitespace();
     let parse = |s: Option<&str>| s.and_then(|s| s.parse::<f64>().ok());
-    let (torch_s, torch_loss) = match (parse(it.next()), parse(it.next())) {
-        (Some(a), Some(b)) => (a, b),
-        _ => {
-            return Err(BenchError::Command {
-                what: "pytorch training".into(),
-                detail: format!("unexpected output: {}", out.stdout.trim()),
-            });
-        }
-    };
-    let torch_version = it.next().unwrap_or("?").to_string();
-    let n = (samples * epochs) as f64;
-    Ok(TrainBenchResult {
-        samples,
-        epochs,
-        batch_size,
-        threads,
-        params,
-        burn_s,
-        burn_sps: n / burn_s.max(1e-9),
-        torch_s,
-        torch_sps: n / torch_s.max(1e-9),
-        torch_version,
-        burn_loss,
-        torch_loss,
-    })
+    match (parse(it.next()), parse(it.next())) {
+        (Some(a), Some(b)) => Ok((a, b, it.next().unwrap_or("?").to_string())),
+        _ => Err(BenchError::Command {
+            what: "pytorch training".into(),
+            detail: format!("unexpected output: {}", out.stdout.trim()),
+        }),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn medians_and_pair_ratios() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(&[]).is_nan());
+        // The ratio is the median of per-pair ratios, not the ratio of medians.
+        let r = BatchRow {
+            batch_size: 16,
+            burn_sps: vec![10.0, 30.0, 20.0],
+            torch_sps: vec![1.0, 30.0, 10.0],
+            burn_loss: 0.0,
+            torch_loss: 0.0,
+        };
+        assert_eq!(r.ratio_median(), 2.0);
+        assert_eq!(r.burn_median() / r.torch_median(), 2.0);
+        let r = BatchRow { torch_sps: vec![1.0, 15.0, 40.0], ..r };
+        assert_eq!(r.ratio_median(), 2.0);
+        assert!((r.burn_median() / r.torch_median() - 4.0 / 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn projection_is_samples_times_epochs_over_speed() {
+        let v = VariantRow { variant: Variant::Full, sps: 10_000.0 };
+        assert!((v.projected_s() - 3_100.0).abs() < 1e-9);
+    }
 }

@@ -312,7 +312,7 @@ pub enum BenchCommand {
         #[arg(long, default_value = ".bench")]
         work: PathBuf,
     },
-    /// DSA-DLC training throughput, burn (flex CPU) vs PyTorch CPU.
+    /// DSA-DLC training throughput, burn (flex CPU) vs PyTorch CPU, per batch size (medians of pairs).
     Train {
         /// Synthetic samples per epoch.
         #[arg(long, default_value_t = 20_000)]
@@ -320,6 +320,15 @@ pub enum BenchCommand {
         /// Epochs.
         #[arg(long, default_value_t = 1)]
         epochs: usize,
+        /// Batch sizes, comma-separated (e.g. 16,64,256); target ≥ 3× PyTorch at 16.
+        #[arg(long, value_delimiter = ',', default_value = "16")]
+        batch: Vec<usize>,
+        /// Pairs (burn, PyTorch) per batch size; medians are printed.
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Also time the four DSA variants at batch 16 and project the paper's protocol at highD scale.
+        #[arg(long)]
+        project: bool,
         /// Working folder (virtualenv).
         #[arg(long, default_value = ".bench")]
         work: PathBuf,

@@ -21,8 +21,9 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             let r = dlc_bench::features::run(&store, &work)?;
             print!("{r}");
         }
-        BenchCommand::Train { samples, epochs, work } => {
-            let r = dlc_bench::train::run(&work, samples, epochs)?;
+        BenchCommand::Train { samples, epochs, batch, pairs, project, work } => {
+            let b = dlc_bench::train::TrainBench { samples, epochs, batches: batch, pairs, project };
+            let r = dlc_bench::train::run(&work, &b)?;
             print!("{r}");
         }
         BenchCommand::Label { store } => {
