@@ -35,7 +35,7 @@ fn reruns_skip_unchanged_stages() {
     let tcfg = d.path().join("train.toml");
     std::fs::write(&tcfg, "[train]\nmodels = [\"dsa_dlc_no_ds\", \"gap_acceptance\", \"mobil\"]\nsplit = \"random\"\n[train.dsa]\nepochs = 1\n").unwrap();
     let out = ok(&["train", "--store", s(&store), "--config", s(&tcfg)]);
-    assert!(out.contains("dsa_dlc_no_ds") && out.contains("best validation epoch"), "{out}");
+    assert!(out.contains("dsa_dlc_no_ds") && out.contains("best validation macro-F1"), "{out}");
     let q = "SELECT model, COUNT(*) AS n, MAX(ABS(p_keep + p_left + p_right - 1.0)) AS err FROM predictions GROUP BY model ORDER BY model";
     let rows = crate::util::csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]));
     assert_eq!(rows.len(), 3, "{rows:?}");
