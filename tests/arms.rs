@@ -2,24 +2,10 @@
 //! links the base store's ingested tables; the comparison report's numbers are the arms' `predictions ⋈
 //! cases` recomputed over SQL; a seed replica trains only the networks again.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::run::experiment;
-use crate::util::{csv_rows, ok, s};
-
-/// (model, selection) → confusion counts [real][predicted] of one store's test predictions.
-fn confusion_from_sql(store: &Path) -> BTreeMap<(String, String), [[u64; 3]; 3]> {
-    let q = "SELECT p.model, p.selection, c.label, p.predicted, COUNT(*) AS n FROM predictions p \
-             JOIN cases c ON p.case_id = c.case_id WHERE p.split = 'test' \
-             GROUP BY p.model, p.selection, c.label, p.predicted";
-    let mut out: BTreeMap<(String, String), [[u64; 3]; 3]> = BTreeMap::new();
-    for r in csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", q])) {
-        let (real, pred): (usize, usize) = (r[2].parse().unwrap(), r[3].parse().unwrap());
-        out.entry((r[0].clone(), r[1].clone())).or_default()[real][pred] = r[4].parse().unwrap();
-    }
-    out
-}
+use crate::util::{confusion_from_sql, csv_rows, ok, s};
 
 fn arm_experiment(dir: &Path) -> std::path::PathBuf {
     let text = experiment(dir, "paper").replace("duration_s = 120", "duration_s = 240")
@@ -113,7 +99,12 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
     assert!(report.join("figures/horizon.png").is_file() || !md.contains("figures/horizon"));
     // Every arm states its leak probe's best scalar (the arm reports list the top 5).
     for a in arms {
-        assert!(a["leak_sentence"].as_str().is_some_and(|l| l.contains("balanced accuracy") || l.contains("undefined")), "{a}");
+        assert!(
+            a["leak_sentence"]
+                .as_str()
+                .is_some_and(|l| l.contains("balanced accuracy") || l.contains("undefined")),
+            "{a}"
+        );
     }
     // The quoted paper row is marked as quoted.
     assert!(md.contains("paper (quoted)") && md.contains("0.9866"), "{md}");

@@ -2,11 +2,10 @@
 //! `metrics.json` and `report.md` is recomputed here from `predictions` ⋈ `cases` over SQL; the same config
 //! and seed give the same stores and the same `metrics.json`, bit for bit.
 
-use std::collections::BTreeMap;
 use std::path::Path;
 
 use crate::run::experiment;
-use crate::util::{csv_rows, ok, s};
+use crate::util::{confusion_from_sql, csv_rows, ok, s};
 
 /// The tiny experiment with figures on and the authors' selection tracked beside the honest one.
 fn write_experiment(dir: &Path) -> std::path::PathBuf {
@@ -18,19 +17,6 @@ fn write_experiment(dir: &Path) -> std::path::PathBuf {
     let exp = dir.join("tiny.toml");
     std::fs::write(&exp, text).unwrap();
     exp
-}
-
-/// (model, selection) → confusion counts [real][predicted], from the stores.
-fn confusion_from_sql(store: &Path) -> BTreeMap<(String, String), [[u64; 3]; 3]> {
-    let q = "SELECT p.model, p.selection, c.label, p.predicted, COUNT(*) AS n FROM predictions p \
-             JOIN cases c ON p.case_id = c.case_id WHERE p.split = 'test' \
-             GROUP BY p.model, p.selection, c.label, p.predicted";
-    let mut out: BTreeMap<(String, String), [[u64; 3]; 3]> = BTreeMap::new();
-    for r in csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", q])) {
-        let (real, pred): (usize, usize) = (r[2].parse().unwrap(), r[3].parse().unwrap());
-        out.entry((r[0].clone(), r[1].clone())).or_default()[real][pred] = r[4].parse().unwrap();
-    }
-    out
 }
 
 #[test]

@@ -54,3 +54,17 @@ pub fn ingested_fixture() -> (tempfile::TempDir, std::path::PathBuf, std::path::
     ok(&["ingest", s(&data), "--store", s(&store)]);
     (d, data, store)
 }
+
+/// (model, selection) → confusion counts [real][predicted] of a store's test predictions, from
+/// `predictions ⋈ cases` over `dlc sql`.
+pub fn confusion_from_sql(store: &Path) -> std::collections::BTreeMap<(String, String), [[u64; 3]; 3]> {
+    let q = "SELECT p.model, p.selection, c.label, p.predicted, COUNT(*) AS n FROM predictions p \
+             JOIN cases c ON p.case_id = c.case_id WHERE p.split = 'test' \
+             GROUP BY p.model, p.selection, c.label, p.predicted";
+    let mut out: std::collections::BTreeMap<(String, String), [[u64; 3]; 3]> = Default::default();
+    for r in csv_rows(&ok(&["sql", "--store", s(store), "--format", "csv", q])) {
+        let (real, pred): (usize, usize) = (r[2].parse().unwrap(), r[3].parse().unwrap());
+        out.entry((r[0].clone(), r[1].clone())).or_default()[real][pred] = r[4].parse().unwrap();
+    }
+    out
+}

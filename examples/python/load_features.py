@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Load a dlc store's cases into numpy arrays: cases ⋈ features ⋈ splits, in two named layouts.
 
-    python examples/python/load_features.py datasets/stores/quickstart            # a summary
-    python examples/python/load_features.py datasets/stores/quickstart --json     # the same as JSON
+    python examples/python/load_features.py datasets/stores/quickstart/arms/paper            # a summary
+    python examples/python/load_features.py datasets/stores/quickstart/arms/paper --json     # the same as JSON
 
 Needs pyarrow and numpy only. Reads exactly the Parquet files that the store's `manifest.json` lists: the
 manifest is the store's commit point, and a table's folder can hold files of an older generation (or of a run

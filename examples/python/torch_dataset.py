@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """A PyTorch `Dataset` over a dlc store, and a few steps of training a small network on it.
 
-    python examples/python/torch_dataset.py datasets/stores/quickstart
+    python examples/python/torch_dataset.py datasets/stores/quickstart/arms/paper
 
 Needs torch, pyarrow and numpy. The cases are read by `load_features.load` (only the files the store's
 `manifest.json` lists), standardised with the training split's statistics as DSA-DLC does, and served in the

@@ -748,21 +748,22 @@ fn parse_fields(
 /// its error.
 #[inline]
 fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
+    /// Skips an optional `+` or `-` at `i`; true for `-`.
+    #[inline(always)]
+    fn sign(line: &[u8], i: &mut usize) -> bool {
+        match line.get(*i) {
+            Some(&c @ (b'-' | b'+')) => {
+                *i += 1;
+                c == b'-'
+            }
+            _ => false,
+        }
+    }
     /// An optional sign and 1 to 9 digits, ending at `end` (a comma, or the line's end for the last field).
     #[inline(always)]
     fn int(line: &[u8], pos: &mut usize, last: bool) -> Option<i32> {
         let mut i = *pos;
-        let neg = match line.get(i) {
-            Some(b'-') => {
-                i += 1;
-                true
-            }
-            Some(b'+') => {
-                i += 1;
-                false
-            }
-            _ => false,
-        };
+        let neg = sign(line, &mut i);
         let start = i;
         let mut v: i32 = 0;
         while let Some(&b) = line.get(i) {
@@ -786,17 +787,7 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
     #[inline(always)]
     fn float(line: &[u8], pos: &mut usize) -> Option<f64> {
         let mut i = *pos;
-        let neg = match line.get(i) {
-            Some(b'-') => {
-                i += 1;
-                true
-            }
-            Some(b'+') => {
-                i += 1;
-                false
-            }
-            _ => false,
-        };
+        let neg = sign(line, &mut i);
         let mut mantissa: u64 = 0;
         let mut digits = 0u32;
         let mut frac_digits = 0u32;

@@ -211,12 +211,15 @@ enum CaseKey {
     Keep(i32, i32, i32),
 }
 
+/// Test predictions of one (model, selection): (case key, truth, predicted) per case.
+type TestRows = BTreeMap<(String, String), Vec<(CaseKey, u8, u8)>>;
+
 /// What the comparison reads from an arm's store.
 struct StoreFacts {
     cases: [u64; N_CLASSES],
     overlap_share: f64,
     /// Test predictions per (model, selection): (key, truth, predicted).
-    test: BTreeMap<(String, String), Vec<(CaseKey, u8, u8)>>,
+    test: TestRows,
 }
 
 fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
@@ -309,7 +312,12 @@ pub fn build_comparison(
             models: a.report.models.iter().map(|m| arm_model(m, &a.replicas)).collect(),
             notes: a.notes.clone(),
             link: a.link.clone(),
-            leak_best: a.report.leak.as_ref().and_then(|p| p.best()).map(|b| (b.name.clone(), b.test_balanced_accuracy)),
+            leak_best: a
+                .report
+                .leak
+                .as_ref()
+                .and_then(|p| p.best())
+                .map(|b| (b.name.clone(), b.test_balanced_accuracy)),
             leak_sentence: a.report.leak.as_ref().map(crate::render::leak::leak_sentence),
         })
         .collect();

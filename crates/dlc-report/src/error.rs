@@ -5,28 +5,6 @@ use std::path::PathBuf;
 /// Errors of the report crate. Each variant carries the context needed to find the bad input.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    /// Two slices that must pair up element by element have different lengths.
-    #[error("length mismatch: {left_name} has {left} entries but {right_name} has {right}")]
-    LengthMismatch {
-        /// Name of the first slice.
-        left_name: &'static str,
-        /// Its length.
-        left: usize,
-        /// Name of the second slice.
-        right_name: &'static str,
-        /// Its length.
-        right: usize,
-    },
-    /// A label is not one of the classes 0 keep, 1 left, 2 right.
-    #[error("invalid class {value} at index {index} of {what} (classes are 0 keep, 1 left, 2 right)")]
-    InvalidClass {
-        /// Which slice (`truth`, `pred`, ...).
-        what: &'static str,
-        /// Position of the bad label.
-        index: usize,
-        /// The label found.
-        value: u8,
-    },
     /// The input holds no cases where at least one is needed.
     #[error("no data: {0}")]
     Empty(String),
@@ -44,7 +22,8 @@ pub enum ReportError {
     /// A store, model folder or labelling report could not be read (the message names it).
     #[error("{0}")]
     Source(String),
-    /// Metrics could not be computed (labels that do not pair up, no cases).
+    /// Metrics could not be computed, or two slices that must pair up have different lengths (labels that
+    /// are not classes, no cases).
     #[error(transparent)]
     Metrics(#[from] dlc_core::metrics::MetricsError),
     /// A file or directory written atomically failed.

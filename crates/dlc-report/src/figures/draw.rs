@@ -18,7 +18,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use crate::data::Curve;
 use crate::error::{ReportError, Result};
-use crate::metrics::{CLASS_NAMES, Confusion, N_CLASSES};
+use crate::metrics::{CLASS_NAMES, Confusion, MetricsError, N_CLASSES};
 
 /// The two files of a figure.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -476,12 +476,13 @@ impl Drawing for Trajectory<'_> {
 pub fn trajectory_example(stem: &Path, example: &TrajectoryExample) -> Result<FigureFiles> {
     for (name, len) in [("lateral", example.lateral.len()), ("v_lat", example.v_lat.len())] {
         if len != example.t.len() {
-            return Err(ReportError::LengthMismatch {
+            return Err(MetricsError::LengthMismatch {
                 left_name: "t",
                 left: example.t.len(),
                 right_name: name,
                 right: len,
-            });
+            }
+            .into());
         }
     }
     write_both(stem, &Trajectory(example))
@@ -685,12 +686,13 @@ pub fn horizon_curves(stem: &Path, horizons: &[String], series: &[HorizonSeries]
             [("balanced_accuracy", s.balanced_accuracy.len()), ("lc_recall", s.lc_recall.len())]
         {
             if len != horizons.len() {
-                return Err(ReportError::LengthMismatch {
+                return Err(MetricsError::LengthMismatch {
                     left_name: "horizons",
                     left: horizons.len(),
                     right_name: name,
                     right: len,
-                });
+                }
+                .into());
             }
         }
     }
@@ -850,7 +852,7 @@ mod tests {
         bad.v_lat.pop();
         assert!(matches!(
             trajectory_example(&dir.path().join("bad"), &bad),
-            Err(ReportError::LengthMismatch { right_name: "v_lat", .. })
+            Err(ReportError::Metrics(MetricsError::LengthMismatch { right_name: "v_lat", .. }))
         ));
         let empty = TrajectoryExample {
             title: "Nothing".into(),

@@ -443,7 +443,8 @@ fn print_summary(d: &dlc_report::ReportData, out: &Path) {
             m.metrics.macro_f1,
             m.metrics.balanced_accuracy,
             if m.uses_test {
-                dlc_models::Selection::from_name(&m.selection).map_or(m.selection.as_str(), |s| s.short_label())
+                dlc_models::Selection::from_name(&m.selection)
+                    .map_or(m.selection.as_str(), |s| s.short_label())
             } else {
                 m.selection_label.as_str()
             },
