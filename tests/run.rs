@@ -108,9 +108,8 @@ fn every_shipped_experiment_validates() {
         if p.extension().is_some_and(|x| x == "toml") {
             let out = ok(&["run", s(&p), "--dry-run"]);
             // simulate, ingest, one line per arm (or one for the experiment itself), report
-            let last = out
-                .lines()
-                .rfind(|l| l.trim_start().chars().next().is_some_and(|c| c.is_ascii_digit()));
+            let last =
+                out.lines().rfind(|l| l.trim_start().chars().next().is_some_and(|c| c.is_ascii_digit()));
             assert!(last.is_some_and(|l| l.contains(". report →")), "{}: {out}", p.display());
             assert!(out.contains("3. ") && out.contains("label ("), "{}: {out}", p.display());
             n += 1;
