@@ -8,7 +8,9 @@ use crate::run::experiment;
 use crate::util::{confusion_from_sql, csv_rows, ok, s};
 
 fn arm_experiment(dir: &Path) -> std::path::PathBuf {
-    let text = experiment(dir, "paper").replace("duration_s = 120", "duration_s = 240")
+    let text = experiment(dir, "paper")
+        .replace("duration_s = 120", "duration_s = 240")
+        .replace("figures = false", "figures = true")
         + "\n[[arm]]\nname = \"paper\"\nseeds = [5, 6]\n\
            \n[[arm]]\nname = \"authors\"\n[arm.labelling]\nprotocol = \"authors\"\n[arm.features]\nprotocol = \"authors\"\n\
            [arm.train]\ntest_fraction = 0.3\n\
@@ -96,7 +98,8 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
             assert!(n <= m["metrics"]["n"].as_u64().unwrap());
         }
     }
-    assert!(report.join("figures/horizon.png").is_file() || !md.contains("figures/horizon"));
+    assert!(report.join("figures/horizon.png").is_file() && report.join("figures/horizon.svg").is_file());
+    assert!(md.contains("(figures/horizon.png)"), "report.md links the horizon figure");
     // Every arm states its leak probe's best scalar (the arm reports list the top 5).
     for a in arms {
         assert!(

@@ -61,11 +61,20 @@ pub const MAX_HORIZON_OFFSET_S: f64 = 30.0;
 
 /// Where the history window of a lane change ends: `anchor` + `offset_s` (the window's last frame).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Horizon {
     /// What the offset is measured from.
     pub anchor: HorizonAnchor,
     /// Signed seconds; negative = before the anchor.
     pub offset_s: f64,
+}
+
+impl Horizon {
+    /// `t_start −1 s`, `t_cross +0.5 s` (tables and figures).
+    pub fn label(&self) -> String {
+        let sign = if self.offset_s < 0.0 { "−" } else { "+" };
+        format!("t_{} {sign}{} s", self.anchor.name(), self.offset_s.abs())
+    }
 }
 
 /// `[labelling]`.

@@ -15,31 +15,11 @@ use dlc_store::Store;
 use serde::Serialize;
 
 use crate::collect::err;
-use crate::data::{MAX_TEST_OVER_STEPS, ModelResult, ReportData};
+use crate::data::{ModelResult, ReportData};
 use crate::error::Result;
 use crate::metrics::{BootstrapCi, Metrics, N_CLASSES};
 
-/// Where an arm sits in a horizon sweep: its LC windows end at `anchor + offset_s`.
-#[derive(Clone, Debug, PartialEq, Serialize)]
-pub struct Horizon {
-    /// `start` or `cross`.
-    pub anchor: String,
-    /// Signed seconds.
-    pub offset_s: f64,
-}
-
-impl Horizon {
-    /// `start −1 s`, `cross +0.5 s`.
-    pub fn label(&self) -> String {
-        let sign = if self.offset_s < 0.0 { "−" } else { "+" };
-        format!("t_{} {sign}{} s", self.anchor, fmt_num(self.offset_s.abs()))
-    }
-}
-
-fn fmt_num(v: f64) -> String {
-    let s = format!("{v:.2}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
+pub use dlc_label::Horizon;
 
 /// One arm as the caller built it.
 #[derive(Clone, Debug)]
@@ -169,9 +149,9 @@ pub struct QuotedRow {
     pub source: String,
 }
 
-/// The paper's Table (highD), quoted from `paper/dsa-dlc.tex`, Table "our_model".
+/// The paper's ablation table (highD), quoted from `paper/dsa-dlc.tex` (its second table, `tab:our_model`).
 pub fn paper_rows() -> Vec<QuotedRow> {
-    let src = "Table 4 of the paper (highD), quoted".to_string();
+    let src = "the paper's Table 2 (highD), quoted".to_string();
     let row = |model: &str, accuracy: f64, recall: [f64; 3]| QuotedRow {
         model: model.into(),
         accuracy,
@@ -305,7 +285,7 @@ pub fn build_comparison(
             name: a.name.clone(),
             protocol: a.report.protocol.clone(),
             split: a.report.split.clone(),
-            horizon: a.horizon.clone(),
+            horizon: a.horizon,
             cases: f.cases,
             test_cases: a.report.models.first().map_or([0; N_CLASSES], |m| m.metrics.support),
             overlap_share: f.overlap_share,
@@ -372,20 +352,6 @@ impl Comparison {
             .map(|a| a.models.iter().filter(|m| !m.flagged).map(|m| m.name.clone()).collect())
             .unwrap_or_default()
     }
-
-    /// The honest results of one model across the sweep arms, in sweep order: (arm, horizon, metrics).
-    pub fn sweep_of(&self, model: &str) -> Vec<(&ArmResult, &ArmModel)> {
-        self.arms
-            .iter()
-            .filter(|a| a.horizon.is_some())
-            .filter_map(|a| a.models.iter().find(|m| m.name == model && !m.flagged).map(|m| (a, m)))
-            .collect()
-    }
-}
-
-/// Whether a result is the authors' selection (for the † mark).
-pub fn is_max_test(m: &ArmModel) -> bool {
-    m.selection == MAX_TEST_OVER_STEPS || m.flagged
 }
 
 /// One arm's own report, written beside the comparison (`arms/<name>/`).
@@ -408,7 +374,6 @@ pub fn write_comparison(
     comparison: &Comparison,
     arms: &[ArmReport<'_>],
     figures: bool,
-    arm_lines: &[(String, Vec<String>)],
     simulated: bool,
     extra: &[(&str, Vec<u8>)],
 ) -> Result<()> {
@@ -460,7 +425,7 @@ pub fn write_comparison(
         };
         write(
             "report.md",
-            crate::render::compare::comparison_markdown(comparison, &figs, arm_lines, simulated).as_bytes(),
+            crate::render::compare::comparison_markdown(comparison, &figs, simulated).as_bytes(),
         )?;
         write("tables.tex", crate::render::compare::comparison_latex(comparison, simulated).as_bytes())?;
         let mut json = serde_json::to_vec_pretty(comparison).map_err(|e| err("comparison.json", e))?;

@@ -5,14 +5,14 @@
 //! tables, its own effective sections, and optional seed replicas of its DSA models (stores that link the
 //! arm's labels and features and train only the networks again with another seed).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use dlc_core::check::{Check, ConfigIssue, Issues};
 use dlc_core::tables;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
-use dlc_label::HorizonAnchor;
+use dlc_label::Horizon;
 
 use crate::TrainConfig;
 use crate::experiment::Experiment;
@@ -49,22 +49,10 @@ pub struct ArmSpec {
     pub train: toml::Table,
 }
 
-/// One point of a horizon sweep: the LC window ends at `anchor` (`start` or `cross`) + `offset_s`.
-#[derive(Debug, Clone, Copy, Deserialize, Serialize, PartialEq)]
-#[serde(deny_unknown_fields)]
-pub struct HorizonPoint {
-    /// `start` (detected t_start) or `cross` (t_cross).
-    pub anchor: HorizonAnchor,
-    /// Signed seconds after the anchor.
-    pub offset_s: f64,
-}
-
-impl HorizonPoint {
-    /// The arm name of this point: `start-1s`, `start+0.5s`, `cross-2s`.
-    pub fn arm_name(&self) -> String {
-        let sign = if self.offset_s < 0.0 { "-" } else { "+" };
-        format!("h.{}{sign}{}s", self.anchor.name(), self.offset_s.abs())
-    }
+/// The arm name of a sweep point: `h.start-1s`, `h.start+0.52s`, `h.cross-2s`.
+pub fn horizon_arm_name(h: &Horizon) -> String {
+    let sign = if h.offset_s < 0.0 { "-" } else { "+" };
+    format!("h.{}{sign}{}s", h.anchor.name(), h.offset_s.abs())
 }
 
 /// `[sweep]`: the prediction-horizon sweep, one arm per point over the experiment's own sections.
@@ -72,7 +60,7 @@ impl HorizonPoint {
 #[serde(deny_unknown_fields)]
 pub struct SweepSpec {
     /// The horizons, in the order the figure draws them.
-    pub horizons: Vec<HorizonPoint>,
+    pub horizons: Vec<Horizon>,
     /// Keys overriding `[labelling]` in every sweep arm (the horizon keys are set per point).
     #[serde(default)]
     pub labelling: toml::Table,
@@ -91,7 +79,7 @@ pub enum ArmKind {
     /// An `[[arm]]` table.
     Arm,
     /// A point of the `[sweep]`.
-    Horizon(HorizonPoint),
+    Horizon(Horizon),
 }
 
 /// A further seed of an arm's DSA models, trained in its own store over the arm's labels and features.
@@ -201,7 +189,7 @@ pub fn resolve(exp: &Experiment) -> Result<Vec<Arm>, Vec<ConfigIssue>> {
             lab.insert("horizon_anchor".into(), toml::Value::String(h.anchor.name().into()));
             lab.insert("horizon_offset_s".into(), toml::Value::Float(h.offset_s));
             specs.push((
-                h.arm_name(),
+                horizon_arm_name(h),
                 ArmKind::Horizon(*h),
                 vec![lab, sw.features.clone(), sw.train.clone()],
                 vec![],
@@ -272,9 +260,4 @@ pub fn resolve(exp: &Experiment) -> Result<Vec<Arm>, Vec<ConfigIssue>> {
     }
     let issues = issues.into_vec();
     if issues.is_empty() { Ok(arms) } else { Err(issues) }
-}
-
-/// The store of arm `name` of an experiment whose base store is `base`.
-pub fn arm_store(base: &Path, name: &str) -> PathBuf {
-    base.join(ARMS_DIR).join(name)
 }

@@ -16,7 +16,7 @@ mod experiment;
 mod pipeline;
 mod registry;
 
-pub use arms::{Arm, ArmKind, HorizonPoint, Replica};
+pub use arms::{Arm, ArmKind, Replica};
 pub use config::{EvalCases, TrainConfig};
 pub use error::{Result, TrainError};
 pub use experiment::{DataSection, Experiment, IngestSection, ReportSection, Source};

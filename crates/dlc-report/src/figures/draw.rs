@@ -328,23 +328,40 @@ impl TrainingCurves<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let (width, _) = area.dim_in_pixel();
-        let per_row = (width / LEGEND_ENTRY_WIDTH).max(1) as usize;
-        let style = TextStyle::from((FONT, 14)).color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
-        let row_y = |row: usize| (LEGEND_ROW_HEIGHT / 2 + row as u32 * LEGEND_ROW_HEIGHT) as i32;
-        for (i, (name, _)) in self.models.iter().enumerate() {
-            let x = 16 + (i % per_row) as i32 * LEGEND_ENTRY_WIDTH as i32;
-            let y = row_y(i / per_row);
-            let color = model_color(i);
-            area.draw(&PathElement::new(vec![(x, y), (x + 28, y)], color.stroke_width(3)))?;
-            area.draw(&Text::new(name.as_str(), (x + 36, y), style.clone()))?;
-        }
+        let rows = model_legend(area, self.models.iter().map(|(name, _)| name.as_str()))?;
         if self.has_max_test() {
-            let y = row_y(self.models.len().div_ceil(per_row));
-            area.draw(&Text::new(MAX_TEST_KEY, (16, y), style))?;
+            let y = (LEGEND_ROW_HEIGHT / 2 + rows * LEGEND_ROW_HEIGHT) as i32;
+            area.draw(&Text::new(MAX_TEST_KEY, (16, y), legend_style()))?;
         }
         Ok(())
     }
+}
+
+fn legend_style() -> TextStyle<'static> {
+    TextStyle::from((FONT, 14)).color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center))
+}
+
+/// One legend entry per name (a line in [`model_color`] `i`, then the name), laid out in rows of
+/// [`LEGEND_ENTRY_WIDTH`]; returns the rows used.
+fn model_legend<'n, DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    names: impl Iterator<Item = &'n str>,
+) -> std::result::Result<u32, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let (width, _) = area.dim_in_pixel();
+    let per_row = (width / LEGEND_ENTRY_WIDTH).max(1) as usize;
+    let style = legend_style();
+    let mut n = 0;
+    for (i, name) in names.enumerate() {
+        let x = 16 + (i % per_row) as i32 * LEGEND_ENTRY_WIDTH as i32;
+        let y = (LEGEND_ROW_HEIGHT / 2 + (i / per_row) as u32 * LEGEND_ROW_HEIGHT) as i32;
+        area.draw(&PathElement::new(vec![(x, y), (x + 28, y)], model_color(i).stroke_width(3)))?;
+        area.draw(&Text::new(name, (x + 36, y), style.clone()))?;
+        n = i + 1;
+    }
+    Ok(n.div_ceil(per_row) as u32)
 }
 
 /// Colour of the `i`-th model in the training curves.
@@ -667,13 +684,7 @@ impl Drawing for HorizonCurves<'_> {
         };
         self.panel(&left, "balanced accuracy", |s| &s.balanced_accuracy)?;
         self.panel(&right, "lane-change recall", |s| &s.lc_recall)?;
-        let style = TextStyle::from((FONT, 14)).color(&BLACK).pos(Pos::new(HPos::Left, VPos::Center));
-        for (i, s) in self.series.iter().enumerate() {
-            let x = 16 + (i % per_row) as i32 * LEGEND_ENTRY_WIDTH as i32;
-            let y = (LEGEND_ROW_HEIGHT / 2 + (i / per_row) as u32 * LEGEND_ROW_HEIGHT) as i32;
-            legend.draw(&PathElement::new(vec![(x, y), (x + 28, y)], model_color(i).stroke_width(3)))?;
-            legend.draw(&Text::new(s.model.as_str(), (x + 36, y), style.clone()))?;
-        }
+        model_legend(&legend, self.series.iter().map(|s| s.model.as_str()))?;
         Ok(())
     }
 }

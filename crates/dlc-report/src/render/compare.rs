@@ -188,14 +188,8 @@ fn strings(h: &[&str]) -> Vec<String> {
     h.iter().map(|s| s.to_string()).collect()
 }
 
-/// The comparison as Markdown; `figures` are the comparison's own figures, `arm_lines` extra lines per arm
-/// (e.g. the leak probe's statement), `simulated` adds the MOBIL note.
-pub fn comparison_markdown(
-    c: &Comparison,
-    figures: &[Figure],
-    arm_lines: &[(String, Vec<String>)],
-    simulated: bool,
-) -> String {
+/// The comparison as Markdown; `figures` are the comparison's own figures, `simulated` adds the MOBIL note.
+pub fn comparison_markdown(c: &Comparison, figures: &[Figure], simulated: bool) -> String {
     let f = Format::Markdown;
     let mut out =
         format!("# Experiment report: {} — {} arms compared\n\n", f.text(&c.experiment), c.arms.len());
@@ -283,11 +277,6 @@ pub fn comparison_markdown(
         }
         if let Some(l) = &a.leak_sentence {
             out.push_str(&format!("- Leak probe: {l}\n"));
-        }
-        if let Some((_, lines)) = arm_lines.iter().find(|(n, _)| n == &a.name) {
-            for l in lines {
-                out.push_str(&format!("- {l}\n"));
-            }
         }
         out.push('\n');
     }

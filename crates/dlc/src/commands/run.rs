@@ -236,9 +236,7 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
         inputs.push(dlc_report::ArmInput {
             name: arm.name.clone(),
             horizon: match arm.kind {
-                dlc_train::ArmKind::Horizon(h) => {
-                    Some(dlc_report::Horizon { anchor: h.anchor.name().to_string(), offset_s: h.offset_s })
-                }
+                dlc_train::ArmKind::Horizon(h) => Some(h),
                 dlc_train::ArmKind::Arm => None,
             },
             store: arm.store.clone(),
@@ -279,7 +277,6 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
         &comparison,
         &reports,
         exp.report.figures,
-        &[],
         exp.data.source == Source::Simulate,
         &[("manifest.json", manifest_bytes)],
     )?;
