@@ -79,7 +79,8 @@ fn two_concurrent_ingests_of_disjoint_recordings_lose_nothing() {
             let out = c.wait_with_output().unwrap();
             if !out.status.success() {
                 let err = String::from_utf8_lossy(&out.stderr);
-                assert!(!wait && err.contains("is being written by process"), "{err}");
+                // The holder may not have written its pid yet ("by another process (that has just started)").
+                assert!(!wait && err.contains("is being written by "), "{err}");
                 failed.push(sel);
             }
         }

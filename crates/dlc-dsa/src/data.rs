@@ -1,6 +1,7 @@
 //! The batcher: standardises the inputs with training statistics and lays the DOP out as the network reads
 //! it, `[channels][7 stats][8 features]` (surroundings: 7 channels P…ASR; ego: 1 channel).
 
+use crate::fast;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use dlc_models::{DOP_LEN, ModelInput, N_FACTORS, N_FEATURES, N_STATS, N_VEHICLES, Standardizer};
 
@@ -79,12 +80,15 @@ impl Prepared {
 /// One batch as tensors.
 #[derive(Debug, Clone)]
 pub struct Batch {
+    /// Cases in the batch.
+    pub len: usize,
     /// `[b, 10]`.
     pub factors: Tensor<2>,
-    /// `[b, 7, 7, 8]` (None when the variant has no CNN1; the tensor is then not even built).
-    pub surround: Option<Tensor<4>>,
-    /// `[b, 1, 7, 8]` (None without CNN2).
-    pub ego: Option<Tensor<4>>,
+    /// The surroundings `[b, 7, 7, 8]` unfolded for CNN1's first convolution: `[b·36, 7·16]`
+    /// ([`crate::fast`]; None when the variant has no CNN1: the tensor is then not even built).
+    pub surround: Option<Tensor<2>>,
+    /// The ego `[b, 1, 7, 8]` unfolded for CNN2: `[b·36, 16]` (None without CNN2).
+    pub ego: Option<Tensor<2>>,
     /// `[b]` classes.
     pub targets: Tensor<1, Int>,
 }
@@ -92,25 +96,24 @@ pub struct Batch {
 /// Builds the batch of cases `idx` of `p` on `device`, only with the branches the network has.
 pub fn batch(p: &Prepared, idx: &[usize], surround: bool, ego: bool, device: &Device) -> Batch {
     let b = idx.len();
-    let gather = |src: &[f32], w: usize| -> Vec<f32> {
-        let mut v = Vec::with_capacity(b * w);
+    let unfolded = |src: &[f32], channels: usize| -> Tensor<2> {
+        let w = channels * N_STATS * N_FEATURES;
+        let mut v = Vec::with_capacity(b * fast::unfolded_len(channels));
         for &i in idx {
-            v.extend_from_slice(&src[i * w..(i + 1) * w]);
+            fast::unfold_case(&src[i * w..(i + 1) * w], channels, &mut v);
         }
-        v
+        let shape = [b * fast::CONV1_POSITIONS, channels * fast::K1 * fast::K1];
+        Tensor::<2>::from_data(TensorData::new(v, shape), device)
     };
-    let factors =
-        Tensor::<2>::from_data(TensorData::new(gather(&p.factors, N_FACTORS), [b, N_FACTORS]), device);
-    let surround = surround.then(|| {
-        Tensor::<4>::from_data(
-            TensorData::new(gather(&p.surround, SURROUND_LEN), [b, N_VEHICLES - 1, N_STATS, N_FEATURES]),
-            device,
-        )
-    });
-    let ego = ego.then(|| {
-        Tensor::<4>::from_data(TensorData::new(gather(&p.ego, EGO_LEN), [b, 1, N_STATS, N_FEATURES]), device)
-    });
-    let labels: Vec<i64> = idx.iter().map(|&i| p.labels[i] as i64).collect();
+    let mut factors = Vec::with_capacity(b * N_FACTORS);
+    for &i in idx {
+        factors.extend_from_slice(&p.factors[i * N_FACTORS..(i + 1) * N_FACTORS]);
+    }
+    let factors = Tensor::<2>::from_data(TensorData::new(factors, [b, N_FACTORS]), device);
+    let surround = surround.then(|| unfolded(&p.surround, N_VEHICLES - 1));
+    let ego = ego.then(|| unfolded(&p.ego, 1));
+    // i32: burn-flex's integer type (i64 data would be converted element by element).
+    let labels: Vec<i32> = idx.iter().map(|&i| i32::from(p.labels[i])).collect();
     let targets = Tensor::<1, Int>::from_data(TensorData::new(labels, [b]), device);
-    Batch { factors, surround, ego, targets }
+    Batch { len: b, factors, surround, ego, targets }
 }

@@ -11,6 +11,7 @@
 
 pub mod config;
 pub mod data;
+pub mod fast;
 pub mod inference;
 pub mod model;
 pub mod training;

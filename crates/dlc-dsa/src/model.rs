@@ -20,6 +20,7 @@ use dlc_models::{ModelError, Result, SplitMix64};
 
 use crate::Variant;
 use crate::data::Batch;
+use crate::fast;
 
 /// Traffic factors entering the classifier.
 pub const N_FACTORS: usize = dlc_models::N_FACTORS;
@@ -51,8 +52,33 @@ impl Branch {
         }
     }
 
-    /// `[b, c, 7, 8]` → `[b, out]`.
-    pub fn forward(&self, x: Tensor<4>) -> Tensor<2> {
+    /// `[b·36, c·16]` (the input unfolded by the batcher, [`crate::fast`]) → `[b, out]`: the same function as
+    /// [`Branch::forward_conv`] of the folded input, computed as two matrix products (at these shapes burn's
+    /// convolution kernels cost most of a training step).
+    pub fn forward(&self, cols: Tensor<2>, b: usize) -> Tensor<2> {
+        let [c16, c1, _, _] = self.conv1.weight.dims();
+        let out = self.conv2.weight.dims()[0];
+        let w1 = self.conv1.weight.val().reshape([c16, c1 * fast::K1 * fast::K1]).transpose();
+        let y = cols.matmul(w1);
+        let y = match &self.conv1.bias {
+            Some(bias) => y + bias.val().reshape([1, c16]),
+            None => y,
+        };
+        // pool1 (max over each window's 4 rows), then ReLU (they commute): [b, 9 cells × 16 channels].
+        let y =
+            relu(y.reshape([b, fast::POOL1_CELLS, 4, c16]).max_dim(2)).reshape([b, fast::POOL1_CELLS * c16]);
+        // conv2 at the 4 output positions pool2 reads; pool2; ReLU.
+        let z = y.matmul(fast::conv2_matrix(self.conv2.weight.val())).reshape([b, 4, out]);
+        let z = match &self.conv2.bias {
+            Some(bias) => z + bias.val().reshape([1, 1, out]),
+            None => z,
+        };
+        relu(z.max_dim(1)).reshape([b, out])
+    }
+
+    /// `[b, c, 7, 8]` → `[b, out]` through burn's `Conv2d` and `MaxPool2d` modules: the definition the fast
+    /// [`Branch::forward`] is tested against.
+    pub fn forward_conv(&self, x: Tensor<4>) -> Tensor<2> {
         let x = self.pool1.forward(relu(self.conv1.forward(x)));
         let x = self.pool2.forward(relu(self.conv2.forward(x)));
         x.flatten(1, 3)
@@ -103,10 +129,10 @@ impl DsaNet {
     pub fn forward(&self, b: &Batch) -> Tensor<2> {
         let mut parts = vec![b.factors.clone()];
         if let (Some(br), Some(x)) = (&self.surround, &b.surround) {
-            parts.push(br.forward(x.clone()));
+            parts.push(br.forward(x.clone(), b.len));
         }
         if let (Some(br), Some(x)) = (&self.ego, &b.ego) {
-            parts.push(br.forward(x.clone()));
+            parts.push(br.forward(x.clone(), b.len));
         }
         let x = Tensor::cat(parts, 1);
         let x = relu(self.fc1.forward(x));
@@ -230,5 +256,60 @@ impl DsaNet {
             }
         }
         Ok(self)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+
+    fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+        t.into_data().try_to_vec::<f32>().unwrap()
+    }
+
+    fn assert_close(what: &str, a: Vec<f32>, b: Vec<f32>) {
+        assert_eq!(a.len(), b.len(), "{what}");
+        let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!((x - y).abs() <= 1e-5 * scale.max(1.0) * 10.0, "{what}[{i}]: fast {x} vs conv {y}");
+        }
+    }
+
+    fn random(rng: &mut SplitMix64, shape: [usize; 4], device: &Device) -> Tensor<4> {
+        let n = shape.iter().product();
+        let v: Vec<f32> = (0..n).map(|_| (rng.next_f64() * 4.0 - 2.0) as f32).collect();
+        Tensor::from_data(TensorData::new(v, shape), device)
+    }
+
+    #[test]
+    fn the_fast_branch_is_burns_convolution_in_values_and_gradients() {
+        let device = Device::flex().autodiff();
+        let net = DsaNet::new(Variant::Full, 11, &device);
+        let mut rng = SplitMix64::new(5);
+        for (br, channels, out) in
+            [(net.surround.as_ref().unwrap(), 7, SURROUND_OUT), (net.ego.as_ref().unwrap(), 1, EGO_OUT)]
+        {
+            let x = random(&mut rng, [5, channels, 7, 8], &device);
+            let cols = fast::unfold_cases(&values(x.clone()), channels);
+            let cols = Tensor::<2>::from_data(TensorData::new(cols, [5 * 36, channels * 16]), &device);
+            let fast = br.forward(cols, 5);
+            let conv = br.forward_conv(x);
+            assert_eq!(fast.dims(), [5, out]);
+            assert_close("output", values(fast.clone()), values(conv.clone()));
+            // Some outputs are positive and some clipped by the ReLU: the comparison is not all zeros.
+            let v = values(conv.clone());
+            assert!(v.iter().any(|&x| x > 0.0) && v.contains(&0.0), "{v:?}");
+            let r = random(&mut rng, [1, 1, 5, out], &device).reshape([5, out]);
+            let gf = (fast * r.clone()).sum().backward();
+            let gc = (conv * r).sum().backward();
+            for (name, p) in [("conv1", &br.conv1), ("conv2", &br.conv2)] {
+                let (a, b) = (p.weight.grad(&gf).unwrap(), p.weight.grad(&gc).unwrap());
+                assert_close(&format!("{name}.weight grad"), values(a), values(b));
+                let bias = p.bias.as_ref().unwrap();
+                let (a, b) = (bias.grad(&gf).unwrap(), bias.grad(&gc).unwrap());
+                assert_close(&format!("{name}.bias grad"), values(a), values(b));
+            }
+        }
     }
 }

@@ -149,7 +149,15 @@ impl StoreLock {
         match file.try_lock() {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
-                let holder = Holder::read(&mut file);
+                let mut holder = Holder::read(&mut file);
+                // The holder writes itself in just after taking the lock: give it a moment to be named.
+                for _ in 0..20 {
+                    if holder.pid.is_some() {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(10));
+                    holder = Holder::read(&mut file);
+                }
                 match on_busy {
                     OnBusy::Fail => {
                         return Err(StoreError::Busy {

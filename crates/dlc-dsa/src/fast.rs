@@ -1,0 +1,225 @@
+//! The branches' convolutions as matrix products, for the network's fixed geometry.
+//!
+//! A branch reads `[c][7][8]`. `Conv2d(k4, pad 1)` gives 6×7 positions, of which `MaxPool2d(2)` reads the
+//! 6×6 top-left ones (3×3 windows); `Conv2d(k5, pad 2)` over that 3×3 map gives 3×3 positions, of which the
+//! second `MaxPool2d(2)` reads only the 4 top-left ones. So:
+//! - the first convolution is one product of the input unfolded to one row per needed position (36 rows per
+//!   case, window by window, so pooling is a maximum over 4 consecutive rows) with the kernel as a
+//!   `[c·16, 16]` matrix. The input is data, not a learned tensor, so the batcher unfolds it on the host
+//!   ([`unfold_cases`]) and no gradient flows through the unfolding;
+//! - the second convolution's 5×5 kernel covers the whole 3×3 map from every position: output position
+//!   `(i, j)` reads the kernel's 3×3 sub-window at rows `2-i..5-i`, columns `2-j..5-j`, so it is one product
+//!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]),
+//!   gathered from the kernel by a burn `select`, so autodiff carries the gradient back to it.
+//!
+//! The result is the same function as burn's `Conv2d`/`MaxPool2d` (tested against them, values and
+//! gradients) at a fraction of their cost on these tiny maps: at batch 16, burn-flex's convolutions took most
+//! of a training step.
+
+use std::sync::OnceLock;
+
+use burn::tensor::{Int, Tensor, TensorData};
+
+/// Rows of the branch input.
+pub const H: usize = 7;
+/// Columns of the branch input.
+pub const W: usize = 8;
+/// First kernel size.
+pub const K1: usize = 4;
+/// Second kernel size.
+pub const K2: usize = 5;
+/// Channels out of the first convolution.
+pub const CONV1_OUT: usize = 16;
+/// Cells of the first pooled map (3×3).
+pub const POOL1_CELLS: usize = 9;
+/// Positions of the first convolution pooling reads (3×3 windows of 2×2).
+pub const CONV1_POSITIONS: usize = POOL1_CELLS * 4;
+
+/// Offsets into a case's `[c·H·W, 0]` row (the trailing zero is padding) for each needed position of the
+/// first convolution (window by window, then row-major within the window) and each kernel entry in
+/// `Conv2d`'s weight order `[channel][kr][kc]`.
+pub fn unfold_offsets(channels: usize) -> Vec<i64> {
+    let zero = (channels * H * W) as i64;
+    let mut idx = Vec::with_capacity(CONV1_POSITIONS * channels * K1 * K1);
+    for (r, c) in conv1_positions() {
+        for ch in 0..channels {
+            for kr in 0..K1 {
+                for kc in 0..K1 {
+                    // Padding 1: input row r - 1 + kr, column c - 1 + kc.
+                    let (ir, ic) = ((r + kr).checked_sub(1), (c + kc).checked_sub(1));
+                    idx.push(match (ir, ic) {
+                        (Some(ir), Some(ic)) if ir < H && ic < W => (ch * H * W + ir * W + ic) as i64,
+                        _ => zero,
+                    });
+                }
+            }
+        }
+    }
+    idx
+}
+
+/// The first convolution's output positions pooling reads: window `(pr, pc)` row-major, then `(dr, dc)`.
+fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
+    (0..3).flat_map(|pr| (0..3).flat_map(move |pc| (0..4).map(move |k| (2 * pr + k / 2, 2 * pc + k % 2))))
+}
+
+/// [`unfold_offsets`] of the surroundings (7 channels) and the ego (1), computed once.
+fn cached_offsets(channels: usize) -> Option<&'static [i64]> {
+    static SURROUND: OnceLock<Vec<i64>> = OnceLock::new();
+    static EGO: OnceLock<Vec<i64>> = OnceLock::new();
+    match channels {
+        7 => Some(SURROUND.get_or_init(|| unfold_offsets(7))),
+        1 => Some(EGO.get_or_init(|| unfold_offsets(1))),
+        _ => None,
+    }
+}
+
+/// Values per case after unfolding `channels` channels: 36 rows of `channels · 16`.
+pub fn unfolded_len(channels: usize) -> usize {
+    CONV1_POSITIONS * channels * K1 * K1
+}
+
+/// Appends the unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
+pub fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
+    let fresh;
+    let offsets = match cached_offsets(channels) {
+        Some(o) => o,
+        None => {
+            fresh = unfold_offsets(channels);
+            &fresh
+        }
+    };
+    out.extend(offsets.iter().map(|&o| case.get(o as usize).copied().unwrap_or(0.0)));
+}
+
+/// Cases `[n][channels][7][8]` → their unfolded rows `[n·36][channels·16]`.
+pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
+    let per_case = channels * H * W;
+    let mut out = Vec::with_capacity(cases.len() / per_case.max(1) * unfolded_len(channels));
+    for case in cases.chunks_exact(per_case) {
+        unfold_case(case, channels, &mut out);
+    }
+    out
+}
+
+/// Offsets into the second kernel (flattened `[out][16][5][5]`) of each entry of the `[9·16, 4·out]` matrix:
+/// row (pooled cell `(pr, pc)` row-major, then channel), column (output position `(i, j)` of the 4 that
+/// pooling reads, row-major, then out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry
+/// `(pr − i + 2, pc − j + 2)` (padding 2), always within the 5×5 kernel here.
+pub fn conv2_offsets(out: usize) -> Vec<i32> {
+    let mut idx = Vec::with_capacity(POOL1_CELLS * CONV1_OUT * 4 * out);
+    for cell in 0..POOL1_CELLS {
+        let (pr, pc) = (cell / 3, cell % 3);
+        for ch in 0..CONV1_OUT {
+            for q in 0..4 {
+                let (kr, kc) = (pr + 2 - q / 2, pc + 2 - q % 2);
+                for o in 0..out {
+                    idx.push((((o * CONV1_OUT + ch) * K2 + kr) * K2 + kc) as i32);
+                }
+            }
+        }
+    }
+    idx
+}
+
+/// The second kernel `[out, 16, 5, 5]` as the `[9·16, 4·out]` matrix of [`conv2_offsets`]: one burn
+/// `select` (a 2-d select along columns: burn-flex's fast path), so autodiff carries the gradient back.
+pub fn conv2_matrix(kernel: Tensor<4>) -> Tensor<2> {
+    static SURROUND: OnceLock<Vec<i32>> = OnceLock::new();
+    static EGO: OnceLock<Vec<i32>> = OnceLock::new();
+    let [out, ch, kh, kw] = kernel.dims();
+    let device = kernel.device();
+    let offsets = match out {
+        32 => SURROUND.get_or_init(|| conv2_offsets(32)).clone(),
+        8 => EGO.get_or_init(|| conv2_offsets(8)).clone(),
+        _ => conv2_offsets(out),
+    };
+    let n = offsets.len();
+    // i32: burn-flex's integer type (other integer data would be converted element by element).
+    let idx = Tensor::<1, Int>::from_data(TensorData::new(offsets, [n]), &device);
+    kernel.reshape([1, out * ch * kh * kw]).select(1, idx).reshape([POOL1_CELLS * ch, 4 * out])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unfolded_rows_name_the_inputs_a_naive_convolution_reads() {
+        // Position (r, c), kernel (kr, kc) of channel ch reads input (r - 1 + kr, c - 1 + kc) or padding.
+        let ch_n = 2;
+        let idx = unfold_offsets(ch_n);
+        let positions: Vec<_> = conv1_positions().collect();
+        assert_eq!(positions.len(), CONV1_POSITIONS);
+        // Every one of the 6×6 top-left positions once; window 4 (centre) holds rows 2-3, columns 2-3.
+        let mut seen = positions.clone();
+        seen.sort();
+        seen.dedup();
+        assert_eq!(seen.len(), 36);
+        assert!(seen.iter().all(|&(r, c)| r < 6 && c < 6));
+        assert_eq!(&positions[16..20], &[(2, 2), (2, 3), (3, 2), (3, 3)]);
+        let row = K1 * K1 * ch_n;
+        for (p, &(r, c)) in positions.iter().enumerate() {
+            for ch in 0..ch_n {
+                for kr in 0..K1 {
+                    for kc in 0..K1 {
+                        let got = idx[p * row + ch * 16 + kr * 4 + kc];
+                        let (ir, ic) = (r as i64 - 1 + kr as i64, c as i64 - 1 + kc as i64);
+                        let want = if (0..H as i64).contains(&ir) && (0..W as i64).contains(&ic) {
+                            ch as i64 * 56 + ir * 8 + ic
+                        } else {
+                            (ch_n * 56) as i64
+                        };
+                        assert_eq!(got, want, "position ({r},{c}) channel {ch} kernel ({kr},{kc})");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn unfolding_a_case_reads_its_values_and_zero_padding() {
+        let case: Vec<f32> = (0..2 * 56).map(|v| v as f32 + 1.0).collect();
+        let rows = unfold_cases(&case, 2);
+        assert_eq!(rows.len(), unfolded_len(2));
+        let idx = unfold_offsets(2);
+        for (v, &o) in rows.iter().zip(&idx) {
+            assert_eq!(*v, if o == 112 { 0.0 } else { case[o as usize] });
+        }
+        // Position (0, 0), channel 0: kernel row 0 and column 0 are padding, (1, 1) reads input (0, 0).
+        assert_eq!(&rows[..6], &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        // Two cases unfold to the rows of each in turn; an odd channel count is computed on the spot.
+        let two = unfold_cases(&[case.clone(), case].concat(), 2);
+        assert_eq!(two, [rows.clone(), rows].concat());
+        assert_eq!(unfold_cases(&vec![1.0; 3 * 56], 3).len(), unfolded_len(3));
+    }
+
+    #[test]
+    fn the_second_matrix_holds_the_kernel_entry_each_cell_meets_at_each_position() {
+        use burn::tensor::{Device, TensorData};
+        let (out, ch) = (3, CONV1_OUT);
+        let n = out * ch * K2 * K2;
+        let w: Vec<f32> = (0..n).map(|v| v as f32).collect();
+        let kernel = Tensor::<4>::from_data(TensorData::new(w.clone(), [out, ch, K2, K2]), &Device::flex());
+        let m = conv2_matrix(kernel);
+        assert_eq!(m.dims(), [POOL1_CELLS * ch, 4 * out]);
+        let m = m.into_data().try_to_vec::<f32>().unwrap_or_default();
+        for cell in 0..POOL1_CELLS {
+            let (pr, pc) = (cell / 3, cell % 3);
+            for c in 0..ch {
+                for q in 0..4 {
+                    let (i, j) = (q / 2, q % 2);
+                    for o in 0..out {
+                        // Output (i, j) meets input cell (pr, pc) at kernel entry (pr - i + 2, pc - j + 2).
+                        let want = w[((o * ch + c) * K2 + pr + 2 - i) * K2 + pc + 2 - j];
+                        assert_eq!(
+                            m[(cell * ch + c) * 4 * out + q * out + o],
+                            want,
+                            "cell {cell} ch {c} q {q} o {o}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
