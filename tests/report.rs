@@ -190,11 +190,13 @@ fn leak_probe_is_the_stores_recomputed(store: &Path, md: &str, tex: &str, metric
 
 #[test]
 fn same_config_and_seed_give_the_same_stores_and_metrics() {
-    let runs: Vec<(tempfile::TempDir, Vec<u8>, String)> = (0..2)
-        .map(|_| {
+    // One thread, then two: the models fit side by side on the pool, and the results must not depend on it.
+    let runs: Vec<(tempfile::TempDir, Vec<u8>, String)> = ["1", "2"]
+        .into_iter()
+        .map(|threads| {
             let d = tempfile::tempdir().unwrap();
             let exp = write_experiment(d.path());
-            ok(&["run", s(&exp)]);
+            ok(&["run", s(&exp), "--threads", threads]);
             let metrics = std::fs::read(d.path().join("report/metrics.json")).unwrap();
             let store = d.path().join("store");
             let dump = [
@@ -211,6 +213,9 @@ fn same_config_and_seed_give_the_same_stores_and_metrics() {
         })
         .collect();
     assert!(runs[0].2.lines().count() > 100, "the dumps hold the stores");
-    assert!(runs[0].2 == runs[1].2, "stores differ between two runs with the same seed");
-    assert!(runs[0].1 == runs[1].1, "metrics.json differs between two runs with the same seed");
+    assert!(runs[0].2 == runs[1].2, "stores differ between two runs with the same seed (1 and 2 threads)");
+    assert!(
+        runs[0].1 == runs[1].1,
+        "metrics.json differs between two runs with the same seed (1 and 2 threads)"
+    );
 }

@@ -2,8 +2,9 @@
 //! CPU with the same architecture, optimiser, batch size, data and number of threads, at one or more batch
 //! sizes; target ratio (burn / PyTorch) ≥ 3 at batch 16 (issue 14), the other batch sizes reported. Each
 //! batch size runs `pairs` pairs (burn, then PyTorch) and prints the medians and the median of the per-pair
-//! ratios. `project` also times the four DSA variants at batch 16 and projects the paper's protocol at highD
-//! scale (620 k samples per epoch × 50 epochs × 4 variants; target ≤ 2 h on 2 cores).
+//! ratios. `project` also times the four DSA variants at batch 16, one after another and side by side on
+//! rayon's pool (as `dlc train` fits its models), and projects the paper's protocol at highD scale (620 k
+//! samples per epoch × 50 epochs × 4 variants; target ≤ 2 h on 2 cores).
 //!
 //! Both sides train on the same standardised synthetic cases (`dlc_models::synthetic`), written once to
 //! `<work>/train-bench/*.f32` for PyTorch. Timed: the epochs of the training loop only (shuffle, batch
@@ -15,6 +16,7 @@ use std::process::Command;
 use std::time::Instant;
 
 use dlc_dsa::Variant;
+use rayon::prelude::*;
 
 use crate::{BenchError, Result, io};
 
@@ -108,6 +110,17 @@ pub struct TrainBenchResult {
     pub rows: Vec<BatchRow>,
     /// With `project`: the four variants at batch 16.
     pub variants: Vec<VariantRow>,
+    /// With `project`: median wall seconds of the four variants fitted side by side on rayon's pool, as
+    /// `dlc train` fits its models, for `samples × epochs` each.
+    pub side_by_side_s: Option<f64>,
+}
+
+impl TrainBenchResult {
+    /// Projected seconds of the paper's protocol for the four variants fitted side by side.
+    pub fn side_by_side_projected_s(&self) -> Option<f64> {
+        let per_run = (self.samples * self.epochs) as f64;
+        self.side_by_side_s.map(|s| s * PAPER_SAMPLES_PER_EPOCH * PAPER_EPOCHS / per_run.max(1.0))
+    }
 }
 
 /// Median of `v` (NaN when empty).
@@ -177,7 +190,7 @@ impl fmt::Display for TrainBenchResult {
             let ok = if total <= PAPER_TARGET_S { "met" } else { "missed" };
             writeln!(
                 f,
-                "    all four        {:>6.2} h  (target ≤ {:.0} h: {ok}; the full net needs ≈ {:.0} samples/s for its share)",
+                "    all four, one after another  {:>6.2} h  (target ≤ {:.0} h: {ok}; the full net would need ≈ {:.0} samples/s)",
                 total / 3600.0,
                 PAPER_TARGET_S / 3600.0,
                 self.variants.first().map_or(f64::NAN, |v| {
@@ -185,6 +198,15 @@ impl fmt::Display for TrainBenchResult {
                     v.sps * total / PAPER_TARGET_S
                 })
             )?;
+            if let Some(p) = self.side_by_side_projected_s() {
+                let ok = if p <= PAPER_TARGET_S { "met" } else { "missed" };
+                writeln!(
+                    f,
+                    "    all four side by side on the pool (as dlc train fits them)  {:>6.2} h  (target ≤ {:.0} h: {ok})",
+                    p / 3600.0,
+                    PAPER_TARGET_S / 3600.0
+                )?;
+            }
         }
         Ok(())
     }
@@ -329,7 +351,22 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
             variants.push(VariantRow { variant, sps: median(&sps) });
         }
     }
-    Ok(TrainBenchResult { samples, epochs, threads, params, torch_version, rows, variants })
+    let side_by_side_s = if b.project {
+        let mut walls = Vec::new();
+        for _ in 0..pairs {
+            let start = Instant::now();
+            let runs: Vec<Result<(f64, f64)>> =
+                Variant::ALL.par_iter().map(|&v| burn_run(&prepared, v, epochs, 16)).collect();
+            walls.push(start.elapsed().as_secs_f64());
+            for r in runs {
+                r?;
+            }
+        }
+        Some(median(&walls))
+    } else {
+        None
+    };
+    Ok(TrainBenchResult { samples, epochs, threads, params, torch_version, rows, variants, side_by_side_s })
 }
 
 /// One PyTorch run: (seconds, final loss, version).

@@ -18,15 +18,18 @@ use dlc_store::{Store, generations};
 use crate::config::{EvalCases, TrainConfig};
 use crate::error::{Result, TrainError};
 use crate::registry;
+use rayon::prelude::*;
 
 /// Stage name of training in `stages.json`.
 pub const TRAIN_STAGE: &str = "train";
 /// Version of the train stage: bump it when the models trained from the same features and config change
-/// (a new split draw, a changed loss, a new selection), so stores trained before retrain.
-pub const TRAIN_STAGE_VERSION: u32 = 3;
+/// (a new split draw, a changed loss, a new selection, the
+/// DSA branches computed as matrix products in version 4: the same function, other float rounding), so
+/// stores trained before retrain.
+pub const TRAIN_STAGE_VERSION: u32 = 4;
 
 /// What a caller sees of a run as it goes (progress bars, logs). Every method has an empty default.
-pub trait Progress {
+pub trait Progress: Sync {
     /// The split is drawn: its summary and the training cases after oversampling.
     fn split(&self, _split: &SplitSummary, _oversampled: usize) {}
     /// A model starts fitting (`epochs` for iterative models).
@@ -180,27 +183,16 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     }
     progress.split(&split_summary, train_in.len());
     let model_root = cfg.model_root(store);
+    // The models are fitted side by side on rayon's pool (`--threads`), each on its own seeded state, so
+    // the results do not depend on the number of threads (tested); rows keep the config's order.
+    let data = FitData { train: &train_in, valid: Some(&valid_in), test: Some(&test_in) };
+    let fitted: Vec<Result<Vec<Fitted>>> =
+        cfg.models.par_iter().map(|name| fit_one(name, cfg, data, &model_root, progress)).collect();
     let mut rows = Vec::new();
     let mut all_probs = Vec::new();
-    for name in &cfg.models {
-        let entry = registry::entry(name)
-            .ok_or_else(|| TrainError::Data(format!("unknown model \"{name}\" (train.models)")))?;
-        let mut model = (entry.build)(cfg);
-        progress.model_started(name, name.starts_with("dsa").then_some(cfg.dsa.epochs));
-        let data = FitData { train: &train_in, valid: Some(&valid_in), test: Some(&test_in) };
-        let report =
-            model.fit(data, &|e| progress.epoch(name, &e)).map_err(|e| TrainError::from(e).in_model(name))?;
-        progress.model_finished(name);
-        let companion = model.max_test_companion();
-        let mut fitted: Vec<(String, Box<dyn Model>, f64)> = vec![(name.clone(), model, report.seconds)];
-        if let Some(c) = companion {
-            fitted.push((companion_dir_name(name), c, 0.0));
-        }
-        for (dir, model, seconds) in fitted {
-            let probs = model.predict_proba(&test_in).map_err(|e| TrainError::from(e).in_model(&dir))?;
-            model.save(&model_root.join(&dir)).map_err(|e| TrainError::from(e).in_model(&dir))?;
-            let row = summarise(name, &dir, model.as_ref(), &probs, &test_in, seconds, Some(cfg));
-            all_probs.push((name.clone(), row.selection, probs));
+    for model in fitted {
+        for (row, probs) in model? {
+            all_probs.push((row.model.clone(), row.selection, probs));
             rows.push(row);
         }
     }
@@ -235,6 +227,42 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     write_training_outputs(store, &all_case_ids, &sides, &split_summary, &sets, &info)?;
     lineage::record_stage(store, &stage, build)?;
     Ok(TrainedRun { summary, model_root })
+}
+
+/// A fitted model's summary row and test probabilities.
+type Fitted = (ModelSummary, Vec<[f32; 3]>);
+
+/// Fits model `name`, predicts the test side with it (and with its `max_test_over_steps` companion, if it
+/// keeps one), saves each into its folder under `model_root` and returns their summary rows and test
+/// probabilities.
+fn fit_one(
+    name: &str,
+    cfg: &TrainConfig,
+    data: FitData<'_>,
+    model_root: &Path,
+    progress: &dyn Progress,
+) -> Result<Vec<Fitted>> {
+    let entry = registry::entry(name)
+        .ok_or_else(|| TrainError::Data(format!("unknown model \"{name}\" (train.models)")))?;
+    let mut model = (entry.build)(cfg);
+    progress.model_started(name, name.starts_with("dsa").then_some(cfg.dsa.epochs));
+    let report =
+        model.fit(data, &|e| progress.epoch(name, &e)).map_err(|e| TrainError::from(e).in_model(name))?;
+    progress.model_finished(name);
+    let test = data.test.ok_or_else(|| TrainError::Data("no test side".into()))?;
+    let companion = model.max_test_companion();
+    let mut fitted: Vec<(String, Box<dyn Model>, f64)> = vec![(name.to_string(), model, report.seconds)];
+    if let Some(c) = companion {
+        fitted.push((companion_dir_name(name), c, 0.0));
+    }
+    let mut out = Vec::new();
+    for (dir, model, seconds) in fitted {
+        let probs = model.predict_proba(test).map_err(|e| TrainError::from(e).in_model(&dir))?;
+        model.save(&model_root.join(&dir)).map_err(|e| TrainError::from(e).in_model(&dir))?;
+        let row = summarise(name, &dir, model.as_ref(), &probs, test, seconds, Some(cfg));
+        out.push((row, probs));
+    }
+    Ok(out)
 }
 
 fn write_summary(model_root: &Path, summary: &TrainSummary<TrainConfig>) -> Result<()> {

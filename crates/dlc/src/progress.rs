@@ -91,16 +91,30 @@ impl Stages {
     }
 }
 
-/// Training progress: one epoch bar per iterative model (hidden with `quiet`), the split on stderr.
+/// Training progress: one epoch bar per iterative model while it fits (models fit side by side, so several
+/// bars at once; hidden with `quiet`), the split on stderr.
 pub struct TrainBars {
     quiet: bool,
-    bar: std::sync::Mutex<Option<ProgressBar>>,
+    multi: MultiProgress,
+    bars: std::sync::Mutex<Vec<(String, ProgressBar)>>,
 }
 
 impl TrainBars {
     /// Bars for one training or evaluation run.
     pub fn new(quiet: bool) -> Self {
-        Self { quiet, bar: std::sync::Mutex::new(None) }
+        Self {
+            quiet,
+            multi: MultiProgress::with_draw_target(target(quiet)),
+            bars: std::sync::Mutex::new(Vec::new()),
+        }
+    }
+
+    fn with_bar(&self, name: &str, f: impl FnOnce(&ProgressBar)) {
+        if let Ok(bars) = self.bars.lock()
+            && let Some((_, pb)) = bars.iter().find(|(n, _)| n == name)
+        {
+            f(pb);
+        }
     }
 }
 
@@ -115,30 +129,28 @@ impl dlc_train::Progress for TrainBars {
     }
 
     fn model_started(&self, name: &str, epochs: Option<usize>) {
-        let pb = count(epochs.unwrap_or(1) as u64, self.quiet || epochs.is_none(), name);
-        if let Ok(mut b) = self.bar.lock() {
-            *b = Some(pb);
+        let pb = self.multi.add(count(epochs.unwrap_or(1) as u64, self.quiet || epochs.is_none(), name));
+        if let Ok(mut bars) = self.bars.lock() {
+            bars.push((name.to_string(), pb));
         }
     }
 
     fn epoch(&self, name: &str, e: &dlc_models::EpochStats) {
-        if let Ok(b) = self.bar.lock()
-            && let Some(pb) = b.as_ref()
-        {
+        self.with_bar(name, |pb| {
             pb.set_position(e.epoch as u64);
             pb.set_message(format!(
                 "{name} loss {:.4} valid acc {:.3}",
                 e.train_loss,
                 e.valid_accuracy.unwrap_or(f64::NAN)
             ));
-        }
+        });
     }
 
-    fn model_finished(&self, _name: &str) {
-        if let Ok(mut b) = self.bar.lock()
-            && let Some(pb) = b.take()
+    fn model_finished(&self, name: &str) {
+        if let Ok(mut bars) = self.bars.lock()
+            && let Some(i) = bars.iter().position(|(n, _)| n == name)
         {
-            pb.finish_and_clear();
+            bars.remove(i).1.finish_and_clear();
         }
     }
 }
