@@ -12,11 +12,16 @@
 //!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]),
 //!   gathered from the kernel by a burn `select`, so autodiff carries the gradient back to it.
 //!
-//! The result is the same function as burn's `Conv2d`/`MaxPool2d` (tested against them, values and
-//! gradients) at a fraction of their cost on these tiny maps: at batch 16, burn-flex's convolutions took most
-//! of a training step.
+//! The matrices are gathered from the kernels with one burn `select` each, so autodiff carries the gradient
+//! back to them. They are written for several branches side by side (block-diagonal, zeros between the
+//! blocks: one pair of products for CNN1 and CNN2 together), but the network runs each branch on its own:
+//! measured at batch 16, the zero blocks cost more than the operations they save.
+//!
+//! The result is the same function as burn's `Conv2d`/`MaxPool2d` per branch (tested against them, values
+//! and gradients) at a fraction of their cost on these tiny maps: at batch 16, burn-flex's convolutions took
+//! most of a training step.
 
-use std::sync::OnceLock;
+use std::sync::{Mutex, OnceLock};
 
 use burn::tensor::{Int, Tensor, TensorData};
 
@@ -79,7 +84,7 @@ pub fn unfolded_len(channels: usize) -> usize {
     CONV1_POSITIONS * channels * K1 * K1
 }
 
-/// Appends the unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
+/// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
 pub fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     let fresh;
     let offsets = match cached_offsets(channels) {
@@ -92,7 +97,7 @@ pub fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     out.extend(offsets.iter().map(|&o| case.get(o as usize).copied().unwrap_or(0.0)));
 }
 
-/// Cases `[n][channels][7][8]` → their unfolded rows `[n·36][channels·16]`.
+/// Cases `[n][channels][7][8]` of one branch → their unfolded rows `[n·36][channels·16]`.
 pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
     let per_case = channels * H * W;
     let mut out = Vec::with_capacity(cases.len() / per_case.max(1) * unfolded_len(channels));
@@ -102,19 +107,52 @@ pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
     out
 }
 
-/// Offsets into the second kernel (flattened `[out][16][5][5]`) of each entry of the `[9·16, 4·out]` matrix:
-/// row (pooled cell `(pr, pc)` row-major, then channel), column (output position `(i, j)` of the 4 that
-/// pooling reads, row-major, then out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry
-/// `(pr − i + 2, pc − j + 2)` (padding 2), always within the 5×5 kernel here.
-pub fn conv2_offsets(out: usize) -> Vec<i32> {
-    let mut idx = Vec::with_capacity(POOL1_CELLS * CONV1_OUT * 4 * out);
+/// Offsets of the block-diagonal first matrix `[Σ c·16, 16·k]` into the branches' first kernels
+/// (`[16][c][4][4]` each) flattened one after another, then one zero: row (branch, `[channel][kr][kc]`),
+/// column (branch, out channel); entries between blocks read the zero.
+pub fn conv1_offsets(channels: &[usize]) -> Vec<i32> {
+    let widths: Vec<usize> = channels.iter().map(|c| c * K1 * K1).collect();
+    let zero: usize = widths.iter().map(|w| w * CONV1_OUT).sum();
+    let mut idx = Vec::with_capacity(widths.iter().sum::<usize>() * CONV1_OUT * channels.len());
+    let mut base = 0;
+    for (k, &w) in widths.iter().enumerate() {
+        for r in 0..w {
+            for kk in 0..channels.len() {
+                for o in 0..CONV1_OUT {
+                    idx.push(if kk == k { base + o * w + r } else { zero } as i32);
+                }
+            }
+        }
+        base += w * CONV1_OUT;
+    }
+    idx
+}
+
+/// Offsets of the block-diagonal second matrix `[9·16·k, 4·Σ out]` into the branches' second kernels
+/// (`[out][16][5][5]` each) flattened one after another, then one zero: row (pooled cell `(pr, pc)`
+/// row-major, branch, channel), column (output position `(i, j)` of the 4 that pooling reads, row-major,
+/// branch, out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry `(pr − i + 2, pc − j + 2)`
+/// (padding 2), always within the 5×5 kernel here.
+pub fn conv2_offsets(outs: &[usize]) -> Vec<i32> {
+    let sizes: Vec<usize> = outs.iter().map(|o| o * CONV1_OUT * K2 * K2).collect();
+    let bases: Vec<usize> = sizes.iter().scan(0, |acc, s| Some(std::mem::replace(acc, *acc + s))).collect();
+    let zero: usize = sizes.iter().sum();
+    let mut idx = Vec::with_capacity(POOL1_CELLS * CONV1_OUT * outs.len() * 4 * outs.iter().sum::<usize>());
     for cell in 0..POOL1_CELLS {
         let (pr, pc) = (cell / 3, cell % 3);
-        for ch in 0..CONV1_OUT {
-            for q in 0..4 {
-                let (kr, kc) = (pr + 2 - q / 2, pc + 2 - q % 2);
-                for o in 0..out {
-                    idx.push((((o * CONV1_OUT + ch) * K2 + kr) * K2 + kc) as i32);
+        for (k, &base) in bases.iter().enumerate() {
+            for ch in 0..CONV1_OUT {
+                for q in 0..4 {
+                    let (kr, kc) = (pr + 2 - q / 2, pc + 2 - q % 2);
+                    for (kk, &out) in outs.iter().enumerate() {
+                        for o in 0..out {
+                            idx.push(if kk == k {
+                                base + ((o * CONV1_OUT + ch) * K2 + kr) * K2 + kc
+                            } else {
+                                zero
+                            } as i32);
+                        }
+                    }
                 }
             }
         }
@@ -122,22 +160,60 @@ pub fn conv2_offsets(out: usize) -> Vec<i32> {
     idx
 }
 
-/// The second kernel `[out, 16, 5, 5]` as the `[9·16, 4·out]` matrix of [`conv2_offsets`]: one burn
-/// `select` (a 2-d select along columns: burn-flex's fast path), so autodiff carries the gradient back.
-pub fn conv2_matrix(kernel: Tensor<4>) -> Tensor<2> {
-    static SURROUND: OnceLock<Vec<i32>> = OnceLock::new();
-    static EGO: OnceLock<Vec<i32>> = OnceLock::new();
-    let [out, ch, kh, kw] = kernel.dims();
-    let device = kernel.device();
-    let offsets = match out {
-        32 => SURROUND.get_or_init(|| conv2_offsets(32)).clone(),
-        8 => EGO.get_or_init(|| conv2_offsets(8)).clone(),
-        _ => conv2_offsets(out),
+/// `offsets(key)`, computed once per key (the variants' few branch layouts).
+fn cached(
+    table: &Mutex<Vec<(Vec<usize>, Vec<i32>)>>,
+    key: &[usize],
+    offsets: fn(&[usize]) -> Vec<i32>,
+) -> Vec<i32> {
+    if let Ok(mut t) = table.lock() {
+        if let Some((_, v)) = t.iter().find(|(k, _)| k == key) {
+            return v.clone();
+        }
+        let v = offsets(key);
+        t.push((key.to_vec(), v.clone()));
+        return v;
+    }
+    offsets(key)
+}
+
+/// The kernels flattened one after another and one zero, gathered into a `[rows, cols]` matrix at
+/// `offsets`: one burn `select` (along columns of a 1-row matrix: burn-flex's fast path), so autodiff
+/// carries the gradient back to every kernel.
+fn gather_matrix(kernels: Vec<Tensor<4>>, offsets: Vec<i32>, rows: usize, cols: usize) -> Tensor<2> {
+    let device = match kernels.first() {
+        Some(k) => k.device(),
+        None => return Tensor::zeros([rows, cols], &Default::default()),
     };
+    let mut flat: Vec<Tensor<2>> = kernels
+        .into_iter()
+        .map(|k| {
+            let n = k.dims().iter().product();
+            k.reshape([1, n])
+        })
+        .collect();
+    flat.push(Tensor::zeros([1, 1], &device));
     let n = offsets.len();
     // i32: burn-flex's integer type (other integer data would be converted element by element).
     let idx = Tensor::<1, Int>::from_data(TensorData::new(offsets, [n]), &device);
-    kernel.reshape([1, out * ch * kh * kw]).select(1, idx).reshape([POOL1_CELLS * ch, 4 * out])
+    Tensor::cat(flat, 1).select(1, idx).reshape([rows, cols])
+}
+
+/// The first kernels `[16, c, 4, 4]` of the branches as the block-diagonal `[Σ c·16, 16·k]` matrix.
+pub fn conv1_matrix(kernels: Vec<Tensor<4>>) -> Tensor<2> {
+    static TABLE: Mutex<Vec<(Vec<usize>, Vec<i32>)>> = Mutex::new(Vec::new());
+    let channels: Vec<usize> = kernels.iter().map(|k| k.dims()[1]).collect();
+    let rows = channels.iter().sum::<usize>() * K1 * K1;
+    let offsets = cached(&TABLE, &channels, conv1_offsets);
+    gather_matrix(kernels, offsets, rows, CONV1_OUT * channels.len())
+}
+
+/// The second kernels `[out, 16, 5, 5]` of the branches as the block-diagonal `[9·16·k, 4·Σ out]` matrix.
+pub fn conv2_matrix(kernels: Vec<Tensor<4>>) -> Tensor<2> {
+    static TABLE: Mutex<Vec<(Vec<usize>, Vec<i32>)>> = Mutex::new(Vec::new());
+    let outs: Vec<usize> = kernels.iter().map(|k| k.dims()[0]).collect();
+    let offsets = cached(&TABLE, &outs, conv2_offsets);
+    gather_matrix(kernels, offsets, POOL1_CELLS * CONV1_OUT * outs.len(), 4 * outs.iter().sum::<usize>())
 }
 
 #[cfg(test)]
@@ -195,30 +271,57 @@ mod tests {
     }
 
     #[test]
-    fn the_second_matrix_holds_the_kernel_entry_each_cell_meets_at_each_position() {
+    fn the_block_matrices_hold_each_kernel_entry_once_and_zeros_between_branches() {
         use burn::tensor::{Device, TensorData};
-        let (out, ch) = (3, CONV1_OUT);
-        let n = out * ch * K2 * K2;
-        let w: Vec<f32> = (0..n).map(|v| v as f32).collect();
-        let kernel = Tensor::<4>::from_data(TensorData::new(w.clone(), [out, ch, K2, K2]), &Device::flex());
-        let m = conv2_matrix(kernel);
-        assert_eq!(m.dims(), [POOL1_CELLS * ch, 4 * out]);
+        let device = Device::flex();
+        let kernel = |shape: [usize; 4], from: f32| {
+            let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| from + i as f32).collect();
+            (v.clone(), Tensor::<4>::from_data(TensorData::new(v, shape), &device))
+        };
+        // Second kernels of two branches, out 3 and 2, values 1.. and 1001..
+        let ((wa, ka), (wb, kb)) = (kernel([3, 16, 5, 5], 1.0), kernel([2, 16, 5, 5], 1001.0));
+        let m = conv2_matrix(vec![ka, kb]);
+        assert_eq!(m.dims(), [9 * 32, 4 * 5]);
         let m = m.into_data().try_to_vec::<f32>().unwrap_or_default();
         for cell in 0..POOL1_CELLS {
             let (pr, pc) = (cell / 3, cell % 3);
-            for c in 0..ch {
-                for q in 0..4 {
-                    let (i, j) = (q / 2, q % 2);
-                    for o in 0..out {
-                        // Output (i, j) meets input cell (pr, pc) at kernel entry (pr - i + 2, pc - j + 2).
-                        let want = w[((o * ch + c) * K2 + pr + 2 - i) * K2 + pc + 2 - j];
-                        assert_eq!(
-                            m[(cell * ch + c) * 4 * out + q * out + o],
-                            want,
-                            "cell {cell} ch {c} q {q} o {o}"
-                        );
+            for (k, w) in [(0, &wa), (1, &wb)] {
+                for c in 0..CONV1_OUT {
+                    let row = (cell * 2 + k) * CONV1_OUT + c;
+                    for q in 0..4 {
+                        let (i, j) = (q / 2, q % 2);
+                        for kk in 0..2 {
+                            for o in 0..[3, 2][kk] {
+                                let col = q * 5 + [0, 3][kk] + o;
+                                // Output (i, j) meets cell (pr, pc) at kernel entry (pr - i + 2, pc - j + 2).
+                                let want = if kk == k {
+                                    w[((o * CONV1_OUT + c) * K2 + pr + 2 - i) * K2 + pc + 2 - j]
+                                } else {
+                                    0.0
+                                };
+                                assert_eq!(
+                                    m[row * 20 + col],
+                                    want,
+                                    "cell {cell} branch {k} ch {c} q {q} col {col}"
+                                );
+                            }
+                        }
                     }
                 }
+            }
+        }
+        // First kernels of a 2- and a 1-channel branch: [32 + 16 rows, 32 columns], blocks on the diagonal.
+        let ((wa, ka), (wb, kb)) = (kernel([16, 2, 4, 4], 1.0), kernel([16, 1, 4, 4], 1001.0));
+        let m = conv1_matrix(vec![ka, kb]).into_data().try_to_vec::<f32>().unwrap_or_default();
+        assert_eq!(m.len(), 48 * 32);
+        for r in 0..48 {
+            for col in 0..32 {
+                let want = match (r < 32, col < 16) {
+                    (true, true) => wa[col * 32 + r],
+                    (false, false) => wb[(col - 16) * 16 + r - 32],
+                    _ => 0.0,
+                };
+                assert_eq!(m[r * 32 + col], want, "row {r} col {col}");
             }
         }
     }

@@ -52,32 +52,8 @@ impl Branch {
         }
     }
 
-    /// `[b·36, c·16]` (the input unfolded by the batcher, [`crate::fast`]) → `[b, out]`: the same function as
-    /// [`Branch::forward_conv`] of the folded input, computed as two matrix products (at these shapes burn's
-    /// convolution kernels cost most of a training step).
-    pub fn forward(&self, cols: Tensor<2>, b: usize) -> Tensor<2> {
-        let [c16, c1, _, _] = self.conv1.weight.dims();
-        let out = self.conv2.weight.dims()[0];
-        let w1 = self.conv1.weight.val().reshape([c16, c1 * fast::K1 * fast::K1]).transpose();
-        let y = cols.matmul(w1);
-        let y = match &self.conv1.bias {
-            Some(bias) => y + bias.val().reshape([1, c16]),
-            None => y,
-        };
-        // pool1 (max over each window's 4 rows), then ReLU (they commute): [b, 9 cells × 16 channels].
-        let y =
-            relu(y.reshape([b, fast::POOL1_CELLS, 4, c16]).max_dim(2)).reshape([b, fast::POOL1_CELLS * c16]);
-        // conv2 at the 4 output positions pool2 reads; pool2; ReLU.
-        let z = y.matmul(fast::conv2_matrix(self.conv2.weight.val())).reshape([b, 4, out]);
-        let z = match &self.conv2.bias {
-            Some(bias) => z + bias.val().reshape([1, 1, out]),
-            None => z,
-        };
-        relu(z.max_dim(1)).reshape([b, out])
-    }
-
-    /// `[b, c, 7, 8]` → `[b, out]` through burn's `Conv2d` and `MaxPool2d` modules: the definition the fast
-    /// [`Branch::forward`] is tested against.
+    /// `[b, c, 7, 8]` → `[b, out]` through burn's `Conv2d` and `MaxPool2d` modules: the definition that
+    /// [`DsaNet::forward`]'s matrix form ([`crate::fast`]) is tested against.
     pub fn forward_conv(&self, x: Tensor<4>) -> Tensor<2> {
         let x = self.pool1.forward(relu(self.conv1.forward(x)));
         let x = self.pool2.forward(relu(self.conv2.forward(x)));
@@ -128,17 +104,38 @@ impl DsaNet {
     /// Logits `[b, 3]`.
     pub fn forward(&self, b: &Batch) -> Tensor<2> {
         let mut parts = vec![b.factors.clone()];
-        if let (Some(br), Some(x)) = (&self.surround, &b.surround) {
-            parts.push(br.forward(x.clone(), b.len));
+        for (br, cols) in [(&self.surround, &b.surround), (&self.ego, &b.ego)] {
+            if let (Some(br), Some(cols)) = (br, cols) {
+                parts.push(branch_features(&[br], cols.clone(), b.len));
+            }
         }
-        if let (Some(br), Some(x)) = (&self.ego, &b.ego) {
-            parts.push(br.forward(x.clone(), b.len));
-        }
-        let x = Tensor::cat(parts, 1);
+        self.classify(Tensor::cat(parts, 1))
+    }
+
+    /// The classifier on `[factors | CNN1 | CNN2]`.
+    fn classify(&self, x: Tensor<2>) -> Tensor<2> {
         let x = relu(self.fc1.forward(x));
         let x = relu(self.fc2.forward(x));
         let x = relu(self.fc3.forward(x));
         self.fc4.forward(x)
+    }
+
+    /// Logits from the folded inputs (`[b, 7, 7, 8]`, `[b, 1, 7, 8]`) through burn's `Conv2d`/`MaxPool2d`:
+    /// the definition [`DsaNet::forward`] is tested against.
+    pub fn forward_conv(
+        &self,
+        factors: Tensor<2>,
+        surround: Option<Tensor<4>>,
+        ego: Option<Tensor<4>>,
+    ) -> Tensor<2> {
+        let mut parts = vec![factors];
+        if let (Some(br), Some(x)) = (&self.surround, surround) {
+            parts.push(br.forward_conv(x));
+        }
+        if let (Some(br), Some(x)) = (&self.ego, ego) {
+            parts.push(br.forward_conv(x));
+        }
+        self.classify(Tensor::cat(parts, 1))
     }
 
     /// True when CNN1 is present.
@@ -259,6 +256,36 @@ impl DsaNet {
     }
 }
 
+/// The outputs of `branches` side by side, `[b, Σ out]`, from their unfolded inputs side by side
+/// `cols` (`[b·36, Σ c·16]`): one product per convolution with the block-diagonal kernel
+/// matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling (they commute).
+fn branch_features(branches: &[&Branch], cols: Tensor<2>, b: usize) -> Tensor<2> {
+    let k = branches.len();
+    let device = cols.device();
+    let w1 = fast::conv1_matrix(branches.iter().map(|br| br.conv1.weight.val()).collect());
+    let b1 = cat_biases(branches.iter().map(|br| &br.conv1).collect(), &device);
+    let c1 = fast::CONV1_OUT * k;
+    let y = cols.matmul(w1) + b1.reshape([1, c1]);
+    let y = relu(y.reshape([b, fast::POOL1_CELLS, 4, c1]).max_dim(2)).reshape([b, fast::POOL1_CELLS * c1]);
+    let out: usize = branches.iter().map(|br| br.conv2.weight.dims()[0]).sum();
+    let w2 = fast::conv2_matrix(branches.iter().map(|br| br.conv2.weight.val()).collect());
+    let b2 = cat_biases(branches.iter().map(|br| &br.conv2).collect(), &device);
+    let z = y.matmul(w2).reshape([b, 4, out]) + b2.reshape([1, 1, out]);
+    relu(z.max_dim(1)).reshape([b, out])
+}
+
+/// The convolutions' biases one after another (zeros for a convolution without one).
+fn cat_biases(convs: Vec<&Conv2d>, device: &Device) -> Tensor<1> {
+    let parts = convs
+        .into_iter()
+        .map(|c| match &c.bias {
+            Some(b) => b.val(),
+            None => Tensor::zeros([c.weight.dims()[0]], device),
+        })
+        .collect();
+    Tensor::cat(parts, 0)
+}
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
@@ -283,33 +310,48 @@ mod tests {
     }
 
     #[test]
-    fn the_fast_branch_is_burns_convolution_in_values_and_gradients() {
+    fn the_matrix_form_is_burns_convolution_in_values_and_gradients_for_every_variant() {
         let device = Device::flex().autodiff();
-        let net = DsaNet::new(Variant::Full, 11, &device);
         let mut rng = SplitMix64::new(5);
-        for (br, channels, out) in
-            [(net.surround.as_ref().unwrap(), 7, SURROUND_OUT), (net.ego.as_ref().unwrap(), 1, EGO_OUT)]
-        {
-            let x = random(&mut rng, [5, channels, 7, 8], &device);
-            let cols = fast::unfold_cases(&values(x.clone()), channels);
-            let cols = Tensor::<2>::from_data(TensorData::new(cols, [5 * 36, channels * 16]), &device);
-            let fast = br.forward(cols, 5);
-            let conv = br.forward_conv(x);
-            assert_eq!(fast.dims(), [5, out]);
-            assert_close("output", values(fast.clone()), values(conv.clone()));
-            // Some outputs are positive and some clipped by the ReLU: the comparison is not all zeros.
-            let v = values(conv.clone());
-            assert!(v.iter().any(|&x| x > 0.0) && v.contains(&0.0), "{v:?}");
-            let r = random(&mut rng, [1, 1, 5, out], &device).reshape([5, out]);
+        let n = 5;
+        for variant in Variant::ALL {
+            let net = DsaNet::new(variant, 11, &device);
+            let factors = random(&mut rng, [1, 1, n, N_FACTORS], &device).reshape([n, N_FACTORS]);
+            let surround = random(&mut rng, [n, 7, 7, 8], &device);
+            let ego = random(&mut rng, [n, 1, 7, 8], &device);
+            // The batch as the batcher lays it out: each branch's input unfolded.
+            let unfolded = |x: &Tensor<4>, c: usize| {
+                let cols = fast::unfold_cases(&values(x.clone()), c);
+                Tensor::<2>::from_data(TensorData::new(cols, [n * 36, c * 16]), &device)
+            };
+            let batch = Batch {
+                len: n,
+                factors: factors.clone(),
+                surround: net.has_surround().then(|| unfolded(&surround, 7)),
+                ego: net.has_ego().then(|| unfolded(&ego, 1)),
+                targets: Tensor::zeros([n], &device),
+            };
+            let fast = net.forward(&batch);
+            let conv = net.forward_conv(factors, Some(surround), Some(ego));
+            assert_close(&format!("{variant:?} logits"), values(fast.clone()), values(conv.clone()));
+            let r = random(&mut rng, [1, 1, n, 3], &device).reshape([n, 3]);
             let gf = (fast * r.clone()).sum().backward();
             let gc = (conv * r).sum().backward();
-            for (name, p) in [("conv1", &br.conv1), ("conv2", &br.conv2)] {
-                let (a, b) = (p.weight.grad(&gf).unwrap(), p.weight.grad(&gc).unwrap());
-                assert_close(&format!("{name}.weight grad"), values(a), values(b));
-                let bias = p.bias.as_ref().unwrap();
+            let mut checked = 0;
+            for (name, c) in net.convs() {
+                let (a, b) = (c.weight.grad(&gf).unwrap(), c.weight.grad(&gc).unwrap());
+                assert_close(&format!("{variant:?} {name}.weight grad"), values(a), values(b));
+                let bias = c.bias.as_ref().unwrap();
                 let (a, b) = (bias.grad(&gf).unwrap(), bias.grad(&gc).unwrap());
-                assert_close(&format!("{name}.bias grad"), values(a), values(b));
+                assert_close(&format!("{variant:?} {name}.bias grad"), values(a), values(b));
+                checked += 2;
             }
+            for (name, l) in net.linears() {
+                let (a, b) = (l.weight.grad(&gf).unwrap(), l.weight.grad(&gc).unwrap());
+                assert_close(&format!("{variant:?} {name}.weight grad"), values(a), values(b));
+                checked += 1;
+            }
+            assert_eq!(checked, 4 + 2 * net.convs().len(), "{variant:?}");
         }
     }
 }
