@@ -140,6 +140,7 @@ pub fn train(
         rng.shuffle(&mut order);
         let mut loss_sum = 0.0;
         let mut batches = 0usize;
+        let mut scoring = std::time::Duration::ZERO;
         for idx in order.chunks(cfg.batch_size) {
             let b = batch(train, idx, s, e, &device);
             let logits = net.forward(&b);
@@ -152,7 +153,9 @@ pub fn train(
             if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
+                let t1 = Instant::now();
                 let acc = t.accuracy(&net.valid())?;
+                scoring += t1.elapsed();
                 if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     best = Some((acc, net.clone(), epoch, Some(step)));
                 }
@@ -160,16 +163,20 @@ pub fn train(
             if let (Some(t), true) = (&test_set, shadow_test.is_some())
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
+                let t1 = Instant::now();
                 let acc = t.accuracy(&net.valid())?;
+                scoring += t1.elapsed();
                 if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     shadow = Some((acc, net.clone(), epoch, Some(step)));
                 }
             }
         }
+        let t1 = Instant::now();
         let valid_metrics = match &valid_set {
             Some(v) => Some(v.metrics(&net.valid())?),
             None => None,
         };
+        scoring += t1.elapsed();
         let valid_accuracy = valid_metrics.as_ref().map(|m| m.accuracy);
         if let (Selection::BestValidation, Some(m)) = (selection, &valid_metrics)
             && best_valid.offer(m)
@@ -187,6 +194,7 @@ pub fn train(
                 _ => None,
             },
             seconds: t0.elapsed().as_secs_f64(),
+            scoring_seconds: scoring.as_secs_f64(),
         };
         curves.push(stats.clone());
         progress(stats);

@@ -55,6 +55,11 @@ fn learns_a_separable_problem_and_reports_curves() {
     assert_eq!(report.curves.len(), 3);
     assert_eq!(report.selection, Selection::BestValidation);
     assert!(report.curves.iter().all(|e| e.train_loss.is_finite() && e.valid_accuracy.is_some()));
+    // Scoring the validation split after each epoch is timed, as part of the epoch.
+    assert!(
+        report.curves.iter().all(|e| e.scoring_seconds > 0.0 && e.scoring_seconds < e.seconds),
+        "{report:?}"
+    );
     // The default selection metric is macro-F1, recorded and named in the summary.
     let (metric, score) = report.selected_by.unwrap();
     assert_eq!(metric, SelectionMetric::MacroF1);
@@ -174,6 +179,10 @@ fn max_test_companion_leaves_the_honest_model_untouched() {
     let (plain, plain_report) = fit(false);
     let (tracked, tracked_report) = fit(true);
     assert!(plain.max_test_companion().is_none());
+    // Scoring (validation each epoch, and the test split every 3 steps when tracked) is timed within the epoch.
+    for r in [&plain_report, &tracked_report] {
+        assert!(r.curves.iter().all(|e| e.scoring_seconds > 0.0 && e.scoring_seconds < e.seconds), "{r:?}");
+    }
     // The honest selection is the same with or without the companion (the test split chose nothing).
     assert_eq!(plain.predict_proba(&test).unwrap(), tracked.predict_proba(&test).unwrap());
     assert_eq!(plain_report.selected_epoch, tracked_report.selected_epoch);

@@ -319,6 +319,7 @@ pub(crate) fn finish_one_shot(
         valid_accuracy,
         max_test_accuracy: None,
         seconds: report.seconds,
+        scoring_seconds: 0.0,
     };
     report.curves.push(e.clone());
     progress(e);

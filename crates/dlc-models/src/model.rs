@@ -132,6 +132,10 @@ pub struct EpochStats {
     pub max_test_accuracy: Option<f64>,
     /// Wall seconds of the epoch.
     pub seconds: f64,
+    /// Of which scoring during training: the validation split after the epoch and the test split every
+    /// `eval_every_steps` steps for the authors' selection (0 in files written before it was recorded).
+    #[serde(default)]
+    pub scoring_seconds: f64,
 }
 
 /// The data a fit sees.

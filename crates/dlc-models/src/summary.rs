@@ -63,6 +63,9 @@ pub struct ModelSummary {
     pub test_recall: [f64; N_CLASSES],
     /// Wall seconds of the fit (0 for a companion selection of the same run).
     pub seconds: f64,
+    /// Of which scoring the validation and test splits during training ([`crate::EpochStats`]).
+    #[serde(default)]
+    pub scoring_seconds: f64,
 }
 
 /// The selection rule as every table prints it ([`ModelSummary::selection_label`]): [`Selection::label`], naming

@@ -194,6 +194,7 @@ pub fn build_report(store_dir: &Path, models_dir: &Path, opts: &ReportOptions) -
             uses_test: selection.uses_test(),
             params: row.params,
             fit_seconds: row.seconds,
+            scoring_seconds: row.scoring_seconds,
             metrics,
             ci,
             curves: model_curves(&models_dir.join(&row.dir)),

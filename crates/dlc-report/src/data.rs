@@ -43,6 +43,8 @@ pub struct ModelResult {
     pub params: usize,
     /// Training time, s.
     pub fit_seconds: f64,
+    /// Of which scoring the validation and test splits during training, s.
+    pub scoring_seconds: f64,
     /// Test-split metrics.
     pub metrics: Metrics,
     /// Bootstrap intervals of the test-split metrics.

@@ -134,6 +134,12 @@ fn summarise(
         test_accuracy: accuracy(probs, &input.label),
         test_recall: recall_per_class(probs, &input.label),
         seconds,
+        // Scoring is part of the fit it was timed in; a companion's fit time is its model's.
+        scoring_seconds: if seconds > 0.0 {
+            model.fit_report().map_or(0.0, |r| r.curves.iter().map(|e| e.scoring_seconds).sum())
+        } else {
+            0.0
+        },
     }
 }
 

@@ -3,7 +3,7 @@
 
 use super::{
     Ctx, Format, IMPACT_GROUPS, MAX_TEST_OVER_STEPS, PER_CLASS_HEADER, ReportData, SAFETY_HEADER,
-    SIZE_HEADER, SUMMARY_HEADER, count_rows,
+    SCORING_NOTE, SIZE_HEADER, SUMMARY_HEADER, count_rows,
 };
 use crate::metrics::N_CLASSES;
 
@@ -123,10 +123,11 @@ pub fn latex(data: &ReportData) -> String {
 
     let body: String = c.size_rows().iter().map(|r| tex_row(r)).collect();
     let caption = format!(
-        "Test cases, trainable parameters and fit time ({scope}).{}",
+        "Test cases, trainable parameters and fit time ({scope}). {}{}",
+        latex_escape(SCORING_NOTE),
         c.dagger_note(data.models.iter())
     );
-    tex_table(&mut out, "table", "llrrr", &SIZE_HEADER, &body, &caption, "tab:models");
+    tex_table(&mut out, "table", "llrrrr", &SIZE_HEADER, &body, &caption, "tab:models");
     if let Some(p) = &data.leak {
         out.push_str(&super::leak_latex(p, "tab:leak_probe"));
     }

@@ -3,7 +3,7 @@
 
 use super::{
     CONFUSION_HEADER, Ctx, Figure, Format, IMPACT_GROUPS, MCNEMAR_HEADER, PER_CLASS_HEADER, ReportData,
-    SAFETY_HEADER, SIZE_HEADER, SPEED_HEADER, SUMMARY_HEADER, TRUTH_HEADER, count_rows,
+    SAFETY_HEADER, SCORING_NOTE, SIZE_HEADER, SPEED_HEADER, SUMMARY_HEADER, TRUTH_HEADER, count_rows,
 };
 
 /// Column alignment.
@@ -83,7 +83,8 @@ pub fn markdown(data: &ReportData) -> String {
     push_note(&mut out, &c.dagger_note(data.models.iter()));
 
     out.push_str("## Test cases, parameters and fit time\n\n");
-    md_table(&mut out, &SIZE_HEADER, &[L, L, R, R, R], &c.size_rows());
+    md_table(&mut out, &SIZE_HEADER, &[L, L, R, R, R, R], &c.size_rows());
+    out.push_str(&format!("{SCORING_NOTE}\n\n"));
 
     if let Some(p) = &data.leak {
         out.push_str(&super::leak_markdown(p, "## Leak probe"));

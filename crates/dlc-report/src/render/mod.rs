@@ -355,6 +355,7 @@ impl Ctx<'_> {
                     m.metrics.n.to_string(),
                     m.params.to_string(),
                     f.num(m.fit_seconds, 1),
+                    f.num(m.scoring_seconds, 1),
                 ]
             })
             .collect()
@@ -509,7 +510,12 @@ const CONFUSION_HEADER: [&str; 7] =
 const PER_CLASS_HEADER: [&str; 7] = ["Model", "Selection", "Class", "Support", "Precision", "Recall", "F1"];
 const SUMMARY_HEADER: [&str; 6] =
     ["Model", "Selection", "Accuracy", "Macro-F1", "Balanced accuracy", "LC recall"];
-const SIZE_HEADER: [&str; 5] = ["Model", "Selection", "Test cases", "Params", "Fit (s)"];
+const SIZE_HEADER: [&str; 6] =
+    ["Model", "Selection", "Test cases", "Params", "Fit (s)", "Of which scoring (s)"];
+/// What the fit-time table's last column counts.
+const SCORING_NOTE: &str = "Fit: wall seconds of the fit; of which scoring: the validation split after every \
+                            epoch and, where the authors' selection is tracked, the test split every \
+                            eval_every_steps steps (models without an epoch loop: 0).";
 const MCNEMAR_HEADER: [&str; 7] = ["Reference", "Other", "Selection", "b", "c", "χ²", "Exact p"];
 const SPEED_HEADER: [&str; 8] =
     ["Group", "Cases", "With follower", "Rated", "< 0", "< −1 %", "< −2 %", "< −3 %"];
@@ -560,6 +566,7 @@ mod tests {
             uses_test: selection == MAX_TEST_OVER_STEPS,
             params: 12_345,
             fit_seconds: 61.25,
+            scoring_seconds: 12.5,
             metrics: Metrics::from_confusion(&Confusion { counts }),
             ci: with_ci.then(|| bootstrap(&truth, &pred, 200, 7).unwrap()),
             curves: vec![Curve {
