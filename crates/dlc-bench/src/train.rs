@@ -42,6 +42,8 @@ pub struct TrainBench {
     pub pairs: usize,
     /// Also time the four variants at batch 16 and project the paper's protocol.
     pub project: bool,
+    /// Run PyTorch beside burn (false: burn only, nothing written for PyTorch).
+    pub peers: bool,
 }
 
 /// One batch size: every pair's throughput.
@@ -151,7 +153,9 @@ impl fmt::Display for TrainBenchResult {
             "ratio"
         )?;
         for r in &self.rows {
-            let target = if r.batch_size == 16 {
+            let target = if r.torch_sps.is_empty() {
+                "no peer run (--no-peers)".to_string()
+            } else if r.batch_size == 16 {
                 let ok = if r.ratio_median() >= TARGET_RATIO_16 { "met" } else { "missed" };
                 format!("≥ {TARGET_RATIO_16:.0} ({ok})")
             } else {
@@ -307,16 +311,20 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
     let params = dlc_dsa::DsaModel::param_count_of(Variant::Full);
 
     let dir = work.join("train-bench");
-    std::fs::create_dir_all(&dir).map_err(io(format!("create {}", dir.display())))?;
-    write_f32(&dir.join("factors.f32"), &prepared.factors)?;
-    write_f32(&dir.join("surround.f32"), &prepared.surround)?;
-    write_f32(&dir.join("ego.f32"), &prepared.ego)?;
-    let labels: Vec<f32> = prepared.labels.iter().map(|&l| l as f32).collect();
-    write_f32(&dir.join("labels.f32"), &labels)?;
-    std::fs::write(dir.join("n.txt"), samples.to_string()).map_err(io("write n.txt"))?;
     let script = dir.join("torch_train.py");
-    std::fs::write(&script, TORCH_TRAIN).map_err(io("write torch_train.py"))?;
-    let py = if b.batches.is_empty() { None } else { Some(crate::peers::python_with(work, &["torch"])?) };
+    let py = if b.batches.is_empty() || !b.peers {
+        None
+    } else {
+        std::fs::create_dir_all(&dir).map_err(io(format!("create {}", dir.display())))?;
+        write_f32(&dir.join("factors.f32"), &prepared.factors)?;
+        write_f32(&dir.join("surround.f32"), &prepared.surround)?;
+        write_f32(&dir.join("ego.f32"), &prepared.ego)?;
+        let labels: Vec<f32> = prepared.labels.iter().map(|&l| l as f32).collect();
+        write_f32(&dir.join("labels.f32"), &labels)?;
+        std::fs::write(dir.join("n.txt"), samples.to_string()).map_err(io("write n.txt"))?;
+        std::fs::write(&script, TORCH_TRAIN).map_err(io("write torch_train.py"))?;
+        Some(crate::peers::python_with(work, &["torch"])?)
+    };
 
     let mut torch_version = String::from("?");
     let mut rows = Vec::new();

@@ -1,6 +1,6 @@
 //! Inference: class probabilities in batches on the plain (non-autodiff) device, and [`EvalSet`], a split
-//! assembled into tensors once for the repeated scoring during training (validation every epoch, the test
-//! split every `eval_every_steps` steps under `max_test_over_steps`).
+//! assembled into tensors once (up to a size) for the repeated scoring during training (validation every
+//! epoch, the test split every `eval_every_steps` steps under `max_test_over_steps`).
 
 use burn::tensor::Device;
 use burn::tensor::activation::softmax;
@@ -10,19 +10,47 @@ use dlc_models::{ModelError, N_CLASSES, Result, argmax3};
 use crate::data::{Batch, Prepared, batch};
 use crate::model::DsaNet;
 
-/// A split as inference batches of `chunk` cases, built once on one device, with its labels.
+/// Cases up to which an [`EvalSet`] keeps its batches built (the unfolded inputs take ≈ 18 KB per case for
+/// the full network, so 50 k cases ≈ 0.9 GB); a larger split builds each batch when it is scored.
+pub const PREBUILT_MAX_CASES: usize = 50_000;
+
+/// A split for the repeated scoring during training, with its labels: as inference batches of `chunk` cases
+/// built once on one device (up to [`PREBUILT_MAX_CASES`] cases), or, for a larger split, its cases kept
+/// compact and each batch built when it is scored.
 #[derive(Debug, Clone)]
 pub struct EvalSet {
-    batches: Vec<Batch>,
+    batches: Batches,
     labels: Vec<u8>,
+}
+
+#[derive(Debug, Clone)]
+enum Batches {
+    Built(Vec<Batch>),
+    Lazy { p: Prepared, chunk: usize, surround: bool, ego: bool, device: Device },
 }
 
 impl EvalSet {
     /// The cases of `p` in order, `chunk` at a time, with only the branches `net` reads.
     pub fn new(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> EvalSet {
+        Self::with_limit(net, p, chunk, device, PREBUILT_MAX_CASES)
+    }
+
+    /// [`EvalSet::new`] with the batches built once only up to `max_prebuilt` cases.
+    pub fn with_limit(
+        net: &DsaNet,
+        p: &Prepared,
+        chunk: usize,
+        device: &Device,
+        max_prebuilt: usize,
+    ) -> EvalSet {
         let (s, e) = (net.has_surround(), net.has_ego());
-        let all: Vec<usize> = (0..p.len()).collect();
-        let batches = all.chunks(chunk.max(1)).map(|idx| batch(p, idx, s, e, device)).collect();
+        let chunk = chunk.max(1);
+        let batches = if p.len() <= max_prebuilt {
+            let all: Vec<usize> = (0..p.len()).collect();
+            Batches::Built(all.chunks(chunk).map(|idx| batch(p, idx, s, e, device)).collect())
+        } else {
+            Batches::Lazy { p: p.clone(), chunk, surround: s, ego: e, device: device.clone() }
+        };
         EvalSet { batches, labels: p.labels.clone() }
     }
 
@@ -39,8 +67,18 @@ impl EvalSet {
     /// Probabilities `[keep, left, right]` for every case, in order.
     pub fn predict_proba(&self, net: &DsaNet) -> Result<Vec<[f32; N_CLASSES]>> {
         let mut out = Vec::with_capacity(self.len());
-        for b in &self.batches {
-            push_proba(net, b, &mut out)?;
+        match &self.batches {
+            Batches::Built(batches) => {
+                for b in batches {
+                    push_proba(net, b, &mut out)?;
+                }
+            }
+            Batches::Lazy { p, chunk, surround, ego, device } => {
+                let all: Vec<usize> = (0..p.len()).collect();
+                for idx in all.chunks(*chunk) {
+                    push_proba(net, &batch(p, idx, *surround, *ego, device), &mut out)?;
+                }
+            }
         }
         Ok(out)
     }
@@ -114,10 +152,14 @@ mod tests {
         // 103 cases in chunks of 10: the last, short chunk must be scored too.
         let set = EvalSet::new(&net, &p, 10, &device);
         assert_eq!(set.len(), 103);
-        // Same chunks, same tensors: bit-identical probabilities.
+        assert!(matches!(set.batches, Batches::Built(_)));
+        // Same chunks, same tensors: bit-identical probabilities, prebuilt or built when scored.
         let lazy = predict_proba(&net, &p, 10, &device).unwrap();
         assert_eq!(lazy.len(), 103);
         assert_eq!(set.predict_proba(&net).unwrap(), lazy);
+        let large = EvalSet::with_limit(&net, &p, 10, &device, 102);
+        assert!(matches!(large.batches, Batches::Lazy { .. }));
+        assert_eq!(large.predict_proba(&net).unwrap(), lazy);
         let pred: Vec<u8> = lazy.iter().map(argmax3).collect();
         let want = Metrics::from_labels(&p.labels, &pred).unwrap();
         let got = set.metrics(&net).unwrap();

@@ -338,6 +338,9 @@ pub enum BenchCommand {
         /// Working folder (virtualenv).
         #[arg(long, default_value = ".bench")]
         work: PathBuf,
+        /// burn only: no PyTorch (no virtualenv, no data files written for it).
+        #[arg(long)]
+        no_peers: bool,
     },
     /// Random forest (fit + predict) vs scikit-learn on the same rows, and the logistic fit time.
     Forest {

@@ -23,8 +23,15 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             let r = dlc_bench::features::run(&store, &work)?;
             print!("{r}");
         }
-        BenchCommand::Train { samples, epochs, batch, pairs, project, work } => {
-            let b = dlc_bench::train::TrainBench { samples, epochs, batches: batch, pairs, project };
+        BenchCommand::Train { samples, epochs, batch, pairs, project, work, no_peers } => {
+            let b = dlc_bench::train::TrainBench {
+                samples,
+                epochs,
+                batches: batch,
+                pairs,
+                project,
+                peers: !no_peers,
+            };
             let r = dlc_bench::train::run(&work, &b)?;
             print!("{r}");
         }
