@@ -24,6 +24,15 @@ use crate::{BenchError, Result, io};
 pub const PAPER_SAMPLES_PER_EPOCH: f64 = 620_000.0;
 /// Epochs of the paper's protocol.
 pub const PAPER_EPOCHS: f64 = 50.0;
+/// Cases of the paper's protocol at highD scale (before oversampling).
+pub const PAPER_CASES: f64 = 706_000.0;
+/// Validation cases scored after every epoch (`experiments/simulated-full.toml`: 10 % of the 90 % training
+/// side).
+pub const PAPER_VALID_CASES: f64 = PAPER_CASES * 0.9 * 0.1;
+/// Test cases scored every [`PAPER_EVAL_EVERY`] steps when the authors' selection is tracked (10 %).
+pub const PAPER_TEST_CASES: f64 = PAPER_CASES * 0.1;
+/// `eval_every_steps` of `experiments/simulated-full.toml`.
+pub const PAPER_EVAL_EVERY: f64 = 1_000.0;
 /// The projection's target: the four DSA variants in 2 h.
 pub const PAPER_TARGET_S: f64 = 7_200.0;
 /// Target ratio burn / PyTorch at batch 16.
@@ -86,12 +95,22 @@ pub struct VariantRow {
     pub variant: Variant,
     /// Median samples/s.
     pub sps: f64,
+    /// Median cases/s of the accuracy pass that scores a split during training.
+    pub score_cps: f64,
 }
 
 impl VariantRow {
     /// Projected seconds of 50 epochs × 620 k samples.
     pub fn projected_s(&self) -> f64 {
         PAPER_SAMPLES_PER_EPOCH * PAPER_EPOCHS / self.sps.max(1e-9)
+    }
+
+    /// Projected seconds of scoring during those 50 epochs: the validation split after every epoch, and with
+    /// `authors` also the test split every 1000 steps (batch 16).
+    pub fn projected_scoring_s(&self, authors: bool) -> f64 {
+        let evals = PAPER_SAMPLES_PER_EPOCH / 16.0 / PAPER_EVAL_EVERY;
+        let per_epoch = PAPER_VALID_CASES + if authors { PAPER_TEST_CASES * evals } else { 0.0 };
+        per_epoch * PAPER_EPOCHS / self.score_cps.max(1e-9)
     }
 }
 
@@ -177,7 +196,7 @@ impl fmt::Display for TrainBenchResult {
                 f,
                 "  projection of the paper's protocol at highD scale: {PAPER_SAMPLES_PER_EPOCH:.0} samples/epoch \
                  (706 k cases, lane changes ×16) × {PAPER_EPOCHS:.0} epochs per variant, batch 16, {} threads, \
-                 training steps only (per-epoch validation inference not included)",
+                 training steps (scoring below)",
                 self.threads
             )?;
             let mut total = 0.0;
@@ -185,10 +204,11 @@ impl fmt::Display for TrainBenchResult {
                 total += v.projected_s();
                 writeln!(
                     f,
-                    "    {:<15} {:>8.0} samples/s  →  {:>6.2} h",
+                    "    {:<15} {:>8.0} samples/s  →  {:>6.2} h   (scoring {:>7.0} cases/s)",
                     v.variant.name(),
                     v.sps,
-                    v.projected_s() / 3600.0
+                    v.projected_s() / 3600.0,
+                    v.score_cps
                 )?;
             }
             let ok = if total <= PAPER_TARGET_S { "met" } else { "missed" };
@@ -211,6 +231,15 @@ impl fmt::Display for TrainBenchResult {
                     PAPER_TARGET_S / 3600.0
                 )?;
             }
+            let scoring = |authors| self.variants.iter().map(|v| v.projected_scoring_s(authors)).sum::<f64>();
+            writeln!(
+                f,
+                "  scoring inside training, four variants one after another: validation ({PAPER_VALID_CASES:.0} \
+                 cases) after every epoch {:.2} h; with the authors' selection tracked (test, {PAPER_TEST_CASES:.0} \
+                 cases, every {PAPER_EVAL_EVERY:.0} steps) {:.2} h",
+                scoring(false) / 3600.0,
+                scoring(true) / 3600.0
+            )?;
         }
         Ok(())
     }
@@ -299,6 +328,22 @@ fn burn_run(
     Ok(((prepared.len() * epochs) as f64 / s.max(1e-9), loss))
 }
 
+/// Median cases/s over `pairs` accuracy passes of `variant` over `prepared` (as training scores a split:
+/// batches of `predict_batch` built once, the plain device; untrained weights, the cost does not depend on them).
+fn score_run(prepared: &dlc_dsa::Prepared, variant: Variant, pairs: usize) -> Result<f64> {
+    let device = burn::tensor::Device::flex();
+    let cfg = dlc_dsa::DsaConfig::default();
+    let net = dlc_dsa::DsaNet::new(variant, cfg.seed, &device);
+    let set = dlc_dsa::inference::EvalSet::new(&net, prepared, cfg.predict_batch, &device);
+    let mut cps = Vec::new();
+    for _ in 0..pairs {
+        let start = Instant::now();
+        set.accuracy(&net).map_err(model_err)?;
+        cps.push(prepared.len() as f64 / start.elapsed().as_secs_f64().max(1e-9));
+    }
+    Ok(median(&cps))
+}
+
 /// Runs the benchmark (PyTorch installed into `<work>/venv` when missing).
 pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
     let samples = b.samples.max(16);
@@ -356,7 +401,11 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
             for _ in 0..pairs {
                 sps.push(burn_run(&prepared, variant, epochs, 16)?.0);
             }
-            variants.push(VariantRow { variant, sps: median(&sps) });
+            variants.push(VariantRow {
+                variant,
+                sps: median(&sps),
+                score_cps: score_run(&prepared, variant, pairs)?,
+            });
         }
     }
     let side_by_side_s = if b.project {
@@ -431,7 +480,12 @@ mod tests {
 
     #[test]
     fn projection_is_samples_times_epochs_over_speed() {
-        let v = VariantRow { variant: Variant::Full, sps: 10_000.0 };
+        let v = VariantRow { variant: Variant::Full, sps: 10_000.0, score_cps: 63_540.0 };
         assert!((v.projected_s() - 3_100.0).abs() < 1e-9);
+        // Validation only: 63 540 cases × 50 epochs at 63 540 cases/s.
+        assert!((v.projected_scoring_s(false) - 50.0).abs() < 1e-9);
+        // Plus 70 600 test cases 38.75 times an epoch (620 k samples / 16 / 1000 steps).
+        let want = 50.0 * (63_540.0 + 70_600.0 * 38.75) / 63_540.0;
+        assert!((v.projected_scoring_s(true) - want).abs() < 1e-6, "{}", v.projected_scoring_s(true));
     }
 }
