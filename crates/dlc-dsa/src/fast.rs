@@ -6,7 +6,7 @@
 //! - the first convolution is one product of the input unfolded to one row per needed position (36 rows per
 //!   case, window by window, so pooling is a maximum over 4 consecutive rows) with the kernel as a
 //!   `[c·16, 16]` matrix. The input is data, not a learned tensor, so the batcher unfolds it on the host
-//!   ([`unfold_cases`]) and no gradient flows through the unfolding;
+//!   ([`unfold_case`]) and no gradient flows through the unfolding;
 //! - the second convolution's 5×5 kernel covers the whole 3×3 map from every position: output position
 //!   `(i, j)` reads the kernel's 3×3 sub-window at rows `2-i..5-i`, columns `2-j..5-j`, so it is one product
 //!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]),

@@ -11,8 +11,9 @@ use crate::data::{Batch, Prepared, batch};
 use crate::model::DsaNet;
 
 /// Cases up to which an [`EvalSet`] keeps its batches built (the unfolded inputs take ≈ 18 KB per case for
-/// the full network, so 50 k cases ≈ 0.9 GB); a larger split builds each batch when it is scored.
-pub const PREBUILT_MAX_CASES: usize = 50_000;
+/// the full network, so 20 k cases ≈ 0.36 GB, and `dlc train` may score a validation and a test split for
+/// each of the models it fits side by side); a larger split builds each batch when it is scored.
+pub const PREBUILT_MAX_CASES: usize = 20_000;
 
 /// A split for the repeated scoring during training, with its labels: as inference batches of `chunk` cases
 /// built once on one device (up to [`PREBUILT_MAX_CASES`] cases), or, for a larger split, its cases kept

@@ -256,9 +256,10 @@ impl DsaNet {
     }
 }
 
-/// The outputs of `branches` side by side, `[b, Σ out]`, from their unfolded inputs side by side
-/// `cols` (`[b·36, Σ c·16]`): one product per convolution with the block-diagonal kernel
-/// matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling (they commute).
+/// The outputs of `branches`, `[b, Σ out]`, from their unfolded inputs `cols` (`[b·36, Σ c·16]`, the
+/// branches' rows side by side): one product per convolution with the (block-diagonal, for several branches)
+/// kernel matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling (they commute).
+/// [`DsaNet::forward`] calls it one branch at a time (faster at batch 16 than the block form).
 fn branch_features(branches: &[&Branch], cols: Tensor<2>, b: usize) -> Tensor<2> {
     let k = branches.len();
     let device = cols.device();

@@ -195,8 +195,9 @@ impl FitReport {
     }
 }
 
-/// A lane-change decision model.
-pub trait Model {
+/// A lane-change decision model (`Send`: `dlc train` fits the models side by side on rayon's pool and saves
+/// them once all have fitted).
+pub trait Model: Send {
     /// Kind name as stored in `model.json` and the predictions store (`dsa_dlc`, `logistic`, ...).
     fn kind(&self) -> String;
 

@@ -150,15 +150,22 @@ impl StoreLock {
             Ok(()) => {}
             Err(fs::TryLockError::WouldBlock) => {
                 let mut holder = Holder::read(&mut file);
-                // The holder writes itself in just after taking the lock: give it a moment to be named.
+                // The holder writes itself in just after taking the lock (and empties the file just before
+                // releasing it): give it a moment to be named, and take the lock if it is released meanwhile.
+                let mut free = false;
                 for _ in 0..20 {
                     if holder.pid.is_some() {
                         break;
                     }
                     std::thread::sleep(std::time::Duration::from_millis(10));
+                    if file.try_lock().is_ok() {
+                        free = true;
+                        break;
+                    }
                     holder = Holder::read(&mut file);
                 }
                 match on_busy {
+                    _ if free => {}
                     OnBusy::Fail => {
                         return Err(StoreError::Busy {
                             store: root.to_path_buf(),
@@ -326,6 +333,34 @@ mod tests {
             seen.extend_from_slice(&buf[..n]);
         }
         child
+    }
+
+    #[test]
+    fn a_holder_that_has_not_named_itself_yet_is_waited_for_briefly() {
+        let dir = tempfile::tempdir().unwrap();
+        fs::create_dir_all(dir.path()).unwrap();
+        // Another open file description locks the (empty) lock file, as a writer does just before it writes
+        // its pid, and releases it 50 ms later: the acquire takes the lock instead of reporting it busy.
+        let path = dir.path().join(LOCK_FILE);
+        let other =
+            OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).unwrap();
+        other.try_lock().unwrap();
+        let releaser = std::thread::spawn(move || {
+            std::thread::sleep(Duration::from_millis(50));
+            other.unlock().unwrap();
+        });
+        let lock = StoreLock::acquire_creating(dir.path(), OnBusy::Fail).unwrap();
+        releaser.join().unwrap();
+        drop(lock);
+        // An unnamed holder that stays: reported busy after the short wait, as "another process".
+        let other =
+            OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).unwrap();
+        other.try_lock().unwrap();
+        let t0 = Instant::now();
+        let err = StoreLock::acquire_creating(dir.path(), OnBusy::Fail).unwrap_err().to_string();
+        assert!(t0.elapsed() >= Duration::from_millis(150) && t0.elapsed() < Duration::from_secs(5), "{err}");
+        assert!(err.contains("is being written by another process (that has just started)"), "{err}");
+        other.unlock().unwrap();
     }
 
     #[test]

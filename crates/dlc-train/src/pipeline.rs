@@ -192,15 +192,18 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     // The models are fitted side by side on rayon's pool (`--threads`), each on its own seeded state, so
     // the results do not depend on the number of threads (tested); rows keep the config's order.
     let data = FitData { train: &train_in, valid: Some(&valid_in), test: Some(&test_in) };
+    // Nothing is saved until every model has fitted: a failing model (the first in config order is
+    // reported) leaves the model folders as they were.
     let fitted: Vec<Result<Vec<Fitted>>> =
-        cfg.models.par_iter().map(|name| fit_one(name, cfg, data, &model_root, progress)).collect();
+        cfg.models.par_iter().map(|name| fit_one(name, cfg, data, progress)).collect();
+    let fitted: Vec<Fitted> = fitted.into_iter().collect::<Result<Vec<_>>>()?.into_iter().flatten().collect();
     let mut rows = Vec::new();
     let mut all_probs = Vec::new();
-    for model in fitted {
-        for (row, probs) in model? {
-            all_probs.push((row.model.clone(), row.selection, probs));
-            rows.push(row);
-        }
+    for f in fitted {
+        f.model.save(&model_root.join(&f.dir)).map_err(|e| TrainError::from(e).in_model(&f.dir))?;
+        let row = summarise(&f.name, &f.dir, f.model.as_ref(), &f.probs, &test_in, f.seconds, Some(cfg));
+        all_probs.push((f.name, row.selection, f.probs));
+        rows.push(row);
     }
     // Model folders first (with train.json; folders of models no longer configured removed), then the splits
     // and predictions in one store commit, then the lineage record: a kill leaves the record cleared.
@@ -235,26 +238,25 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     Ok(TrainedRun { summary, model_root })
 }
 
-/// A fitted model's summary row and test probabilities.
-type Fitted = (ModelSummary, Vec<[f32; 3]>);
+/// A fitted model (or its `max_test_over_steps` companion) with its test probabilities, not yet saved.
+struct Fitted {
+    name: String,
+    dir: String,
+    model: Box<dyn Model>,
+    seconds: f64,
+    probs: Vec<[f32; 3]>,
+}
 
-/// Fits model `name`, predicts the test side with it (and with its `max_test_over_steps` companion, if it
-/// keeps one), saves each into its folder under `model_root` and returns their summary rows and test
-/// probabilities.
-fn fit_one(
-    name: &str,
-    cfg: &TrainConfig,
-    data: FitData<'_>,
-    model_root: &Path,
-    progress: &dyn Progress,
-) -> Result<Vec<Fitted>> {
+/// Fits model `name` and predicts the test side with it (and with its `max_test_over_steps` companion, if
+/// it keeps one).
+fn fit_one(name: &str, cfg: &TrainConfig, data: FitData<'_>, progress: &dyn Progress) -> Result<Vec<Fitted>> {
     let entry = registry::entry(name)
         .ok_or_else(|| TrainError::Data(format!("unknown model \"{name}\" (train.models)")))?;
     let mut model = (entry.build)(cfg);
     progress.model_started(name, name.starts_with("dsa").then_some(cfg.dsa.epochs));
-    let report =
-        model.fit(data, &|e| progress.epoch(name, &e)).map_err(|e| TrainError::from(e).in_model(name))?;
+    let report = model.fit(data, &|e| progress.epoch(name, &e));
     progress.model_finished(name);
+    let report = report.map_err(|e| TrainError::from(e).in_model(name))?;
     let test = data.test.ok_or_else(|| TrainError::Data("no test side".into()))?;
     let companion = model.max_test_companion();
     let mut fitted: Vec<(String, Box<dyn Model>, f64)> = vec![(name.to_string(), model, report.seconds)];
@@ -264,9 +266,7 @@ fn fit_one(
     let mut out = Vec::new();
     for (dir, model, seconds) in fitted {
         let probs = model.predict_proba(test).map_err(|e| TrainError::from(e).in_model(&dir))?;
-        model.save(&model_root.join(&dir)).map_err(|e| TrainError::from(e).in_model(&dir))?;
-        let row = summarise(name, &dir, model.as_ref(), &probs, test, seconds, Some(cfg));
-        out.push((row, probs));
+        out.push(Fitted { name: name.to_string(), dir, model, seconds, probs });
     }
     Ok(out)
 }

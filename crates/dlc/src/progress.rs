@@ -129,7 +129,11 @@ impl dlc_train::Progress for TrainBars {
     }
 
     fn model_started(&self, name: &str, epochs: Option<usize>) {
-        let pb = self.multi.add(count(epochs.unwrap_or(1) as u64, self.quiet || epochs.is_none(), name));
+        // Only iterative models get a visible bar; `MultiProgress::add` would give a hidden bar its own target.
+        let pb = match epochs {
+            Some(n) if !self.quiet => self.multi.add(count(n as u64, false, name)),
+            _ => ProgressBar::hidden(),
+        };
         if let Ok(mut bars) = self.bars.lock() {
             bars.push((name.to_string(), pb));
         }
