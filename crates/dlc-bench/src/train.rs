@@ -180,6 +180,18 @@ impl fmt::Display for TrainBenchResult {
             } else {
                 "reported".to_string()
             };
+            if r.torch_sps.is_empty() {
+                writeln!(
+                    f,
+                    "  {:>5}  {:>16.0}  {:>16}  {:>8}  {target}   (final loss burn {:.4})",
+                    r.batch_size,
+                    r.burn_median(),
+                    "–",
+                    "–",
+                    r.burn_loss
+                )?;
+                continue;
+            }
             writeln!(
                 f,
                 "  {:>5}  {:>16.0}  {:>16.0}  {:>8.2}  {target}   (final loss burn {:.4}, PyTorch {:.4})",
