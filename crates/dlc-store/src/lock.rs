@@ -340,13 +340,14 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         fs::create_dir_all(dir.path()).unwrap();
         // Another open file description locks the (empty) lock file, as a writer does just before it writes
-        // its pid, and releases it 50 ms later: the acquire takes the lock instead of reporting it busy.
+        // its pid, and releases it 10 ms later (the acquire waits up to 200 ms for a name): the acquire takes
+        // the lock instead of reporting it busy.
         let path = dir.path().join(LOCK_FILE);
         let other =
             OpenOptions::new().read(true).write(true).create(true).truncate(false).open(&path).unwrap();
         other.try_lock().unwrap();
         let releaser = std::thread::spawn(move || {
-            std::thread::sleep(Duration::from_millis(50));
+            std::thread::sleep(Duration::from_millis(10));
             other.unlock().unwrap();
         });
         let lock = StoreLock::acquire_creating(dir.path(), OnBusy::Fail).unwrap();
