@@ -172,35 +172,25 @@ impl fmt::Display for TrainBenchResult {
             "ratio"
         )?;
         for r in &self.rows {
-            let target = if r.torch_sps.is_empty() {
-                "no peer run (--no-peers)".to_string()
-            } else if r.batch_size == 16 {
-                let ok = if r.ratio_median() >= TARGET_RATIO_16 { "met" } else { "missed" };
-                format!("≥ {TARGET_RATIO_16:.0} ({ok})")
+            // (PyTorch's figure, the ratio, the target's verdict, PyTorch's final loss), or dashes without it.
+            let (torch, ratio, target, torch_loss) = if r.torch_sps.is_empty() {
+                ("–".into(), "–".into(), "no peer run (--no-peers)".into(), "–".into())
             } else {
-                "reported".to_string()
+                let target = if r.batch_size == 16 {
+                    let ok = if r.ratio_median() >= TARGET_RATIO_16 { "met" } else { "missed" };
+                    format!("≥ {TARGET_RATIO_16:.0} ({ok})")
+                } else {
+                    "reported".to_string()
+                };
+                let torch = format!("{:.0}", r.torch_median());
+                (torch, format!("{:.2}", r.ratio_median()), target, format!("{:.4}", r.torch_loss))
             };
-            if r.torch_sps.is_empty() {
-                writeln!(
-                    f,
-                    "  {:>5}  {:>16.0}  {:>16}  {:>8}  {target}   (final loss burn {:.4})",
-                    r.batch_size,
-                    r.burn_median(),
-                    "–",
-                    "–",
-                    r.burn_loss
-                )?;
-                continue;
-            }
             writeln!(
                 f,
-                "  {:>5}  {:>16.0}  {:>16.0}  {:>8.2}  {target}   (final loss burn {:.4}, PyTorch {:.4})",
+                "  {:>5}  {:>16.0}  {torch:>16}  {ratio:>8}  {target}   (final loss burn {:.4}, PyTorch {torch_loss})",
                 r.batch_size,
                 r.burn_median(),
-                r.torch_median(),
-                r.ratio_median(),
                 r.burn_loss,
-                r.torch_loss
             )?;
         }
         if !self.variants.is_empty() {

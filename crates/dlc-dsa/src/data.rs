@@ -1,5 +1,6 @@
-//! The batcher: standardises the inputs with training statistics and lays the DOP out as the network reads
-//! it, `[channels][7 stats][8 features]` (surroundings: 7 channels P…ASR; ego: 1 channel).
+//! The batcher: standardises the inputs with training statistics, lays each vehicle's DOP out as
+//! `[channels][7 stats][8 features]` (surroundings: 7 channels P…ASR; ego: 1 channel) and, per batch, unfolds
+//! it into the rows the first convolution reads (`[b·36, c·16]`, [`crate::fast`]).
 
 use crate::fast;
 use burn::tensor::{Device, Int, Tensor, TensorData};

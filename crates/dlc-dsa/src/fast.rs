@@ -5,23 +5,21 @@
 //! second `MaxPool2d(2)` reads only the 4 top-left ones. So:
 //! - the first convolution is one product of the input unfolded to one row per needed position (36 rows per
 //!   case, window by window, so pooling is a maximum over 4 consecutive rows) with the kernel as a
-//!   `[c·16, 16]` matrix. The input is data, not a learned tensor, so the batcher unfolds it on the host
-//!   ([`unfold_case`]) and no gradient flows through the unfolding;
+//!   `[c·16, 16]` matrix ([`conv1_matrix`]). The input is data, not a learned tensor, so the batcher unfolds
+//!   it on the host ([`unfold_case`]) and no gradient flows through the unfolding;
 //! - the second convolution's 5×5 kernel covers the whole 3×3 map from every position: output position
 //!   `(i, j)` reads the kernel's 3×3 sub-window at rows `2-i..5-i`, columns `2-j..5-j`, so it is one product
-//!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]),
-//!   gathered from the kernel by a burn `select`, so autodiff carries the gradient back to it.
+//!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]).
 //!
-//! The matrices are gathered from the kernels with one burn `select` each, so autodiff carries the gradient
-//! back to them. They are written for several branches side by side (block-diagonal, zeros between the
-//! blocks: one pair of products for CNN1 and CNN2 together), but the network runs each branch on its own:
-//! measured at batch 16, the zero blocks cost more than the operations they save.
-//!
-//! The result is the same function as burn's `Conv2d`/`MaxPool2d` per branch (tested against them, values
-//! and gradients) at a fraction of their cost on these tiny maps: at batch 16, burn-flex's convolutions took
-//! most of a training step.
+//! Both matrices are gathered from their kernels with one burn `select` each (along the columns of a 1-row
+//! matrix: burn-flex's fast path), so autodiff carries the gradient back to the kernels. The result is the
+//! same function as burn's `Conv2d`/`MaxPool2d` (tested against them, values and gradients) at a fraction of
+//! their cost on these tiny maps: at batch 16, burn-flex's convolutions took most of a training step.
+//! (Both branches as one block-diagonal pair of products was measured too: the zero blocks cost more than
+//! the operations they save.)
 
-use std::sync::{Mutex, OnceLock};
+use std::borrow::Cow;
+use std::sync::OnceLock;
 
 use burn::tensor::{Int, Tensor, TensorData};
 
@@ -40,12 +38,12 @@ pub const POOL1_CELLS: usize = 9;
 /// Positions of the first convolution pooling reads (3×3 windows of 2×2).
 pub const CONV1_POSITIONS: usize = POOL1_CELLS * 4;
 
-/// Offsets into a case's `[c·H·W, 0]` row (the trailing zero is padding) for each needed position of the
-/// first convolution (window by window, then row-major within the window) and each kernel entry in
-/// `Conv2d`'s weight order `[channel][kr][kc]`.
-pub fn unfold_offsets(channels: usize) -> Vec<i64> {
-    let zero = (channels * H * W) as i64;
-    let mut idx = Vec::with_capacity(CONV1_POSITIONS * channels * K1 * K1);
+/// Offsets into a case's `c·H·W` values (the offset `c·H·W` itself, one past the end, stands for the zero
+/// padding) for each needed position of the first convolution (window by window, then row-major within the
+/// window) and each kernel entry in `Conv2d`'s weight order `[channel][kr][kc]`.
+pub fn unfold_offsets(channels: usize) -> Vec<usize> {
+    let zero = channels * H * W;
+    let mut idx = Vec::with_capacity(unfolded_len(channels));
     for (r, c) in conv1_positions() {
         for ch in 0..channels {
             for kr in 0..K1 {
@@ -53,7 +51,7 @@ pub fn unfold_offsets(channels: usize) -> Vec<i64> {
                     // Padding 1: input row r - 1 + kr, column c - 1 + kc.
                     let (ir, ic) = ((r + kr).checked_sub(1), (c + kc).checked_sub(1));
                     idx.push(match (ir, ic) {
-                        (Some(ir), Some(ic)) if ir < H && ic < W => (ch * H * W + ir * W + ic) as i64,
+                        (Some(ir), Some(ic)) if ir < H && ic < W => ch * H * W + ir * W + ic,
                         _ => zero,
                     });
                 }
@@ -68,14 +66,17 @@ fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
     (0..3).flat_map(|pr| (0..3).flat_map(move |pc| (0..4).map(move |k| (2 * pr + k / 2, 2 * pc + k % 2))))
 }
 
-/// [`unfold_offsets`] of the surroundings (7 channels) and the ego (1), computed once.
-fn cached_offsets(channels: usize) -> Option<&'static [i64]> {
-    static SURROUND: OnceLock<Vec<i64>> = OnceLock::new();
-    static EGO: OnceLock<Vec<i64>> = OnceLock::new();
-    match channels {
-        7 => Some(SURROUND.get_or_init(|| unfold_offsets(7))),
-        1 => Some(EGO.get_or_init(|| unfold_offsets(1))),
-        _ => None,
+/// `make(n)`, computed once for the two sizes the network has (`known`: the surroundings' and the ego's
+/// branch) and on the spot for any other.
+fn once<T: Clone>(
+    n: usize,
+    known: [usize; 2],
+    cells: &'static [OnceLock<Vec<T>>; 2],
+    make: fn(usize) -> Vec<T>,
+) -> Cow<'static, [T]> {
+    match known.iter().position(|&k| k == n) {
+        Some(i) => Cow::Borrowed(cells[i].get_or_init(|| make(n))),
+        None => Cow::Owned(make(n)),
     }
 }
 
@@ -86,18 +87,12 @@ pub fn unfolded_len(channels: usize) -> usize {
 
 /// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
 pub fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
-    let fresh;
-    let offsets = match cached_offsets(channels) {
-        Some(o) => o,
-        None => {
-            fresh = unfold_offsets(channels);
-            &fresh
-        }
-    };
-    out.extend(offsets.iter().map(|&o| case.get(o as usize).copied().unwrap_or(0.0)));
+    static CELLS: [OnceLock<Vec<usize>>; 2] = [OnceLock::new(), OnceLock::new()];
+    let offsets = once(channels, [7, 1], &CELLS, unfold_offsets);
+    out.extend(offsets.iter().map(|&o| case.get(o).copied().unwrap_or(0.0)));
 }
 
-/// Cases `[n][channels][7][8]` of one branch → their unfolded rows `[n·36][channels·16]`.
+/// Cases `[n][channels][7][8]` → their unfolded rows `[n·36][channels·16]`.
 pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
     let per_case = channels * H * W;
     let mut out = Vec::with_capacity(cases.len() / per_case.max(1) * unfolded_len(channels));
@@ -107,52 +102,26 @@ pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
     out
 }
 
-/// Offsets of the block-diagonal first matrix `[Σ c·16, 16·k]` into the branches' first kernels
-/// (`[16][c][4][4]` each) flattened one after another, then one zero: row (branch, `[channel][kr][kc]`),
-/// column (branch, out channel); entries between blocks read the zero.
-pub fn conv1_offsets(channels: &[usize]) -> Vec<i32> {
-    let widths: Vec<usize> = channels.iter().map(|c| c * K1 * K1).collect();
-    let zero: usize = widths.iter().map(|w| w * CONV1_OUT).sum();
-    let mut idx = Vec::with_capacity(widths.iter().sum::<usize>() * CONV1_OUT * channels.len());
-    let mut base = 0;
-    for (k, &w) in widths.iter().enumerate() {
-        for r in 0..w {
-            for kk in 0..channels.len() {
-                for o in 0..CONV1_OUT {
-                    idx.push(if kk == k { base + o * w + r } else { zero } as i32);
-                }
-            }
-        }
-        base += w * CONV1_OUT;
-    }
-    idx
+/// Offsets into the first kernel (flattened `[16][channels][4][4]`) of each entry of the `[channels·16, 16]`
+/// matrix: row `[channel][kr][kc]`, column out channel.
+fn conv1_offsets(channels: usize) -> Vec<i32> {
+    let w = channels * K1 * K1;
+    (0..w).flat_map(|r| (0..CONV1_OUT).map(move |o| (o * w + r) as i32)).collect()
 }
 
-/// Offsets of the block-diagonal second matrix `[9·16·k, 4·Σ out]` into the branches' second kernels
-/// (`[out][16][5][5]` each) flattened one after another, then one zero: row (pooled cell `(pr, pc)`
-/// row-major, branch, channel), column (output position `(i, j)` of the 4 that pooling reads, row-major,
-/// branch, out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry `(pr − i + 2, pc − j + 2)`
-/// (padding 2), always within the 5×5 kernel here.
-pub fn conv2_offsets(outs: &[usize]) -> Vec<i32> {
-    let sizes: Vec<usize> = outs.iter().map(|o| o * CONV1_OUT * K2 * K2).collect();
-    let bases: Vec<usize> = sizes.iter().scan(0, |acc, s| Some(std::mem::replace(acc, *acc + s))).collect();
-    let zero: usize = sizes.iter().sum();
-    let mut idx = Vec::with_capacity(POOL1_CELLS * CONV1_OUT * outs.len() * 4 * outs.iter().sum::<usize>());
+/// Offsets into the second kernel (flattened `[out][16][5][5]`) of each entry of the `[9·16, 4·out]` matrix:
+/// row (pooled cell `(pr, pc)` row-major, channel), column (output position `(i, j)` of the 4 that pooling
+/// reads, row-major, out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry
+/// `(pr − i + 2, pc − j + 2)` (padding 2), always within the 5×5 kernel here.
+fn conv2_offsets(out: usize) -> Vec<i32> {
+    let mut idx = Vec::with_capacity(POOL1_CELLS * CONV1_OUT * 4 * out);
     for cell in 0..POOL1_CELLS {
         let (pr, pc) = (cell / 3, cell % 3);
-        for (k, &base) in bases.iter().enumerate() {
-            for ch in 0..CONV1_OUT {
-                for q in 0..4 {
-                    let (kr, kc) = (pr + 2 - q / 2, pc + 2 - q % 2);
-                    for (kk, &out) in outs.iter().enumerate() {
-                        for o in 0..out {
-                            idx.push(if kk == k {
-                                base + ((o * CONV1_OUT + ch) * K2 + kr) * K2 + kc
-                            } else {
-                                zero
-                            } as i32);
-                        }
-                    }
+        for ch in 0..CONV1_OUT {
+            for q in 0..4 {
+                let (kr, kc) = (pr + 2 - q / 2, pc + 2 - q % 2);
+                for o in 0..out {
+                    idx.push((((o * CONV1_OUT + ch) * K2 + kr) * K2 + kc) as i32);
                 }
             }
         }
@@ -160,60 +129,31 @@ pub fn conv2_offsets(outs: &[usize]) -> Vec<i32> {
     idx
 }
 
-/// `offsets(key)`, computed once per key (the variants' few branch layouts).
-fn cached(
-    table: &Mutex<Vec<(Vec<usize>, Vec<i32>)>>,
-    key: &[usize],
-    offsets: fn(&[usize]) -> Vec<i32>,
-) -> Vec<i32> {
-    if let Ok(mut t) = table.lock() {
-        if let Some((_, v)) = t.iter().find(|(k, _)| k == key) {
-            return v.clone();
-        }
-        let v = offsets(key);
-        t.push((key.to_vec(), v.clone()));
-        return v;
-    }
-    offsets(key)
-}
-
-/// The kernels flattened one after another and one zero, gathered into a `[rows, cols]` matrix at
-/// `offsets`: one burn `select` (along columns of a 1-row matrix: burn-flex's fast path), so autodiff
-/// carries the gradient back to every kernel.
-fn gather_matrix(kernels: Vec<Tensor<4>>, offsets: Vec<i32>, rows: usize, cols: usize) -> Tensor<2> {
-    let device = match kernels.first() {
-        Some(k) => k.device(),
-        None => return Tensor::zeros([rows, cols], &Default::default()),
-    };
-    let mut flat: Vec<Tensor<2>> = kernels
-        .into_iter()
-        .map(|k| {
-            let n = k.dims().iter().product();
-            k.reshape([1, n])
-        })
-        .collect();
-    flat.push(Tensor::zeros([1, 1], &device));
-    let n = offsets.len();
+/// The kernel's entries at `offsets` as a `[rows, cols]` matrix: one burn `select`.
+fn gather(kernel: Tensor<4>, offsets: Cow<'_, [i32]>, rows: usize, cols: usize) -> Tensor<2> {
+    let device = kernel.device();
+    let n: usize = kernel.dims().iter().product();
+    let offsets = offsets.into_owned();
+    let len = offsets.len();
     // i32: burn-flex's integer type (other integer data would be converted element by element).
-    let idx = Tensor::<1, Int>::from_data(TensorData::new(offsets, [n]), &device);
-    Tensor::cat(flat, 1).select(1, idx).reshape([rows, cols])
+    let idx = Tensor::<1, Int>::from_data(TensorData::new(offsets, [len]), &device);
+    kernel.reshape([1, n]).select(1, idx).reshape([rows, cols])
 }
 
-/// The first kernels `[16, c, 4, 4]` of the branches as the block-diagonal `[Σ c·16, 16·k]` matrix.
-pub fn conv1_matrix(kernels: Vec<Tensor<4>>) -> Tensor<2> {
-    static TABLE: Mutex<Vec<(Vec<usize>, Vec<i32>)>> = Mutex::new(Vec::new());
-    let channels: Vec<usize> = kernels.iter().map(|k| k.dims()[1]).collect();
-    let rows = channels.iter().sum::<usize>() * K1 * K1;
-    let offsets = cached(&TABLE, &channels, conv1_offsets);
-    gather_matrix(kernels, offsets, rows, CONV1_OUT * channels.len())
+/// The first kernel `[16, c, 4, 4]` as the `[c·16, 16]` matrix the unfolded rows multiply.
+pub fn conv1_matrix(kernel: Tensor<4>) -> Tensor<2> {
+    static CELLS: [OnceLock<Vec<i32>>; 2] = [OnceLock::new(), OnceLock::new()];
+    let channels = kernel.dims()[1];
+    let offsets = once(channels, [7, 1], &CELLS, conv1_offsets);
+    gather(kernel, offsets, channels * K1 * K1, CONV1_OUT)
 }
 
-/// The second kernels `[out, 16, 5, 5]` of the branches as the block-diagonal `[9·16·k, 4·Σ out]` matrix.
-pub fn conv2_matrix(kernels: Vec<Tensor<4>>) -> Tensor<2> {
-    static TABLE: Mutex<Vec<(Vec<usize>, Vec<i32>)>> = Mutex::new(Vec::new());
-    let outs: Vec<usize> = kernels.iter().map(|k| k.dims()[0]).collect();
-    let offsets = cached(&TABLE, &outs, conv2_offsets);
-    gather_matrix(kernels, offsets, POOL1_CELLS * CONV1_OUT * outs.len(), 4 * outs.iter().sum::<usize>())
+/// The second kernel `[out, 16, 5, 5]` as the `[9·16, 4·out]` matrix the pooled map multiplies.
+pub fn conv2_matrix(kernel: Tensor<4>) -> Tensor<2> {
+    static CELLS: [OnceLock<Vec<i32>>; 2] = [OnceLock::new(), OnceLock::new()];
+    let out = kernel.dims()[0];
+    let offsets = once(out, [32, 8], &CELLS, conv2_offsets);
+    gather(kernel, offsets, POOL1_CELLS * CONV1_OUT, 4 * out)
 }
 
 #[cfg(test)]
@@ -242,9 +182,9 @@ mod tests {
                         let got = idx[p * row + ch * 16 + kr * 4 + kc];
                         let (ir, ic) = (r as i64 - 1 + kr as i64, c as i64 - 1 + kc as i64);
                         let want = if (0..H as i64).contains(&ir) && (0..W as i64).contains(&ic) {
-                            ch as i64 * 56 + ir * 8 + ic
+                            ch * 56 + ir as usize * 8 + ic as usize
                         } else {
-                            (ch_n * 56) as i64
+                            ch_n * 56
                         };
                         assert_eq!(got, want, "position ({r},{c}) channel {ch} kernel ({kr},{kc})");
                     }
@@ -260,7 +200,7 @@ mod tests {
         assert_eq!(rows.len(), unfolded_len(2));
         let idx = unfold_offsets(2);
         for (v, &o) in rows.iter().zip(&idx) {
-            assert_eq!(*v, if o == 112 { 0.0 } else { case[o as usize] });
+            assert_eq!(*v, if o == 112 { 0.0 } else { case[o] });
         }
         // Position (0, 0), channel 0: kernel row 0 and column 0 are padding, (1, 1) reads input (0, 0).
         assert_eq!(&rows[..6], &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
@@ -271,57 +211,42 @@ mod tests {
     }
 
     #[test]
-    fn the_block_matrices_hold_each_kernel_entry_once_and_zeros_between_branches() {
-        use burn::tensor::{Device, TensorData};
+    fn the_matrices_hold_the_kernel_entry_each_product_needs() {
+        use burn::tensor::Device;
         let device = Device::flex();
-        let kernel = |shape: [usize; 4], from: f32| {
-            let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| from + i as f32).collect();
+        let kernel = |shape: [usize; 4]| {
+            let v: Vec<f32> = (0..shape.iter().product::<usize>()).map(|i| 1.0 + i as f32).collect();
             (v.clone(), Tensor::<4>::from_data(TensorData::new(v, shape), &device))
         };
-        // Second kernels of two branches, out 3 and 2, values 1.. and 1001..
-        let ((wa, ka), (wb, kb)) = (kernel([3, 16, 5, 5], 1.0), kernel([2, 16, 5, 5], 1001.0));
-        let m = conv2_matrix(vec![ka, kb]);
-        assert_eq!(m.dims(), [9 * 32, 4 * 5]);
-        let m = m.into_data().try_to_vec::<f32>().unwrap_or_default();
-        for cell in 0..POOL1_CELLS {
-            let (pr, pc) = (cell / 3, cell % 3);
-            for (k, w) in [(0, &wa), (1, &wb)] {
+        let values = |t: Tensor<2>| t.into_data().try_to_vec::<f32>().unwrap_or_default();
+        // Second kernel, out 3 (a size computed on the spot) and 8 (cached): entry (cell, ch) × (q, o).
+        for out in [3, 8] {
+            let (w, k) = kernel([out, 16, 5, 5]);
+            let m = conv2_matrix(k);
+            assert_eq!(m.dims(), [9 * 16, 4 * out]);
+            let m = values(m);
+            for cell in 0..POOL1_CELLS {
+                let (pr, pc) = (cell / 3, cell % 3);
                 for c in 0..CONV1_OUT {
-                    let row = (cell * 2 + k) * CONV1_OUT + c;
                     for q in 0..4 {
                         let (i, j) = (q / 2, q % 2);
-                        for kk in 0..2 {
-                            for o in 0..[3, 2][kk] {
-                                let col = q * 5 + [0, 3][kk] + o;
-                                // Output (i, j) meets cell (pr, pc) at kernel entry (pr - i + 2, pc - j + 2).
-                                let want = if kk == k {
-                                    w[((o * CONV1_OUT + c) * K2 + pr + 2 - i) * K2 + pc + 2 - j]
-                                } else {
-                                    0.0
-                                };
-                                assert_eq!(
-                                    m[row * 20 + col],
-                                    want,
-                                    "cell {cell} branch {k} ch {c} q {q} col {col}"
-                                );
-                            }
+                        for o in 0..out {
+                            // Output (i, j) meets cell (pr, pc) at kernel entry (pr - i + 2, pc - j + 2).
+                            let want = w[((o * CONV1_OUT + c) * K2 + pr + 2 - i) * K2 + pc + 2 - j];
+                            let got = m[(cell * CONV1_OUT + c) * 4 * out + q * out + o];
+                            assert_eq!(got, want, "out {out} cell {cell} ch {c} q {q} o {o}");
                         }
                     }
                 }
             }
         }
-        // First kernels of a 2- and a 1-channel branch: [32 + 16 rows, 32 columns], blocks on the diagonal.
-        let ((wa, ka), (wb, kb)) = (kernel([16, 2, 4, 4], 1.0), kernel([16, 1, 4, 4], 1001.0));
-        let m = conv1_matrix(vec![ka, kb]).into_data().try_to_vec::<f32>().unwrap_or_default();
-        assert_eq!(m.len(), 48 * 32);
-        for r in 0..48 {
-            for col in 0..32 {
-                let want = match (r < 32, col < 16) {
-                    (true, true) => wa[col * 32 + r],
-                    (false, false) => wb[(col - 16) * 16 + r - 32],
-                    _ => 0.0,
-                };
-                assert_eq!(m[r * 32 + col], want, "row {r} col {col}");
+        // First kernel of 2 channels: the [2·16, 16] matrix is the kernel [16, 32] transposed.
+        let (w, k) = kernel([16, 2, 4, 4]);
+        let m = values(conv1_matrix(k));
+        assert_eq!(m.len(), 32 * 16);
+        for r in 0..32 {
+            for o in 0..16 {
+                assert_eq!(m[r * 16 + o], w[o * 32 + r], "row {r} col {o}");
             }
         }
     }

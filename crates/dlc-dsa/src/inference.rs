@@ -15,71 +15,58 @@ use crate::model::DsaNet;
 /// each of the models it fits side by side); a larger split builds each batch when it is scored.
 pub const PREBUILT_MAX_CASES: usize = 20_000;
 
-/// A split for the repeated scoring during training, with its labels: as inference batches of `chunk` cases
-/// built once on one device (up to [`PREBUILT_MAX_CASES`] cases), or, for a larger split, its cases kept
-/// compact and each batch built when it is scored.
+/// A split for the repeated scoring during training: as inference batches of `chunk` cases built once on
+/// one device (up to [`PREBUILT_MAX_CASES`] cases), or, for a larger split, each batch built when it is
+/// scored ([`predict_proba`]).
 #[derive(Debug, Clone)]
-pub struct EvalSet {
-    batches: Batches,
-    labels: Vec<u8>,
+pub struct EvalSet<'a> {
+    p: &'a Prepared,
+    chunk: usize,
+    device: Device,
+    built: Option<Vec<Batch>>,
 }
 
-#[derive(Debug, Clone)]
-enum Batches {
-    Built(Vec<Batch>),
-    Lazy { p: Prepared, chunk: usize, surround: bool, ego: bool, device: Device },
-}
-
-impl EvalSet {
+impl<'a> EvalSet<'a> {
     /// The cases of `p` in order, `chunk` at a time, with only the branches `net` reads.
-    pub fn new(net: &DsaNet, p: &Prepared, chunk: usize, device: &Device) -> EvalSet {
+    pub fn new(net: &DsaNet, p: &'a Prepared, chunk: usize, device: &Device) -> EvalSet<'a> {
         Self::with_limit(net, p, chunk, device, PREBUILT_MAX_CASES)
     }
 
     /// [`EvalSet::new`] with the batches built once only up to `max_prebuilt` cases.
     pub fn with_limit(
         net: &DsaNet,
-        p: &Prepared,
+        p: &'a Prepared,
         chunk: usize,
         device: &Device,
         max_prebuilt: usize,
-    ) -> EvalSet {
-        let (s, e) = (net.has_surround(), net.has_ego());
+    ) -> EvalSet<'a> {
         let chunk = chunk.max(1);
-        let batches = if p.len() <= max_prebuilt {
+        let built = (p.len() <= max_prebuilt).then(|| {
+            let (s, e) = (net.has_surround(), net.has_ego());
             let all: Vec<usize> = (0..p.len()).collect();
-            Batches::Built(all.chunks(chunk).map(|idx| batch(p, idx, s, e, device)).collect())
-        } else {
-            Batches::Lazy { p: p.clone(), chunk, surround: s, ego: e, device: device.clone() }
-        };
-        EvalSet { batches, labels: p.labels.clone() }
+            all.chunks(chunk).map(|idx| batch(p, idx, s, e, device)).collect()
+        });
+        EvalSet { p, chunk, device: device.clone(), built }
     }
 
     /// Number of cases.
     pub fn len(&self) -> usize {
-        self.labels.len()
+        self.p.len()
     }
 
     /// True without cases.
     pub fn is_empty(&self) -> bool {
-        self.labels.is_empty()
+        self.p.is_empty()
     }
 
     /// Probabilities `[keep, left, right]` for every case, in order.
     pub fn predict_proba(&self, net: &DsaNet) -> Result<Vec<[f32; N_CLASSES]>> {
+        let Some(batches) = &self.built else {
+            return predict_proba(net, self.p, self.chunk, &self.device);
+        };
         let mut out = Vec::with_capacity(self.len());
-        match &self.batches {
-            Batches::Built(batches) => {
-                for b in batches {
-                    push_proba(net, b, &mut out)?;
-                }
-            }
-            Batches::Lazy { p, chunk, surround, ego, device } => {
-                let all: Vec<usize> = (0..p.len()).collect();
-                for idx in all.chunks(*chunk) {
-                    push_proba(net, &batch(p, idx, *surround, *ego, device), &mut out)?;
-                }
-            }
+        for b in batches {
+            push_proba(net, b, &mut out)?;
         }
         Ok(out)
     }
@@ -87,7 +74,7 @@ impl EvalSet {
     /// Confusion-based metrics of `net` (argmax predictions against the labels).
     pub fn metrics(&self, net: &DsaNet) -> Result<Metrics> {
         let pred: Vec<u8> = self.predict_proba(net)?.iter().map(argmax3).collect();
-        Metrics::from_labels(&self.labels, &pred).map_err(|e| ModelError::Fit {
+        Metrics::from_labels(&self.p.labels, &pred).map_err(|e| ModelError::Fit {
             model: crate::KIND.into(),
             message: format!("validation metrics: {e}"),
         })
@@ -99,7 +86,7 @@ impl EvalSet {
             return Ok(0.0);
         }
         let probs = self.predict_proba(net)?;
-        let ok = probs.iter().zip(&self.labels).filter(|(q, l)| argmax3(q) == **l).count();
+        let ok = probs.iter().zip(&self.p.labels).filter(|(q, l)| argmax3(q) == **l).count();
         Ok(ok as f64 / self.len() as f64)
     }
 }
@@ -153,13 +140,13 @@ mod tests {
         // 103 cases in chunks of 10: the last, short chunk must be scored too.
         let set = EvalSet::new(&net, &p, 10, &device);
         assert_eq!(set.len(), 103);
-        assert!(matches!(set.batches, Batches::Built(_)));
+        assert!(set.built.is_some());
         // Same chunks, same tensors: bit-identical probabilities, prebuilt or built when scored.
         let lazy = predict_proba(&net, &p, 10, &device).unwrap();
         assert_eq!(lazy.len(), 103);
         assert_eq!(set.predict_proba(&net).unwrap(), lazy);
         let large = EvalSet::with_limit(&net, &p, 10, &device, 102);
-        assert!(matches!(large.batches, Batches::Lazy { .. }));
+        assert!(large.built.is_none());
         assert_eq!(large.predict_proba(&net).unwrap(), lazy);
         let pred: Vec<u8> = lazy.iter().map(argmax3).collect();
         let want = Metrics::from_labels(&p.labels, &pred).unwrap();

@@ -106,7 +106,7 @@ impl DsaNet {
         let mut parts = vec![b.factors.clone()];
         for (br, cols) in [(&self.surround, &b.surround), (&self.ego, &b.ego)] {
             if let (Some(br), Some(cols)) = (br, cols) {
-                parts.push(branch_features(&[br], cols.clone(), b.len));
+                parts.push(branch_features(br, cols.clone(), b.len));
             }
         }
         self.classify(Tensor::cat(parts, 1))
@@ -256,35 +256,22 @@ impl DsaNet {
     }
 }
 
-/// The outputs of `branches`, `[b, Σ out]`, from their unfolded inputs `cols` (`[b·36, Σ c·16]`, the
-/// branches' rows side by side): one product per convolution with the (block-diagonal, for several branches)
-/// kernel matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling (they commute).
-/// [`DsaNet::forward`] calls it one branch at a time (faster at batch 16 than the block form).
-fn branch_features(branches: &[&Branch], cols: Tensor<2>, b: usize) -> Tensor<2> {
-    let k = branches.len();
-    let device = cols.device();
-    let w1 = fast::conv1_matrix(branches.iter().map(|br| br.conv1.weight.val()).collect());
-    let b1 = cat_biases(branches.iter().map(|br| &br.conv1).collect(), &device);
-    let c1 = fast::CONV1_OUT * k;
-    let y = cols.matmul(w1) + b1.reshape([1, c1]);
-    let y = relu(y.reshape([b, fast::POOL1_CELLS, 4, c1]).max_dim(2)).reshape([b, fast::POOL1_CELLS * c1]);
-    let out: usize = branches.iter().map(|br| br.conv2.weight.dims()[0]).sum();
-    let w2 = fast::conv2_matrix(branches.iter().map(|br| br.conv2.weight.val()).collect());
-    let b2 = cat_biases(branches.iter().map(|br| &br.conv2).collect(), &device);
-    let z = y.matmul(w2).reshape([b, 4, out]) + b2.reshape([1, 1, out]);
+/// The branch's output `[b, out]` from its unfolded input `cols` (`[b·36, c·16]`): one product per
+/// convolution with the kernel matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling
+/// (they commute, and a per-channel bias commutes with the maximum too).
+fn branch_features(br: &Branch, cols: Tensor<2>, b: usize) -> Tensor<2> {
+    let mut y = cols.matmul(fast::conv1_matrix(br.conv1.weight.val()));
+    if let Some(bias) = &br.conv1.bias {
+        y = y + bias.val().reshape([1, fast::CONV1_OUT]);
+    }
+    let y = relu(y.reshape([b, fast::POOL1_CELLS, 4, fast::CONV1_OUT]).max_dim(2))
+        .reshape([b, fast::POOL1_CELLS * fast::CONV1_OUT]);
+    let out = br.conv2.weight.dims()[0];
+    let mut z = y.matmul(fast::conv2_matrix(br.conv2.weight.val())).reshape([b, 4, out]);
+    if let Some(bias) = &br.conv2.bias {
+        z = z + bias.val().reshape([1, 1, out]);
+    }
     relu(z.max_dim(1)).reshape([b, out])
-}
-
-/// The convolutions' biases one after another (zeros for a convolution without one).
-fn cat_biases(convs: Vec<&Conv2d>, device: &Device) -> Tensor<1> {
-    let parts = convs
-        .into_iter()
-        .map(|c| match &c.bias {
-            Some(b) => b.val(),
-            None => Tensor::zeros([c.weight.dims()[0]], device),
-        })
-        .collect();
-    Tensor::cat(parts, 0)
 }
 
 #[cfg(test)]
@@ -298,9 +285,9 @@ mod tests {
 
     fn assert_close(what: &str, a: Vec<f32>, b: Vec<f32>) {
         assert_eq!(a.len(), b.len(), "{what}");
-        let scale = b.iter().fold(1e-3f32, |m, v| m.max(v.abs()));
+        let scale = b.iter().fold(1.0f32, |m, v| m.max(v.abs()));
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
-            assert!((x - y).abs() <= 1e-5 * scale.max(1.0) * 10.0, "{what}[{i}]: fast {x} vs conv {y}");
+            assert!((x - y).abs() <= 1e-4 * scale, "{what}[{i}]: fast {x} vs conv {y}");
         }
     }
 

@@ -66,6 +66,14 @@ pub fn balanced_class_weights(labels: &[u8]) -> [f32; N_CLASSES] {
     counts.map(|c| if c == 0 { 1.0 } else { (n as f64 / (present * c) as f64) as f32 })
 }
 
+/// `f()`, its wall time added to `total`.
+fn timed<T>(total: &mut std::time::Duration, f: impl FnOnce() -> T) -> T {
+    let start = Instant::now();
+    let out = f();
+    *total += start.elapsed();
+    out
+}
+
 /// What training produced: the selected network and its report.
 #[derive(Debug)]
 pub struct Trained {
@@ -153,9 +161,7 @@ pub fn train(
             if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
-                let t1 = Instant::now();
-                let acc = t.accuracy(&net.valid())?;
-                scoring += t1.elapsed();
+                let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
                 if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     best = Some((acc, net.clone(), epoch, Some(step)));
                 }
@@ -163,20 +169,16 @@ pub fn train(
             if let (Some(t), true) = (&test_set, shadow_test.is_some())
                 && step.is_multiple_of(cfg.eval_every_steps)
             {
-                let t1 = Instant::now();
-                let acc = t.accuracy(&net.valid())?;
-                scoring += t1.elapsed();
+                let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
                 if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
                     shadow = Some((acc, net.clone(), epoch, Some(step)));
                 }
             }
         }
-        let t1 = Instant::now();
         let valid_metrics = match &valid_set {
-            Some(v) => Some(v.metrics(&net.valid())?),
+            Some(v) => Some(timed(&mut scoring, || v.metrics(&net.valid()))?),
             None => None,
         };
-        scoring += t1.elapsed();
         let valid_accuracy = valid_metrics.as_ref().map(|m| m.accuracy);
         if let (Selection::BestValidation, Some(m)) = (selection, &valid_metrics)
             && best_valid.offer(m)

@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 use dlc_core::Check;
 use dlc_core::tables::{CASES, FEATURES};
 use dlc_models::{
-    EpochStats, FitData, Model, ModelInput, ModelSummary, PredictionSet, PredictionsInfo, Selection,
-    SplitSide, SplitSummary, TRAIN_SUMMARY, TRAIN_SUMMARY_VERSION, TrainSummary, accuracy, oversample_lc,
-    read_splits, recall_per_class, split, split_indices, write_predictions, write_training_outputs,
+    EpochStats, FitData, FitReport, Model, ModelInput, ModelSummary, PredictionSet, PredictionsInfo,
+    Selection, SplitSide, SplitSummary, TRAIN_SUMMARY, TRAIN_SUMMARY_VERSION, TrainSummary, accuracy,
+    oversample_lc, read_splits, recall_per_class, split, split_indices, write_predictions,
+    write_training_outputs,
 };
 use dlc_store::lineage::{self, Freshness, StageInputs};
 use dlc_store::{Store, generations};
@@ -119,7 +120,7 @@ fn summarise(
     model: &dyn Model,
     probs: &[[f32; 3]],
     input: &ModelInput,
-    seconds: f64,
+    (seconds, scoring_seconds): (f64, f64),
     cfg: Option<&TrainConfig>,
 ) -> ModelSummary {
     let selection = model.fit_report().map(|r| r.selection).unwrap_or(Selection::LastEpoch);
@@ -134,12 +135,7 @@ fn summarise(
         test_accuracy: accuracy(probs, &input.label),
         test_recall: recall_per_class(probs, &input.label),
         seconds,
-        // Scoring is part of the fit it was timed in; a companion's fit time is its model's.
-        scoring_seconds: if seconds > 0.0 {
-            model.fit_report().map_or(0.0, |r| r.curves.iter().map(|e| e.scoring_seconds).sum())
-        } else {
-            0.0
-        },
+        scoring_seconds,
     }
 }
 
@@ -201,7 +197,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     let mut all_probs = Vec::new();
     for f in fitted {
         f.model.save(&model_root.join(&f.dir)).map_err(|e| TrainError::from(e).in_model(&f.dir))?;
-        let row = summarise(&f.name, &f.dir, f.model.as_ref(), &f.probs, &test_in, f.seconds, Some(cfg));
+        let row = summarise(&f.name, &f.dir, f.model.as_ref(), &f.probs, &test_in, f.times, Some(cfg));
         all_probs.push((f.name, row.selection, f.probs));
         rows.push(row);
     }
@@ -243,8 +239,14 @@ struct Fitted {
     name: String,
     dir: String,
     model: Box<dyn Model>,
-    seconds: f64,
+    /// Wall seconds of the fit and of the scoring inside it (a companion: 0, its fit is its model's).
+    times: (f64, f64),
     probs: Vec<[f32; 3]>,
+}
+
+/// Wall seconds of a fit and of the scoring inside it.
+fn fit_times(r: &FitReport) -> (f64, f64) {
+    (r.seconds, r.curves.iter().map(|e| e.scoring_seconds).sum())
 }
 
 /// Fits model `name` and predicts the test side with it (and with its `max_test_over_steps` companion, if
@@ -259,14 +261,13 @@ fn fit_one(name: &str, cfg: &TrainConfig, data: FitData<'_>, progress: &dyn Prog
     let report = report.map_err(|e| TrainError::from(e).in_model(name))?;
     let test = data.test.ok_or_else(|| TrainError::Data("no test side".into()))?;
     let companion = model.max_test_companion();
-    let mut fitted: Vec<(String, Box<dyn Model>, f64)> = vec![(name.to_string(), model, report.seconds)];
-    if let Some(c) = companion {
-        fitted.push((companion_dir_name(name), c, 0.0));
-    }
-    let mut out = Vec::new();
-    for (dir, model, seconds) in fitted {
+    let predicted = |dir: String, model: Box<dyn Model>, times| -> Result<Fitted> {
         let probs = model.predict_proba(test).map_err(|e| TrainError::from(e).in_model(&dir))?;
-        out.push(Fitted { name: name.to_string(), dir, model, seconds, probs });
+        Ok(Fitted { name: name.to_string(), dir, model, times, probs })
+    };
+    let mut out = vec![predicted(name.to_string(), model, fit_times(&report))?];
+    if let Some(c) = companion {
+        out.push(predicted(companion_dir_name(name), c, (0.0, 0.0))?);
     }
     Ok(out)
 }
@@ -337,8 +338,8 @@ pub fn evaluate(
         progress.model_started(&name, None);
         let model = registry::load_model(d).map_err(|e| TrainError::from(e).in_model(&dir))?;
         let probs = model.predict_proba(&sub).map_err(|e| TrainError::from(e).in_model(&dir))?;
-        let seconds = model.fit_report().map(|r| r.seconds).unwrap_or(0.0);
-        let row = summarise(&name, &dir, model.as_ref(), &probs, &sub, seconds, None);
+        let times = model.fit_report().map_or((0.0, 0.0), fit_times);
+        let row = summarise(&name, &dir, model.as_ref(), &probs, &sub, times, None);
         all.push((name.clone(), row.selection, probs));
         rows.push(row);
         progress.model_finished(&name);
