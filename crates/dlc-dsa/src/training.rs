@@ -6,13 +6,14 @@ use std::time::Instant;
 
 use burn::module::Module;
 use burn::nn::loss::CrossEntropyLossConfig;
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::GradientsParams;
 use burn::tensor::Device;
 use dlc_core::metrics::Metrics;
 use dlc_models::{
     EpochStats, FitReport, ModelError, N_CLASSES, Result, Selection, SelectionMetric, SplitMix64,
 };
 
+use crate::adam::HostAdam;
 use crate::data::{Prepared, batch};
 use crate::inference::EvalSet;
 use crate::model::DsaNet;
@@ -103,7 +104,7 @@ pub fn train(
     let eval_device = device.clone().without_autodiff();
     let mut net = DsaNet::new(cfg.variant, cfg.seed, &device);
     let (s, e) = (net.has_surround(), net.has_ego());
-    let mut opt = AdamConfig::new().with_epsilon(cfg.adam_epsilon).init();
+    let mut opt = HostAdam::new(cfg.adam_epsilon);
     let weights = match cfg.class_weight {
         ClassWeight::None => None,
         ClassWeight::Balanced => Some(balanced_class_weights(&train.labels).to_vec()),
@@ -149,32 +150,50 @@ pub fn train(
         let mut loss_sum = 0.0;
         let mut batches = 0usize;
         let mut scoring = std::time::Duration::ZERO;
-        for idx in order.chunks(cfg.batch_size) {
-            let b = batch(train, idx, s, e, &device);
-            let logits = net.forward(&b);
-            let loss = loss_fn.forward(logits, b.targets.clone());
-            loss_sum += loss.clone().into_scalar::<f32>() as f64;
-            batches += 1;
-            let grads = GradientsParams::from_grads(loss.backward(), &net);
-            net = opt.step(cfg.learning_rate, net, grads);
-            step += 1;
-            if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
-                && step.is_multiple_of(cfg.eval_every_steps)
-            {
-                let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
-                if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
-                    best = Some((acc, net.clone(), epoch, Some(step)));
+        let chunks: Vec<&[usize]> = order.chunks(cfg.batch_size).collect();
+        // The steps run on rayon's pool, so that the next batch is assembled on another core while one
+        // trains (from outside the pool every hand-over would cost a thread wake-up); its content does not
+        // depend on which thread builds it.
+        net = rayon::scope(|_| -> Result<DsaNet> {
+            let mut net = net;
+            let mut next = chunks.first().map(|idx| batch(train, idx, s, e, &device));
+            for k in 0..chunks.len() {
+                let Some(b) = next.take() else { break };
+                let (stepped, following) = rayon::join(
+                    || {
+                        let logits = net.forward(&b);
+                        let loss = loss_fn.forward(logits, b.targets.clone());
+                        let value = loss.clone().into_scalar::<f32>();
+                        let grads = GradientsParams::from_grads(loss.backward(), &net);
+                        (value, grads)
+                    },
+                    || chunks.get(k + 1).map(|idx| batch(train, idx, s, e, &device)),
+                );
+                next = following;
+                let (value, grads) = stepped;
+                loss_sum += value as f64;
+                batches += 1;
+                net = opt.step(cfg.learning_rate, net, grads)?;
+                step += 1;
+                if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
+                    && step.is_multiple_of(cfg.eval_every_steps)
+                {
+                    let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
+                    if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
+                        best = Some((acc, net.clone(), epoch, Some(step)));
+                    }
+                }
+                if let (Some(t), true) = (&test_set, shadow_test.is_some())
+                    && step.is_multiple_of(cfg.eval_every_steps)
+                {
+                    let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
+                    if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
+                        shadow = Some((acc, net.clone(), epoch, Some(step)));
+                    }
                 }
             }
-            if let (Some(t), true) = (&test_set, shadow_test.is_some())
-                && step.is_multiple_of(cfg.eval_every_steps)
-            {
-                let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
-                if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
-                    shadow = Some((acc, net.clone(), epoch, Some(step)));
-                }
-            }
-        }
+            Ok(net)
+        })?;
         let valid_metrics = match &valid_set {
             Some(v) => Some(timed(&mut scoring, || v.metrics(&net.valid()))?),
             None => None,

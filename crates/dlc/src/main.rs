@@ -9,6 +9,12 @@ use std::process::ExitCode;
 
 use clap::Parser;
 
+/// mimalloc instead of the system allocator: a training step at batch 16 makes and drops some hundred small
+/// tensors, and glibc's malloc/free (and its returning pages to the kernel) were ~10 % of it (+11 %
+/// samples/s measured with mimalloc).
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     match commands::run(cli) {
