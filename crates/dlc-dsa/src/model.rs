@@ -264,14 +264,16 @@ fn branch_features(br: &Branch, cols: Tensor<2>, b: usize) -> Tensor<2> {
     if let Some(bias) = &br.conv1.bias {
         y = y + bias.val().reshape([1, fast::CONV1_OUT]);
     }
-    let y = relu(y.reshape([b, fast::POOL1_CELLS, 4, fast::CONV1_OUT]).max_dim(2))
+    // Pooling reads the 4 positions of a window as the innermost axis (a transposed view): burn-flex's
+    // maximum over the last axis is its fast path (over a middle axis it walks strided, twice as slow).
+    let y = relu(y.reshape([b * fast::POOL1_CELLS, 4, fast::CONV1_OUT]).swap_dims(1, 2).max_dim(2))
         .reshape([b, fast::POOL1_CELLS * fast::CONV1_OUT]);
     let out = br.conv2.weight.dims()[0];
     let mut z = y.matmul(fast::conv2_matrix(br.conv2.weight.val())).reshape([b, 4, out]);
     if let Some(bias) = &br.conv2.bias {
         z = z + bias.val().reshape([1, 1, out]);
     }
-    relu(z.max_dim(1)).reshape([b, out])
+    relu(z.swap_dims(1, 2).max_dim(2)).reshape([b, out])
 }
 
 #[cfg(test)]
