@@ -11,10 +11,11 @@
 //!   `(i, j)` reads the kernel's 3×3 sub-window at rows `2-i..5-i`, columns `2-j..5-j`, so it is one product
 //!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]).
 //!
-//! Both matrices are gathered from their kernels with one burn `select` each (along the columns of a 1-row
-//! matrix: burn-flex's fast path), so autodiff carries the gradient back to the kernels. The result is the
-//! same function as burn's `Conv2d`/`MaxPool2d` (tested against them, values and gradients) at a fraction of
-//! their cost on these tiny maps: at batch 16, burn-flex's convolutions took most of a training step.
+//! The first matrix is the kernel itself reshaped and transposed; the second is gathered from its kernel with
+//! one burn `select` (along the columns of a 1-row matrix: burn-flex's fast path); either way autodiff
+//! carries the gradient back to the kernels. The result is the same function as burn's `Conv2d`/`MaxPool2d`
+//! (tested against them, values and gradients) at a fraction of their cost on these tiny maps: at batch 16,
+//! burn-flex's convolutions took most of a training step.
 //! (Both branches as one block-diagonal pair of products was measured too: the zero blocks cost more than
 //! the operations they save.)
 
@@ -102,13 +103,6 @@ pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
     out
 }
 
-/// Offsets into the first kernel (flattened `[16][channels][4][4]`) of each entry of the `[channels·16, 16]`
-/// matrix: row `[channel][kr][kc]`, column out channel.
-fn conv1_offsets(channels: usize) -> Vec<i32> {
-    let w = channels * K1 * K1;
-    (0..w).flat_map(|r| (0..CONV1_OUT).map(move |o| (o * w + r) as i32)).collect()
-}
-
 /// Offsets into the second kernel (flattened `[out][16][5][5]`) of each entry of the `[9·16, 4·out]` matrix:
 /// row (pooled cell `(pr, pc)` row-major, channel), column (output position `(i, j)` of the 4 that pooling
 /// reads, row-major, out channel). Output `(i, j)` meets cell `(pr, pc)` at kernel entry
@@ -140,12 +134,11 @@ fn gather(kernel: Tensor<4>, offsets: Cow<'_, [i32]>, rows: usize, cols: usize) 
     kernel.reshape([1, n]).select(1, idx).reshape([rows, cols])
 }
 
-/// The first kernel `[16, c, 4, 4]` as the `[c·16, 16]` matrix the unfolded rows multiply.
+/// The first kernel `[16, c, 4, 4]` as the `[c·16, 16]` matrix the unfolded rows multiply: row
+/// `[channel][kr][kc]`, column out channel — the kernel reshaped to `[16, c·16]` and transposed.
 pub fn conv1_matrix(kernel: Tensor<4>) -> Tensor<2> {
-    static CELLS: [OnceLock<Vec<i32>>; 2] = [OnceLock::new(), OnceLock::new()];
     let channels = kernel.dims()[1];
-    let offsets = once(channels, [7, 1], &CELLS, conv1_offsets);
-    gather(kernel, offsets, channels * K1 * K1, CONV1_OUT)
+    kernel.reshape([CONV1_OUT, channels * K1 * K1]).transpose()
 }
 
 /// The second kernel `[out, 16, 5, 5]` as the `[9·16, 4·out]` matrix the pooled map multiplies.
