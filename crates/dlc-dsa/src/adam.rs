@@ -42,7 +42,9 @@ impl HostAdam {
     }
 
     /// `module` after one step with learning rate `lr` along `grads` (parameters without a gradient are
-    /// left as they are).
+    /// left as they are). An error (a gradient that does not fit its parameter) fails the step as a whole:
+    /// the parameters visited before it were already stepped, so neither the module nor this optimiser is
+    /// to be used further (training stops with the error).
     pub fn step<M: Module>(&mut self, lr: f64, module: M, grads: GradientsParams) -> Result<M> {
         let mut mapper = Mapper { adam: self, grads, lr: lr as f32, error: None };
         let module = module.map(&mut mapper);
@@ -86,7 +88,8 @@ struct Mapper<'a> {
 
 impl Mapper<'_> {
     /// The parameter's new values; `tensor` is consumed (its buffer is reused when nothing else holds it).
-    /// On an error the values come back unchanged and the error is kept for [`HostAdam::step`].
+    /// On an error the error is kept for [`HostAdam::step`], which then fails (the values returned, the
+    /// old ones where they are still at hand, are never used).
     fn updated<const D: usize>(&mut self, id: ParamId, tensor: Tensor<D>, grad: Tensor<D>) -> Tensor<D> {
         let (device, require_grad) = (tensor.device(), tensor.is_require_grad());
         let data = tensor.into_data();
@@ -104,7 +107,7 @@ impl Mapper<'_> {
                         self.adam.update(id, &mut w, &g, self.lr);
                         return restore(TensorData::new(w, shape));
                     }
-                    // Unreachable after the dtype check.
+                    // Unreachable after the dtype check; the step fails, so the zeros are never used.
                     Err(e) => {
                         self.error = Some(fail(format!("{e:?}")));
                         return Tensor::zeros(shape, &device);

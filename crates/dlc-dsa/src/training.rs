@@ -19,6 +19,9 @@ use crate::inference::EvalSet;
 use crate::model::DsaNet;
 use crate::{ClassWeight, DsaConfig};
 
+/// Batches assembled ahead of the step that trains on them.
+const PREFETCH_BATCHES: usize = 2;
+
 /// The best validation score so far under one [`SelectionMetric`]: an epoch is kept when it scores strictly
 /// higher than every earlier one (ties keep the earlier epoch); a number always beats NaN.
 #[derive(Debug, Clone, Copy)]
@@ -151,26 +154,37 @@ pub fn train(
         let mut batches = 0usize;
         let mut scoring = std::time::Duration::ZERO;
         let chunks: Vec<&[usize]> = order.chunks(cfg.batch_size).collect();
-        // The steps run on rayon's pool, so that the next batch is assembled on another core while one
-        // trains (from outside the pool every hand-over would cost a thread wake-up); its content does not
-        // depend on which thread builds it.
-        net = rayon::scope(|_| -> Result<DsaNet> {
+        // With more than one thread, a helper thread assembles the batches one step ahead (a bounded
+        // channel), so that assembly overlaps the step; a batch's content does not depend on which thread
+        // builds it. A plain thread, not a rayon job: a worker waiting in `join` for a stolen job may run
+        // another model's whole fit meanwhile (`dlc train` fits models side by side on the pool).
+        net = std::thread::scope(|sc| -> Result<DsaNet> {
             let mut net = net;
-            let mut next = chunks.first().map(|idx| batch(train, idx, s, e, &device));
-            for k in 0..chunks.len() {
-                let Some(b) = next.take() else { break };
-                let (stepped, following) = rayon::join(
-                    || {
-                        let logits = net.forward(&b);
-                        let loss = loss_fn.forward(logits, b.targets.clone());
-                        let value = loss.clone().into_scalar::<f32>();
-                        let grads = GradientsParams::from_grads(loss.backward(), &net);
-                        (value, grads)
-                    },
-                    || chunks.get(k + 1).map(|idx| batch(train, idx, s, e, &device)),
-                );
-                next = following;
-                let (value, grads) = stepped;
+            let build = |idx: &[usize]| batch(train, idx, s, e, &device);
+            let ahead = (rayon::current_num_threads() > 1).then(|| {
+                let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_BATCHES);
+                let chunks = &chunks;
+                sc.spawn(move || {
+                    for idx in chunks {
+                        if tx.send(build(idx)).is_err() {
+                            break;
+                        }
+                    }
+                });
+                rx
+            });
+            for idx in &chunks {
+                let b = match &ahead {
+                    Some(rx) => rx.recv().map_err(|_| ModelError::Fit {
+                        model: crate::KIND.into(),
+                        message: "the batch thread stopped early".into(),
+                    })?,
+                    None => build(idx),
+                };
+                let logits = net.forward(&b);
+                let loss = loss_fn.forward(logits, b.targets.clone());
+                let value = loss.clone().into_scalar::<f32>();
+                let grads = GradientsParams::from_grads(loss.backward(), &net);
                 loss_sum += value as f64;
                 batches += 1;
                 net = opt.step(cfg.learning_rate, net, grads)?;
