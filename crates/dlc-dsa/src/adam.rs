@@ -6,7 +6,7 @@
 //! small tensors that was a sixth of a training step at batch 16. [`HostAdam`] does the same arithmetic —
 //! the same f32 operations in the same order as burn 0.22's `Adam` without weight decay or AMSGrad, so the
 //! weights come out bit for bit the same (tested) — in one loop per tensor, with the moments kept in host
-//! vectors keyed by parameter id.
+//! vectors keyed by parameter id; moments that turn subnormal are set to zero (see [`normal_or_zero`]).
 
 use std::collections::HashMap;
 
@@ -54,18 +54,19 @@ impl HostAdam {
         }
     }
 
-    /// Updates `w` in place along `g`, as burn's `AdaptiveMomentum::transform` and `Adam::step` compute it.
+    /// Updates `w` in place along `g`, as burn's `AdaptiveMomentum::transform` and `Adam::step` compute it,
+    /// except that moments which fall below f32's smallest normal number are set to zero ([`normal_or_zero`]).
     fn update(&mut self, id: ParamId, w: &mut [f32], g: &[f32], lr: f32) {
         let (f1, f2) = (1.0 - BETA_1, 1.0 - BETA_2);
         let state =
             self.moments.entry(id).or_insert_with(|| Moments { time: 0, m: Vec::new(), v: Vec::new() });
         if state.time == 0 {
-            state.m = g.iter().map(|&g| g * f1).collect();
-            state.v = g.iter().map(|&g| (g * g) * f2).collect();
+            state.m = g.iter().map(|&g| normal_or_zero(g * f1)).collect();
+            state.v = g.iter().map(|&g| normal_or_zero((g * g) * f2)).collect();
         } else {
             for ((m, v), &g) in state.m.iter_mut().zip(state.v.iter_mut()).zip(g) {
-                *m = *m * BETA_1 + g * f1;
-                *v = *v * BETA_2 + (g * g) * f2;
+                *m = normal_or_zero(*m * BETA_1 + g * f1);
+                *v = normal_or_zero(*v * BETA_2 + (g * g) * f2);
             }
         }
         state.time += 1;
@@ -76,6 +77,16 @@ impl HostAdam {
             *w -= (m * factor) / (v.sqrt() + eps) * lr;
         }
     }
+}
+
+/// `x`, or zero when `x` is subnormal. A parameter whose gradient stays zero (a unit ReLU never opens) has its
+/// first moment shrink by β₁ every step and turn subnormal after ≈ 800 steps; arithmetic on subnormal floats
+/// is some hundred times slower on x86, and it made Adam's step 4× slower after the first epochs (85 → 368 µs
+/// at batch 16). The step such a moment makes, `lr · m / (√v + ε)`, is far below the weight's last bit unless
+/// the weight itself is below ≈ 1e-30, so the weights stay those of burn's `Adam` (tested over 1000 such
+/// steps); PyTorch offers the same trade as `torch.set_flush_denormal`.
+fn normal_or_zero(x: f32) -> f32 {
+    if x.is_subnormal() { 0.0 } else { x }
 }
 
 /// Walks the module's parameters, replacing each that has a gradient by its updated values.
@@ -189,6 +200,46 @@ mod tests {
             assert!(changed > moved.len() / 2, "{changed} of {} weights moved", moved.len());
             assert_eq!(host.moments.len(), ours.shapes().len());
         }
+    }
+
+    /// Zero gradients for every parameter of `net`.
+    fn zero_grads(net: &DsaNet, device: &Device) -> GradientsParams {
+        struct Zeros(GradientsParams, Device);
+        impl burn::module::ModuleVisitor for Zeros {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.register::<D>(param.id, Tensor::zeros(param.shape(), &self.1));
+            }
+        }
+        let mut z = Zeros(GradientsParams::new(), device.clone().without_autodiff());
+        net.visit(&mut z);
+        z.0
+    }
+
+    #[test]
+    fn moments_that_turn_subnormal_are_zeroed_and_the_weights_stay_burns() {
+        let device = Device::flex().autodiff();
+        let start = DsaNet::new(Variant::NoEgoDs, 8, &device);
+        let (mut ours, mut theirs) = (start.clone(), start);
+        let mut host = HostAdam::new(1e-8);
+        let mut burn_adam = AdamConfig::new().with_epsilon(1e-8).init();
+        let (mut r1, mut r2) = (SplitMix64::new(9), SplitMix64::new(9));
+        // One real step, then gradients that stay zero: the first moments shrink by β₁ each step and pass
+        // below f32's smallest normal number after ≈ 800 steps.
+        let g = grads(&ours, &mut r1, &device);
+        ours = host.step(1e-3, ours, g).unwrap();
+        let g = grads(&theirs, &mut r2, &device);
+        theirs = burn_adam.step(1e-3, theirs, g);
+        for _ in 0..1000 {
+            ours = host.step(1e-3, ours.clone(), zero_grads(&ours, &device)).unwrap();
+            theirs = burn_adam.step(1e-3, theirs.clone(), zero_grads(&theirs, &device));
+        }
+        let moments: Vec<f32> = host.moments.values().flat_map(|s| s.m.iter().chain(&s.v).copied()).collect();
+        assert!(moments.iter().all(|m| !m.is_subnormal()), "a subnormal moment was kept");
+        let zeroed = host.moments.values().flat_map(|s| &s.m).filter(|m| **m == 0.0).count();
+        assert!(zeroed > moments.len() / 4, "only {zeroed} first moments are zero after 1000 zero steps");
+        let (a, b) = (ours.weights().unwrap(), theirs.weights().unwrap());
+        let differ = a.iter().zip(&b).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+        assert_eq!(differ, 0, "{differ} of {} weights differ from burn's Adam", a.len());
     }
 
     #[test]
