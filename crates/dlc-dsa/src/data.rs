@@ -99,10 +99,7 @@ pub fn batch(p: &Prepared, idx: &[usize], surround: bool, ego: bool, device: &De
     let b = idx.len();
     let unfolded = |src: &[f32], channels: usize| -> Tensor<2> {
         let w = channels * N_STATS * N_FEATURES;
-        let mut v = Vec::with_capacity(b * fast::unfolded_len(channels));
-        for &i in idx {
-            fast::unfold_case(&src[i * w..(i + 1) * w], channels, &mut v);
-        }
+        let v = fast::unfold_cases(idx.iter().map(|&i| &src[i * w..(i + 1) * w]), channels);
         let shape = [b * fast::CONV1_POSITIONS, channels * fast::K1 * fast::K1];
         Tensor::<2>::from_data(TensorData::new(v, shape), device)
     };

@@ -6,7 +6,7 @@
 //! - the first convolution is one product of the input unfolded to one row per needed position (36 rows per
 //!   case, window by window, so pooling is a maximum over 4 consecutive rows) with the kernel as a
 //!   `[c·16, 16]` matrix ([`conv1_matrix`]). The input is data, not a learned tensor, so the batcher unfolds
-//!   it on the host ([`unfold_case`]) and no gradient flows through the unfolding;
+//!   it on the host ([`unfold_cases`]) and no gradient flows through the unfolding;
 //! - the second convolution's 5×5 kernel covers the whole 3×3 map from every position: output position
 //!   `(i, j)` reads the kernel's 3×3 sub-window at rows `2-i..5-i`, columns `2-j..5-j`, so it is one product
 //!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]).
@@ -87,17 +87,16 @@ pub fn unfolded_len(channels: usize) -> usize {
 }
 
 /// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
-pub fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
+fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     static CELLS: [OnceLock<Vec<usize>>; 2] = [OnceLock::new(), OnceLock::new()];
     let offsets = once(channels, [7, 1], &CELLS, unfold_offsets);
     out.extend(offsets.iter().map(|&o| case.get(o).copied().unwrap_or(0.0)));
 }
 
-/// Cases `[n][channels][7][8]` → their unfolded rows `[n·36][channels·16]`.
-pub fn unfold_cases(cases: &[f32], channels: usize) -> Vec<f32> {
-    let per_case = channels * H * W;
-    let mut out = Vec::with_capacity(cases.len() / per_case.max(1) * unfolded_len(channels));
-    for case in cases.chunks_exact(per_case) {
+/// Cases (each `[channels][7][8]`) → their unfolded rows `[n·36][channels·16]`, case after case.
+pub fn unfold_cases<'a>(cases: impl ExactSizeIterator<Item = &'a [f32]>, channels: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(cases.len() * unfolded_len(channels));
+    for case in cases {
         unfold_case(case, channels, &mut out);
     }
     out
@@ -189,7 +188,7 @@ mod tests {
     #[test]
     fn unfolding_a_case_reads_its_values_and_zero_padding() {
         let case: Vec<f32> = (0..2 * 56).map(|v| v as f32 + 1.0).collect();
-        let rows = unfold_cases(&case, 2);
+        let rows = unfold_cases(case.chunks_exact(112), 2);
         assert_eq!(rows.len(), unfolded_len(2));
         let idx = unfold_offsets(2);
         for (v, &o) in rows.iter().zip(&idx) {
@@ -198,9 +197,9 @@ mod tests {
         // Position (0, 0), channel 0: kernel row 0 and column 0 are padding, (1, 1) reads input (0, 0).
         assert_eq!(&rows[..6], &[0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
         // Two cases unfold to the rows of each in turn; an odd channel count is computed on the spot.
-        let two = unfold_cases(&[case.clone(), case].concat(), 2);
+        let two = unfold_cases([case.as_slice(), case.as_slice()].into_iter(), 2);
         assert_eq!(two, [rows.clone(), rows].concat());
-        assert_eq!(unfold_cases(&vec![1.0; 3 * 56], 3).len(), unfolded_len(3));
+        assert_eq!(unfold_cases([vec![1.0; 3 * 56].as_slice()].into_iter(), 3).len(), unfolded_len(3));
     }
 
     #[test]

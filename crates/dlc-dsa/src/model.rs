@@ -311,7 +311,7 @@ mod tests {
             let ego = random(&mut rng, [n, 1, 7, 8], &device);
             // The batch as the batcher lays it out: each branch's input unfolded.
             let unfolded = |x: &Tensor<4>, c: usize| {
-                let cols = fast::unfold_cases(&values(x.clone()), c);
+                let cols = fast::unfold_cases(values(x.clone()).chunks_exact(c * 56), c);
                 Tensor::<2>::from_data(TensorData::new(cols, [n * 36, c * 16]), &device)
             };
             let batch = Batch {

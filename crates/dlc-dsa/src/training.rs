@@ -189,20 +189,15 @@ pub fn train(
                 batches += 1;
                 net = opt.step(cfg.learning_rate, net, grads)?;
                 step += 1;
-                if let (Selection::MaxTestOverSteps, Some(t)) = (selection, &test_set)
+                if let Some(t) = &test_set
                     && step.is_multiple_of(cfg.eval_every_steps)
                 {
                     let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
-                    if best.as_ref().is_none_or(|(a, ..)| acc > *a) {
-                        best = Some((acc, net.clone(), epoch, Some(step)));
-                    }
-                }
-                if let (Some(t), true) = (&test_set, shadow_test.is_some())
-                    && step.is_multiple_of(cfg.eval_every_steps)
-                {
-                    let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
-                    if shadow.as_ref().is_none_or(|(a, ..)| acc > *a) {
-                        shadow = Some((acc, net.clone(), epoch, Some(step)));
+                    // Under the authors' selection the test split picks the model; otherwise it only
+                    // tracks the companion.
+                    let kept = if selection == Selection::MaxTestOverSteps { &mut best } else { &mut shadow };
+                    if kept.as_ref().is_none_or(|(a, ..)| acc > *a) {
+                        *kept = Some((acc, net.clone(), epoch, Some(step)));
                     }
                 }
             }

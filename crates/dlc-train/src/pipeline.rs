@@ -24,9 +24,8 @@ use rayon::prelude::*;
 /// Stage name of training in `stages.json`.
 pub const TRAIN_STAGE: &str = "train";
 /// Version of the train stage: bump it when the models trained from the same features and config change
-/// (a new split draw, a changed loss, a new selection, the
-/// DSA branches computed as matrix products in version 4: the same function, other float rounding), so
-/// stores trained before retrain.
+/// (a new split draw, a changed loss, a new selection; in version 4 the DSA branches computed as matrix
+/// products: the same function, other float rounding), so stores trained before retrain.
 pub const TRAIN_STAGE_VERSION: u32 = 4;
 
 /// What a caller sees of a run as it goes (progress bars, logs). Every method has an empty default.
