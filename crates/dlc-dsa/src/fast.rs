@@ -142,10 +142,15 @@ pub fn conv1_matrix(kernel: Tensor<4>) -> Tensor<2> {
 
 /// The second kernel `[out, 16, 5, 5]` as the `[9·16, 4·out]` matrix the pooled map multiplies.
 pub fn conv2_matrix(kernel: Tensor<4>) -> Tensor<2> {
-    static CELLS: [OnceLock<Vec<i32>>; 2] = [OnceLock::new(), OnceLock::new()];
     let out = kernel.dims()[0];
-    let offsets = once(out, [32, 8], &CELLS, conv2_offsets);
-    gather(kernel, offsets, POOL1_CELLS * CONV1_OUT, 4 * out)
+    gather(kernel, conv2_offsets_cached(out), POOL1_CELLS * CONV1_OUT, 4 * out)
+}
+
+/// The offsets of [`conv2_matrix`]'s entries into the flattened kernel of `out` output channels (row-major
+/// over the matrix), computed once for the network's two sizes.
+pub fn conv2_offsets_cached(out: usize) -> Cow<'static, [i32]> {
+    static CELLS: [OnceLock<Vec<i32>>; 2] = [OnceLock::new(), OnceLock::new()];
+    once(out, [32, 8], &CELLS, conv2_offsets)
 }
 
 #[cfg(test)]

@@ -11,6 +11,7 @@
 //! `model.json`'s `shapes`), written atomically.
 
 pub mod adam;
+pub mod branch_op;
 pub mod config;
 pub mod data;
 pub mod fast;

@@ -20,7 +20,6 @@ use dlc_models::{ModelError, Result, SplitMix64};
 
 use crate::Variant;
 use crate::data::Batch;
-use crate::fast;
 
 /// Traffic factors entering the classifier.
 pub const N_FACTORS: usize = dlc_models::N_FACTORS;
@@ -258,28 +257,23 @@ impl DsaNet {
 
 /// The branch's output `[b, out]` from its unfolded input `cols` (`[b·36, c·16]`): one product per
 /// convolution with the kernel matrices of [`crate::fast`], pooling as maxima over rows, ReLU after pooling
-/// (they commute, and a per-channel bias commutes with the maximum too).
+/// (they commute, and a per-channel bias commutes with the maximum too), registered as one operation
+/// ([`crate::branch_op`]).
 fn branch_features(br: &Branch, cols: Tensor<2>, b: usize) -> Tensor<2> {
-    let mut y = cols.matmul(fast::conv1_matrix(br.conv1.weight.val()));
-    if let Some(bias) = &br.conv1.bias {
-        y = y + bias.val().reshape([1, fast::CONV1_OUT]);
-    }
-    // Pooling reads the 4 positions of a window as the innermost axis (a transposed view): burn-flex's
-    // maximum over the last axis is its fast path (over a middle axis it walks strided, twice as slow).
-    let y = relu(y.reshape([b * fast::POOL1_CELLS, 4, fast::CONV1_OUT]).swap_dims(1, 2).max_dim(2))
-        .reshape([b, fast::POOL1_CELLS * fast::CONV1_OUT]);
-    let out = br.conv2.weight.dims()[0];
-    let mut z = y.matmul(fast::conv2_matrix(br.conv2.weight.val())).reshape([b, 4, out]);
-    if let Some(bias) = &br.conv2.bias {
-        z = z + bias.val().reshape([1, 1, out]);
-    }
-    relu(z.swap_dims(1, 2).max_dim(2)).reshape([b, out])
+    let bias = |c: &Conv2d| {
+        let out = c.weight.dims()[0];
+        c.bias.as_ref().map(|p| p.val()).unwrap_or_else(|| Tensor::zeros([out], &c.weight.device()))
+    };
+    let (w1, b1) = (br.conv1.weight.val(), bias(&br.conv1));
+    let (w2, b2) = (br.conv2.weight.val(), bias(&br.conv2));
+    crate::branch_op::branch(cols, w1, b1, w2, b2, b)
 }
 
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
+    use crate::fast;
 
     fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         t.into_data().try_to_vec::<f32>().unwrap()

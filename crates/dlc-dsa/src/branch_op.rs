@@ -1,0 +1,390 @@
+//! A convolutional branch as one differentiable operation (a burn backend extension with a hand-written
+//! backward pass), for training speed.
+//!
+//! [`crate::model`]'s branch is ≈ 20 tensor operations (two products, bias additions, pooling as maxima,
+//! ReLU, reshapes and the second kernel's gather, see [`crate::fast`]). At batch 16 most of their cost is not
+//! arithmetic but burn's per-operation bookkeeping: the dispatch layer and, while training, one autodiff
+//! graph node per operation (forward) and its backward step. Here the branch is registered as **one**
+//! autodiff node over its four parameters, on burn-flex (the CPU backend dlc runs on). The matrix products and
+//! the bias gradients' sums run as the same burn-flex operations on the same layouts as in the composed
+//! form; everything else — bias addition, pooling (maximum and its position, burn-flex's rule: the first
+//! NaN, else the first strict maximum), ReLU, the kernel gather and their backward steps (mask, scatter
+//! into zeros, scatter-add in index order) — is exact data movement or one f32 operation per element,
+//! done here in loops over the host buffers without the intermediate tensors and copies. So values and
+//! gradients equal the composed form's ([`composed`]) to the bit; the test below checks it on every
+//! variant. No gradient flows to the unfolded input: it is data.
+
+use std::borrow::Cow;
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::CheckpointStrategy;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::flex::FlexTensor;
+use burn::backend::ops::FloatTensorOps;
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Backend, Dispatch, ExtensionType, Flex, Shape, backend_extension};
+use burn::tensor::activation::relu;
+use burn::tensor::{Tensor, TensorData};
+
+use crate::fast::{self, CONV1_OUT, CONV1_POSITIONS, POOL1_CELLS};
+
+/// The branch's tensors: the unfolded input `[b·36, c·16]` and both kernels with their biases.
+#[derive(ExtensionType)]
+pub struct BranchInputs<B: Backend> {
+    /// Unfolded input rows (data: no gradient).
+    pub cols: FloatTensor<B>,
+    /// First kernel `[16, c, 4, 4]`.
+    pub w1: FloatTensor<B>,
+    /// First bias `[16]`.
+    pub b1: FloatTensor<B>,
+    /// Second kernel `[out, 16, 5, 5]`.
+    pub w2: FloatTensor<B>,
+    /// Second bias `[out]`.
+    pub b2: FloatTensor<B>,
+}
+
+/// The branch operation, on burn-flex with and without autodiff.
+#[backend_extension(Flex, Autodiff)]
+pub trait BranchBackend: Backend {
+    /// `[cases, out]`: the branch's features of `cases` cases.
+    fn dsa_branch(#[extension_type] inputs: BranchInputs<Self>, cases: usize) -> FloatTensor<Self>;
+}
+
+impl BranchBackend for Flex {
+    fn dsa_branch(x: BranchInputs<Self>, cases: usize) -> FloatTensor<Self> {
+        forward(x.cols, x.w1, &x.b1, x.w2, &x.b2, cases, false).0
+    }
+}
+
+impl<C: CheckpointStrategy> BranchBackend for Autodiff<Flex, C> {
+    fn dsa_branch(x: BranchInputs<Self>, cases: usize) -> FloatTensor<Self> {
+        let nodes = [x.w1.node(), x.b1.node(), x.w2.node(), x.b2.node()];
+        let (cols, w1, b1) = (x.cols.into_primitive(), x.w1.into_primitive(), x.b1.into_primitive());
+        let (w2, b2) = (x.w2.into_primitive(), x.b2.into_primitive());
+        match BranchBackward.prepare::<C>(nodes).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let (out, saved) = forward(cols, w1, &b1, w2, &b2, cases, true);
+                match saved {
+                    Some(saved) => prep.finish(saved, out),
+                    None => unreachable_saved(),
+                }
+            }
+            OpsKind::UnTracked(prep) => prep.finish(forward(cols, w1, &b1, w2, &b2, cases, false).0),
+        }
+    }
+}
+
+#[cold]
+fn unreachable_saved() -> ! {
+    unreachable!("the branch's forward pass saves its state when asked to")
+}
+
+/// The branch's features `[b, out]` of a batch of `b` cases: one operation on the tensors' device.
+pub fn branch(
+    cols: Tensor<2>,
+    w1: Tensor<4>,
+    b1: Tensor<1>,
+    w2: Tensor<4>,
+    b2: Tensor<1>,
+    b: usize,
+) -> Tensor<2> {
+    let inputs = BranchInputs {
+        cols: cols.into_dispatch(),
+        w1: w1.into_dispatch(),
+        b1: b1.into_dispatch(),
+        w2: w2.into_dispatch(),
+        b2: b2.into_dispatch(),
+    };
+    Tensor::from_dispatch(<Dispatch as BranchBackend>::dsa_branch(inputs, b))
+}
+
+/// The composed form: the same branch as ≈ 20 separate tensor operations (each an autodiff node while
+/// training). [`branch`] equals it in values and gradients to the bit.
+pub fn composed(
+    cols: Tensor<2>,
+    w1: Tensor<4>,
+    b1: Tensor<1>,
+    w2: Tensor<4>,
+    b2: Tensor<1>,
+    b: usize,
+) -> Tensor<2> {
+    let y = cols.matmul(fast::conv1_matrix(w1)) + b1.reshape([1, CONV1_OUT]);
+    // Pooling reads the 4 positions of a window as the innermost axis (a transposed view): burn-flex's
+    // maximum over the last axis is its fast path (over a middle axis it walks strided, twice as slow).
+    let y = relu(y.reshape([b * POOL1_CELLS, 4, CONV1_OUT]).swap_dims(1, 2).max_dim(2));
+    let y = y.reshape([b, POOL1_CELLS * CONV1_OUT]);
+    let out = w2.dims()[0];
+    let z = y.matmul(fast::conv2_matrix(w2)).reshape([b, 4, out]) + b2.reshape([1, 1, out]);
+    relu(z.swap_dims(1, 2).max_dim(2)).reshape([b, out])
+}
+
+/// What the backward pass reads.
+#[derive(Debug, Clone)]
+struct Saved {
+    /// The unfolded input (the first product's left side).
+    cols: FlexTensor,
+    /// First pooling: maxima `[b·9, 16]` (the first ReLU's input) and the position of each in its window.
+    pool1: Vec<f32>,
+    pool1_at: Vec<u8>,
+    /// The pooled map `[b, 144]` (the second product's left side) and the second kernel's matrix.
+    map: FlexTensor,
+    m2: FlexTensor,
+    /// Second pooling: maxima `[b, out]` and positions.
+    pool2: Vec<f32>,
+    pool2_at: Vec<u8>,
+    w1_shape: Shape,
+    w2_shape: Shape,
+    cases: usize,
+}
+
+/// The backward node of the branch.
+#[derive(Debug)]
+struct BranchBackward;
+
+impl Backward<Flex, 4> for BranchBackward {
+    type State = Saved;
+
+    fn backward(self, ops: Ops<Self::State, 4>, grads: &mut Gradients, _checkpointer: &mut Checkpointer) {
+        let grad = grads.consume::<Flex>(&ops.node);
+        let [w1, b1, w2, b2] = ops.parents;
+        let [gw1, gb1, gw2, gb2] = ops.state.backward(grad);
+        for (node, g) in [(w1, gw1), (b1, gb1), (w2, gw2), (b2, gb2)] {
+            if let Some(node) = node {
+                grads.register::<Flex>(node.id, g);
+            }
+        }
+    }
+}
+
+/// A contiguous f32 tensor of `shape` from host values.
+fn tensor(values: Vec<f32>, shape: Shape) -> FlexTensor {
+    FlexTensor::from_data(TensorData::new(values, shape))
+}
+
+/// The f32 values of `t` in row-major order (borrowed when contiguous).
+fn values(t: &FlexTensor) -> Cow<'_, [f32]> {
+    match t.as_slice::<f32>() {
+        Some(s) => Cow::Borrowed(s),
+        None => Cow::Owned(t.clone().into_data().convert::<f32>().try_into_vec::<f32>().unwrap_or_default()),
+    }
+}
+
+/// burn-flex's ReLU of one value (NaN passes, `-0.0` becomes `0.0`).
+fn relu1(x: f32) -> f32 {
+    if x.is_nan() || x > 0.0 { x } else { 0.0 }
+}
+
+/// burn-flex's ReLU backward of one value: the gradient where the input was positive or NaN.
+fn relu1_backward(input: f32, grad: f32) -> f32 {
+    if input.is_nan() || input > 0.0 { grad } else { 0.0 }
+}
+
+/// Max-pooling of `rows` groups of 4 values read by `value(row, k)`: burn-flex's `max_dim_with_indices`
+/// rule (the first NaN, else the first strict maximum), into `max` and `at`.
+fn pool4(rows: usize, value: impl Fn(usize, usize) -> f32, max: &mut Vec<f32>, at: &mut Vec<u8>) {
+    max.reserve(rows);
+    at.reserve(rows);
+    for r in 0..rows {
+        let mut best = value(r, 0);
+        let mut best_at = 0u8;
+        for k in 0..4 {
+            let v = value(r, k);
+            if v.is_nan() {
+                best = f32::NAN;
+                best_at = k as u8;
+                break;
+            }
+            if v > best {
+                best = v;
+                best_at = k as u8;
+            }
+        }
+        max.push(best);
+        at.push(best_at);
+    }
+}
+
+/// [`composed`]'s forward pass (`keep`: also return what the backward pass reads).
+fn forward(
+    cols: FlexTensor,
+    w1: FlexTensor,
+    b1: &FlexTensor,
+    w2: FlexTensor,
+    b2: &FlexTensor,
+    b: usize,
+    keep: bool,
+) -> (FlexTensor, Option<Saved>) {
+    let (w1_shape, w2_shape) = (w1.layout().shape().clone(), w2.layout().shape().clone());
+    let channels = w1_shape[1];
+    let out = w2_shape[0];
+    // First product, as `conv1_matrix` builds it: the kernel reshaped, then transposed (a view).
+    let m1 = Flex::float_swap_dims(Flex::float_reshape(w1, Shape::new([CONV1_OUT, channels * 16])), 0, 1);
+    let y = Flex::float_matmul(cols.clone(), m1);
+    // Bias, pooling over each window's 4 rows, ReLU: the map [b, 144] (rows: case, cell, channel).
+    let (y, bias1) = (values(&y), values(b1));
+    let rows1 = b * POOL1_CELLS * CONV1_OUT;
+    let (mut pool1, mut pool1_at) = (Vec::new(), Vec::new());
+    let at1 = |r: usize, k: usize| {
+        let (window, ch) = (r / CONV1_OUT, r % CONV1_OUT);
+        y[(window * 4 + k) * CONV1_OUT + ch] + bias1[ch]
+    };
+    pool4(rows1, at1, &mut pool1, &mut pool1_at);
+    let map = tensor(pool1.iter().map(|&v| relu1(v)).collect(), Shape::new([b, POOL1_CELLS * CONV1_OUT]));
+    // Second product with the kernel's entries gathered into its matrix.
+    let offsets = fast::conv2_offsets_cached(out);
+    let kernel = values(&w2);
+    let m2: Vec<f32> = offsets.iter().map(|&o| kernel.get(o as usize).copied().unwrap_or(f32::NAN)).collect();
+    let m2 = tensor(m2, Shape::new([POOL1_CELLS * CONV1_OUT, 4 * out]));
+    let z = Flex::float_matmul(map.clone(), m2.clone());
+    let (z, bias2) = (values(&z), values(b2));
+    let (mut pool2, mut pool2_at) = (Vec::new(), Vec::new());
+    pool4(
+        b * out,
+        |r, q| z[(r / out) * 4 * out + q * out + r % out] + bias2[r % out],
+        &mut pool2,
+        &mut pool2_at,
+    );
+    let features = tensor(pool2.iter().map(|&v| relu1(v)).collect(), Shape::new([b, out]));
+    let saved =
+        keep.then(|| Saved { cols, pool1, pool1_at, map, m2, pool2, pool2_at, w1_shape, w2_shape, cases: b });
+    (features, saved)
+}
+
+impl Saved {
+    /// Gradients of `w1, b1, w2, b2` from the features' gradient `[b, out]`: [`composed`]'s steps in
+    /// reverse, as burn-autodiff 0.22 runs them.
+    fn backward(self, grad: FlexTensor) -> [FlexTensor; 4] {
+        let b = self.cases;
+        let out = self.w2_shape[0];
+        // Second pooling: ReLU's mask, then the gradient scattered (added to zeros) at each maximum's
+        // position: `[b, out, 4]`.
+        let grad = values(&grad);
+        let mut g2 = vec![0.0f32; b * out * 4];
+        for (r, (&g, (&p, &at))) in grad.iter().zip(self.pool2.iter().zip(&self.pool2_at)).enumerate() {
+            g2[r * 4 + at as usize] = 0.0 + relu1_backward(p, g);
+        }
+        // The bias gradient sums the swapped view `[b, 4, out]` over its first two axes (as autodiff does);
+        // the product reads that view made contiguous.
+        let mut gz = vec![0.0f32; b * 4 * out];
+        for case in 0..b {
+            for o in 0..out {
+                for q in 0..4 {
+                    gz[(case * 4 + q) * out + o] = g2[(case * out + o) * 4 + q];
+                }
+            }
+        }
+        let swapped = Flex::float_swap_dims(tensor(g2, Shape::new([b, out, 4])), 1, 2);
+        let gb2 = Flex::float_reshape(Flex::float_sum_dims(swapped, &[0, 1]), Shape::new([out]));
+        let gz = tensor(gz, Shape::new([b, 4 * out]));
+        let g_map = Flex::float_matmul(gz.clone(), Flex::float_transpose(self.m2));
+        let g_m2 = Flex::float_matmul(Flex::float_transpose(self.map), gz);
+        // The select's backward: the matrix's gradient added, entry by entry in order, into the kernel's.
+        let offsets = fast::conv2_offsets_cached(out);
+        let mut gw2 = vec![0.0f32; self.w2_shape.num_elements()];
+        for (&o, &g) in offsets.iter().zip(values(&g_m2).iter()) {
+            if let Some(slot) = gw2.get_mut(o as usize) {
+                *slot += g;
+            }
+        }
+        let gw2 = tensor(gw2, self.w2_shape);
+        // First pooling: ReLU's mask and the scatter, straight into the product's layout `[b·36, 16]`.
+        let g_map = values(&g_map);
+        let mut g1 = vec![0.0f32; b * CONV1_POSITIONS * CONV1_OUT];
+        for (r, (&g, (&p, &at))) in g_map.iter().zip(self.pool1.iter().zip(&self.pool1_at)).enumerate() {
+            let (window, ch) = (r / CONV1_OUT, r % CONV1_OUT);
+            g1[(window * 4 + at as usize) * CONV1_OUT + ch] = 0.0 + relu1_backward(p, g);
+        }
+        let g1 = tensor(g1, Shape::new([b * CONV1_POSITIONS, CONV1_OUT]));
+        let gb1 = Flex::float_reshape(Flex::float_sum_dim(g1.clone(), 0), Shape::new([CONV1_OUT]));
+        // First product (the input takes no gradient), then back through the transpose and reshape.
+        let g_m1 = Flex::float_swap_dims(Flex::float_matmul(Flex::float_transpose(self.cols), g1), 1, 0);
+        let gw1 = Flex::float_reshape(g_m1, self.w1_shape);
+        [gw1, gb1, gw2, gb2]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use burn::module::Param;
+    use burn::tensor::Device;
+    use dlc_models::SplitMix64;
+
+    fn bits<const D: usize>(t: Tensor<D>) -> Vec<u32> {
+        t.into_data().try_to_vec::<f32>().unwrap().iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// Random values in ±2, a `zeros` share of them exactly 0 (so that window maxima tie and ReLUs close).
+    fn random<const D: usize>(
+        rng: &mut SplitMix64,
+        shape: [usize; D],
+        zeros: f64,
+        device: &Device,
+    ) -> Tensor<D> {
+        let n = shape.iter().product();
+        let v: Vec<f32> = (0..n)
+            .map(|_| if rng.next_f64() < zeros { 0.0 } else { (rng.next_f64() * 4.0 - 2.0) as f32 })
+            .collect();
+        Tensor::from_data(TensorData::new(v, shape), device)
+    }
+
+    #[test]
+    fn the_fused_branch_equals_the_composed_one_to_the_bit_in_values_and_gradients() {
+        let device = Device::flex().autodiff();
+        let mut rng = SplitMix64::new(17);
+        // Both branches of the network (7 channels → 32, 1 → 8), an odd size, batches of 1 and more; inputs
+        // with and without many zeros (ties in pooling, closed ReLUs), gradients arriving through a `cat`
+        // (a strided view) as in the network.
+        for (channels, out, b, zeros) in [(7, 32, 16, 0.0), (1, 8, 5, 0.6), (3, 5, 1, 0.3), (7, 32, 3, 0.9)] {
+            // Whole rows of zeros: a window of them pools to its bias exactly (a tie of 4, and a closed
+            // ReLU where that bias is 0).
+            let row = channels * 16;
+            let cols: Vec<f32> = (0..b * 36)
+                .flat_map(|_| {
+                    let zero = rng.next_f64() < zeros;
+                    (0..row)
+                        .map(|_| if zero { 0.0 } else { (rng.next_f64() * 4.0 - 2.0) as f32 })
+                        .collect::<Vec<_>>()
+                })
+                .collect();
+            let cols = Tensor::<2>::from_data(TensorData::new(cols, [b * 36, row]), &device);
+            let w1 = Param::from_tensor(random(&mut rng, [16, channels, 4, 4], 0.0, &device));
+            let b1 = Param::from_tensor(random(&mut rng, [16], zeros, &device));
+            let w2 = Param::from_tensor(random(&mut rng, [out, 16, 5, 5], 0.0, &device));
+            let b2 = Param::from_tensor(random(&mut rng, [out], zeros, &device));
+            let run = |f: fn(Tensor<2>, Tensor<4>, Tensor<1>, Tensor<4>, Tensor<1>, usize) -> Tensor<2>| {
+                let y = f(cols.clone(), w1.val(), b1.val(), w2.val(), b2.val(), b);
+                let other = Tensor::<2>::ones([b, 3], &device);
+                let r = random(&mut SplitMix64::new(3), [b, out + 3], 0.0, &device);
+                let grads = (Tensor::cat(vec![other, y.clone()], 1) * r).sum().backward();
+                let g = [
+                    bits(w1.grad(&grads).unwrap()),
+                    bits(b1.grad(&grads).unwrap()),
+                    bits(w2.grad(&grads).unwrap()),
+                    bits(b2.grad(&grads).unwrap()),
+                ];
+                (bits(y), g)
+            };
+            let (fused, fused_grads) = run(branch);
+            let (reference, reference_grads) = run(composed);
+            let case = format!("channels {channels}, out {out}, batch {b}, zeros {zeros}");
+            assert_eq!(fused, reference, "{case}: features");
+            for (name, (f, r)) in
+                ["w1", "b1", "w2", "b2"].iter().zip(fused_grads.iter().zip(&reference_grads))
+            {
+                assert_eq!(f, r, "{case}: gradient of {name}");
+                assert!(f.iter().any(|&v| v != 0), "{case}: gradient of {name} is all zero");
+            }
+            // Without autodiff (scoring): the same features.
+            let plain = Device::flex();
+            let inner = |t: &Param<Tensor<4>>| Tensor::<4>::from_data(t.val().into_data(), &plain);
+            let inner1 = |t: &Param<Tensor<1>>| Tensor::<1>::from_data(t.val().into_data(), &plain);
+            let c = Tensor::<2>::from_data(cols.clone().into_data(), &plain);
+            let y = branch(c.clone(), inner(&w1), inner1(&b1), inner(&w2), inner1(&b2), b);
+            let y_ref = composed(c, inner(&w1), inner1(&b1), inner(&w2), inner1(&b2), b);
+            assert_eq!(bits(y), bits(y_ref), "{case}: features without autodiff");
+        }
+    }
+}
