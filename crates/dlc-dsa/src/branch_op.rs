@@ -26,6 +26,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Backend, Dispatch, ExtensionType, Flex, Shape, backend_extension};
 use burn::tensor::activation::relu;
 use burn::tensor::{Tensor, TensorData};
+use rayon::prelude::*;
 
 use crate::fast::{self, CONV1_OUT, CONV1_POSITIONS, POOL1_CELLS};
 
@@ -124,15 +125,13 @@ pub fn composed(
 struct Saved {
     /// The unfolded input (the first product's left side).
     cols: FlexTensor,
-    /// First pooling: maxima `[b·9, 16]` (the first ReLU's input) and the position of each in its window.
-    pool1: Vec<f32>,
-    pool1_at: Vec<u8>,
+    /// First pooling: maxima `[b·9, 16]` (the first ReLU's input), each with its position in its window.
+    pool1: Vec<(f32, u8)>,
     /// The pooled map `[b, 144]` (the second product's left side) and the second kernel's matrix.
     map: FlexTensor,
     m2: FlexTensor,
     /// Second pooling: maxima `[b, out]` and positions.
-    pool2: Vec<f32>,
-    pool2_at: Vec<u8>,
+    pool2: Vec<(f32, u8)>,
     w1_shape: Shape,
     w2_shape: Shape,
     cases: usize,
@@ -180,29 +179,48 @@ fn relu1_backward(input: f32, grad: f32) -> f32 {
     if input.is_nan() || input > 0.0 { grad } else { 0.0 }
 }
 
-/// Max-pooling of `rows` groups of 4 values read by `value(row, k)`: burn-flex's `max_dim_with_indices`
-/// rule (the first NaN, else the first strict maximum), into `max` and `at`.
-fn pool4(rows: usize, value: impl Fn(usize, usize) -> f32, max: &mut Vec<f32>, at: &mut Vec<u8>) {
-    max.reserve(rows);
-    at.reserve(rows);
-    for r in 0..rows {
-        let mut best = value(r, 0);
-        let mut best_at = 0u8;
-        for k in 0..4 {
-            let v = value(r, k);
-            if v.is_nan() {
-                best = f32::NAN;
-                best_at = k as u8;
-                break;
-            }
-            if v > best {
-                best = v;
-                best_at = k as u8;
+/// Elements from which a loop runs on rayon's pool (burn-flex's threshold for its reductions). Every
+/// element is computed on its own, so the result does not depend on it.
+const PARALLEL_FROM: usize = 32 * 1024;
+
+/// Fills `out` chunk by chunk (`chunk` elements; `f(chunk index, chunk)`), on rayon's pool when large.
+fn fill<T: Send>(out: &mut [T], chunk: usize, f: impl Fn(usize, &mut [T]) + Sync + Send) {
+    if out.len() >= PARALLEL_FROM {
+        let min = (4096 / chunk).max(1);
+        out.par_chunks_mut(chunk).enumerate().with_min_len(min).for_each(|(i, c)| f(i, c));
+    } else {
+        out.chunks_mut(chunk).enumerate().for_each(|(i, c)| f(i, c));
+    }
+}
+
+/// Max-pooling with bias: `groups` blocks of 4 rows × `lanes` values (`y`, row-major), each lane's maximum
+/// over its block's 4 rows after adding `bias[lane]`, and the row it came from — burn-flex's
+/// `max_dim_with_indices` rule (the first NaN, else the first strict maximum). Element `group · lanes + lane`.
+fn pool4(y: &[f32], bias: &[f32], groups: usize, lanes: usize) -> Vec<(f32, u8)> {
+    let mut out = vec![(0.0f32, 0u8); groups * lanes];
+    fill(&mut out, lanes, |g, slots| {
+        let rows = &y[g * 4 * lanes..(g + 1) * 4 * lanes];
+        for (slot, (&v, &b)) in slots.iter_mut().zip(rows.iter().zip(bias)) {
+            *slot = (v + b, 0);
+        }
+        for k in 1..4u8 {
+            let row = &rows[k as usize * lanes..(k as usize + 1) * lanes];
+            for (slot, (&v, &b)) in slots.iter_mut().zip(row.iter().zip(bias)) {
+                let v = v + b;
+                if !slot.0.is_nan() && (v.is_nan() || v > slot.0) {
+                    *slot = (v, k);
+                }
             }
         }
-        max.push(best);
-        at.push(best_at);
-    }
+    });
+    out
+}
+
+/// The ReLU of pooled maxima as a contiguous tensor of `shape`.
+fn relu_of(pooled: &[(f32, u8)], shape: Shape) -> FlexTensor {
+    let mut v = vec![0.0f32; pooled.len()];
+    fill(&mut v, 1, |i, x| x[0] = relu1(pooled[i].0));
+    tensor(v, shape)
 }
 
 /// [`composed`]'s forward pass (`keep`: also return what the backward pass reads).
@@ -223,14 +241,8 @@ fn forward(
     let y = Flex::float_matmul(cols.clone(), m1);
     // Bias, pooling over each window's 4 rows, ReLU: the map [b, 144] (rows: case, cell, channel).
     let (y, bias1) = (values(&y), values(b1));
-    let rows1 = b * POOL1_CELLS * CONV1_OUT;
-    let (mut pool1, mut pool1_at) = (Vec::new(), Vec::new());
-    let at1 = |r: usize, k: usize| {
-        let (window, ch) = (r / CONV1_OUT, r % CONV1_OUT);
-        y[(window * 4 + k) * CONV1_OUT + ch] + bias1[ch]
-    };
-    pool4(rows1, at1, &mut pool1, &mut pool1_at);
-    let map = tensor(pool1.iter().map(|&v| relu1(v)).collect(), Shape::new([b, POOL1_CELLS * CONV1_OUT]));
+    let pool1 = pool4(&y, &bias1, b * POOL1_CELLS, CONV1_OUT);
+    let map = relu_of(&pool1, Shape::new([b, POOL1_CELLS * CONV1_OUT]));
     // Second product with the kernel's entries gathered into its matrix.
     let offsets = fast::conv2_offsets_cached(out);
     let kernel = values(&w2);
@@ -238,16 +250,9 @@ fn forward(
     let m2 = tensor(m2, Shape::new([POOL1_CELLS * CONV1_OUT, 4 * out]));
     let z = Flex::float_matmul(map.clone(), m2.clone());
     let (z, bias2) = (values(&z), values(b2));
-    let (mut pool2, mut pool2_at) = (Vec::new(), Vec::new());
-    pool4(
-        b * out,
-        |r, q| z[(r / out) * 4 * out + q * out + r % out] + bias2[r % out],
-        &mut pool2,
-        &mut pool2_at,
-    );
-    let features = tensor(pool2.iter().map(|&v| relu1(v)).collect(), Shape::new([b, out]));
-    let saved =
-        keep.then(|| Saved { cols, pool1, pool1_at, map, m2, pool2, pool2_at, w1_shape, w2_shape, cases: b });
+    let pool2 = pool4(&z, &bias2, b, out);
+    let features = relu_of(&pool2, Shape::new([b, out]));
+    let saved = keep.then(|| Saved { cols, pool1, map, m2, pool2, w1_shape, w2_shape, cases: b });
     (features, saved)
 }
 
@@ -261,19 +266,20 @@ impl Saved {
         // position: `[b, out, 4]`.
         let grad = values(&grad);
         let mut g2 = vec![0.0f32; b * out * 4];
-        for (r, (&g, (&p, &at))) in grad.iter().zip(self.pool2.iter().zip(&self.pool2_at)).enumerate() {
-            g2[r * 4 + at as usize] = 0.0 + relu1_backward(p, g);
-        }
+        fill(&mut g2, 4, |r, window| {
+            let (p, at) = self.pool2[r];
+            window[at as usize] = 0.0 + relu1_backward(p, grad[r]);
+        });
         // The bias gradient sums the swapped view `[b, 4, out]` over its first two axes (as autodiff does);
         // the product reads that view made contiguous.
         let mut gz = vec![0.0f32; b * 4 * out];
-        for case in 0..b {
+        fill(&mut gz, 4 * out, |case, rows| {
             for o in 0..out {
                 for q in 0..4 {
-                    gz[(case * 4 + q) * out + o] = g2[(case * out + o) * 4 + q];
+                    rows[q * out + o] = g2[(case * out + o) * 4 + q];
                 }
             }
-        }
+        });
         let swapped = Flex::float_swap_dims(tensor(g2, Shape::new([b, out, 4])), 1, 2);
         let gb2 = Flex::float_reshape(Flex::float_sum_dims(swapped, &[0, 1]), Shape::new([out]));
         let gz = tensor(gz, Shape::new([b, 4 * out]));
@@ -288,13 +294,17 @@ impl Saved {
             }
         }
         let gw2 = tensor(gw2, self.w2_shape);
-        // First pooling: ReLU's mask and the scatter, straight into the product's layout `[b·36, 16]`.
+        // First pooling: ReLU's mask and the scatter, straight into the product's layout `[b·36, 16]`
+        // (a window's 4 rows of 16 channels at a time).
         let g_map = values(&g_map);
         let mut g1 = vec![0.0f32; b * CONV1_POSITIONS * CONV1_OUT];
-        for (r, (&g, (&p, &at))) in g_map.iter().zip(self.pool1.iter().zip(&self.pool1_at)).enumerate() {
-            let (window, ch) = (r / CONV1_OUT, r % CONV1_OUT);
-            g1[(window * 4 + at as usize) * CONV1_OUT + ch] = 0.0 + relu1_backward(p, g);
-        }
+        fill(&mut g1, 4 * CONV1_OUT, |window, rows| {
+            for ch in 0..CONV1_OUT {
+                let r = window * CONV1_OUT + ch;
+                let (p, at) = self.pool1[r];
+                rows[at as usize * CONV1_OUT + ch] = 0.0 + relu1_backward(p, g_map[r]);
+            }
+        });
         let g1 = tensor(g1, Shape::new([b * CONV1_POSITIONS, CONV1_OUT]));
         let gb1 = Flex::float_reshape(Flex::float_sum_dim(g1.clone(), 0), Shape::new([CONV1_OUT]));
         // First product (the input takes no gradient), then back through the transpose and reshape.
@@ -336,8 +346,10 @@ mod tests {
         let mut rng = SplitMix64::new(17);
         // Both branches of the network (7 channels → 32, 1 → 8), an odd size, batches of 1 and more; inputs
         // with and without many zeros (ties in pooling, closed ReLUs), gradients arriving through a `cat`
-        // (a strided view) as in the network.
-        for (channels, out, b, zeros) in [(7, 32, 16, 0.0), (1, 8, 5, 0.6), (3, 5, 1, 0.3), (7, 32, 3, 0.9)] {
+        // (a strided view) as in the network; 300 cases run the loops on rayon's pool.
+        for (channels, out, b, zeros) in
+            [(7, 32, 16, 0.0), (1, 8, 5, 0.6), (3, 5, 1, 0.3), (7, 32, 3, 0.9), (1, 8, 300, 0.5)]
+        {
             // Whole rows of zeros: a window of them pools to its bias exactly (a tie of 4, and a closed
             // ReLU where that bias is 0).
             let row = channels * 16;
