@@ -54,7 +54,7 @@ pub trait BranchBackend: Backend {
 
 impl BranchBackend for Flex {
     fn dsa_branch(x: BranchInputs<Self>, cases: usize) -> FloatTensor<Self> {
-        forward(x.cols, x.w1, &x.b1, x.w2, &x.b2, cases, false).0
+        forward(x.cols, x.w1, &x.b1, x.w2, &x.b2, cases).0
     }
 }
 
@@ -65,20 +65,12 @@ impl<C: CheckpointStrategy> BranchBackend for Autodiff<Flex, C> {
         let (w2, b2) = (x.w2.into_primitive(), x.b2.into_primitive());
         match BranchBackward.prepare::<C>(nodes).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let (out, saved) = forward(cols, w1, &b1, w2, &b2, cases, true);
-                match saved {
-                    Some(saved) => prep.finish(saved, out),
-                    None => unreachable_saved(),
-                }
+                let (out, saved) = forward(cols, w1, &b1, w2, &b2, cases);
+                prep.finish(saved, out)
             }
-            OpsKind::UnTracked(prep) => prep.finish(forward(cols, w1, &b1, w2, &b2, cases, false).0),
+            OpsKind::UnTracked(prep) => prep.finish(forward(cols, w1, &b1, w2, &b2, cases).0),
         }
     }
-}
-
-#[cold]
-fn unreachable_saved() -> ! {
-    unreachable!("the branch's forward pass saves its state when asked to")
 }
 
 /// The branch's features `[b, out]` of a batch of `b` cases: one operation on the tensors' device.
@@ -223,7 +215,8 @@ fn relu_of(pooled: &[(f32, u8)], shape: Shape) -> FlexTensor {
     tensor(v, shape)
 }
 
-/// [`composed`]'s forward pass (`keep`: also return what the backward pass reads).
+/// [`composed`]'s forward pass, and what its backward pass reads (shared buffers and the pooling's
+/// results, which the forward pass computes anyway; dropped when untracked).
 fn forward(
     cols: FlexTensor,
     w1: FlexTensor,
@@ -231,8 +224,7 @@ fn forward(
     w2: FlexTensor,
     b2: &FlexTensor,
     b: usize,
-    keep: bool,
-) -> (FlexTensor, Option<Saved>) {
+) -> (FlexTensor, Saved) {
     let (w1_shape, w2_shape) = (w1.layout().shape().clone(), w2.layout().shape().clone());
     let channels = w1_shape[1];
     let out = w2_shape[0];
@@ -252,7 +244,7 @@ fn forward(
     let (z, bias2) = (values(&z), values(b2));
     let pool2 = pool4(&z, &bias2, b, out);
     let features = relu_of(&pool2, Shape::new([b, out]));
-    let saved = keep.then(|| Saved { cols, pool1, map, m2, pool2, w1_shape, w2_shape, cases: b });
+    let saved = Saved { cols, pool1, map, m2, pool2, w1_shape, w2_shape, cases: b };
     (features, saved)
 }
 

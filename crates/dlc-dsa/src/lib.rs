@@ -3,8 +3,9 @@
 //! loop and save/load, behind the [`dlc_models::Model`] trait.
 //!
 //! Layout after burn's `examples/guide`: [`data`] (standardisation and the batcher), [`model`] (the module
-//! and its seeded initialisation), [`training`] (the loop, curves, selection), [`adam`] (the optimiser's
-//! update), [`inference`] (probabilities).
+//! and its seeded initialisation), [`fast`] (the convolutions as matrix products), [`branch_op`] (a branch as
+//! one autodiff operation), [`training`] (the loop, curves, selection), [`adam`] (the optimiser's update),
+//! [`inference`] (probabilities).
 //!
 //! A model directory holds `model.json` (kind, config, standardisation statistics, fit report with the
 //! curves, parameter shapes) and `weights.f32` (every parameter, little-endian f32, in the order of
