@@ -1,18 +1,20 @@
 //! A convolutional branch as one differentiable operation (a burn backend extension with a hand-written
 //! backward pass), for training speed.
 //!
-//! [`crate::model`]'s branch is ≈ 20 tensor operations (two products, bias additions, pooling as maxima,
-//! ReLU, reshapes and the second kernel's gather, see [`crate::fast`]). At batch 16 most of their cost is not
-//! arithmetic but burn's per-operation bookkeeping: the dispatch layer and, while training, one autodiff
-//! graph node per operation (forward) and its backward step. Here the branch is registered as **one**
-//! autodiff node over its four parameters, on burn-flex (the CPU backend dlc runs on). The matrix products and
-//! the bias gradients' sums run as the same burn-flex operations on the same layouts as in the composed
-//! form; everything else — bias addition, pooling (maximum and its position, burn-flex's rule: the first
-//! NaN, else the first strict maximum), ReLU, the kernel gather and their backward steps (mask, scatter
-//! into zeros, scatter-add in index order) — is exact data movement or one f32 operation per element,
-//! done here in loops over the host buffers without the intermediate tensors and copies. So values and
-//! gradients equal the composed form's ([`composed`]) to the bit; the test below checks it on every
-//! variant. No gradient flows to the unfolded input: it is data.
+//! Written as burn tensor operations ([`composed`], the matrix form of [`crate::fast`]), a branch is ≈ 20
+//! operations (two products, bias additions, pooling as maxima, ReLU, reshapes and the second kernel's
+//! gather). At batch 16 most of their cost is not arithmetic but burn's per-operation bookkeeping: the
+//! dispatch layer and, while training, one autodiff graph node per operation (forward) and its backward
+//! step. [`branch`] registers the branch as **one** autodiff node over its four parameters, on burn-flex
+//! (the CPU backend dlc runs on). The matrix products and the bias gradients' sums run as the same burn-flex
+//! operations on the same layouts as in the composed form (the sums over the same axes, by burn-autodiff's
+//! rule, [`unbroadcast`]); everything else — bias addition, pooling (maximum and its position, burn-flex's
+//! rule: the first NaN, as the standard NaN, else the first strict maximum), ReLU, the kernel gather and
+//! their backward steps (mask, scatter into zeros, scatter-add in index order) — is exact data movement or
+//! one f32 operation per element, done here in loops over the host buffers without the intermediate tensors
+//! and copies. So values and gradients equal the composed form's to the bit: the tests below check it for
+//! both branch shapes, on and off autodiff, and the pooling rule against burn-flex's own. No gradient flows
+//! to the unfolded input: it is data.
 
 use std::borrow::Cow;
 
@@ -171,9 +173,29 @@ fn relu1_backward(input: f32, grad: f32) -> f32 {
     if input.is_nan() || input > 0.0 { grad } else { 0.0 }
 }
 
-/// Elements from which a loop runs on rayon's pool (burn-flex's threshold for its reductions). Every
-/// element is computed on its own, so the result does not depend on it.
+/// Elements from which a loop runs on rayon's pool (burn-flex's threshold for its maximum over an axis).
+/// Every element is computed on its own, so the result does not depend on it.
 const PARALLEL_FROM: usize = 32 * 1024;
+
+/// burn-autodiff's gradient of an operand of `shape` broadcast to `grad`'s shape (its `broadcast_shape`): a
+/// sum over the axes where the two differ — one `sum_dim` for one axis, `sum_dims` for several (the two
+/// may add in other orders, so the choice follows autodiff's exactly).
+fn unbroadcast(grad: FlexTensor, shape: &[usize]) -> FlexTensor {
+    let dims: Vec<usize> = grad
+        .layout()
+        .shape()
+        .iter()
+        .zip(shape)
+        .enumerate()
+        .filter(|(_, (g, s))| g != s)
+        .map(|(i, _)| i)
+        .collect();
+    match dims.as_slice() {
+        [] => grad,
+        [dim] => Flex::float_sum_dim(grad, *dim),
+        dims => Flex::float_sum_dims(grad, dims),
+    }
+}
 
 /// Fills `out` chunk by chunk (`chunk` elements; `f(chunk index, chunk)`), on rayon's pool when large.
 fn fill<T: Send>(out: &mut [T], chunk: usize, f: impl Fn(usize, &mut [T]) + Sync + Send) {
@@ -192,15 +214,17 @@ fn pool4(y: &[f32], bias: &[f32], groups: usize, lanes: usize) -> Vec<(f32, u8)>
     let mut out = vec![(0.0f32, 0u8); groups * lanes];
     fill(&mut out, lanes, |g, slots| {
         let rows = &y[g * 4 * lanes..(g + 1) * 4 * lanes];
+        // A NaN is kept as the standard NaN (burn-flex returns `f32::NAN`, not the NaN it met).
+        let canonical = |v: f32| if v.is_nan() { f32::NAN } else { v };
         for (slot, (&v, &b)) in slots.iter_mut().zip(rows.iter().zip(bias)) {
-            *slot = (v + b, 0);
+            *slot = (canonical(v + b), 0);
         }
         for k in 1..4u8 {
             let row = &rows[k as usize * lanes..(k as usize + 1) * lanes];
             for (slot, (&v, &b)) in slots.iter_mut().zip(row.iter().zip(bias)) {
                 let v = v + b;
                 if !slot.0.is_nan() && (v.is_nan() || v > slot.0) {
-                    *slot = (v, k);
+                    *slot = (canonical(v), k);
                 }
             }
         }
@@ -228,6 +252,16 @@ fn forward(
     let (w1_shape, w2_shape) = (w1.layout().shape().clone(), w2.layout().shape().clone());
     let channels = w1_shape[1];
     let out = w2_shape[0];
+    // The network builds these shapes (a mismatch is a programming error, not a property of the data).
+    let all_f32 = [&cols, &w1, b1, &w2, b2].iter().all(|t| t.dtype() == burn::tensor::DType::F32);
+    assert!(all_f32, "the DSA branch runs in f32");
+    assert_eq!(w1_shape.to_vec(), [CONV1_OUT, channels, 4, 4], "first kernel's shape");
+    assert_eq!(w2_shape.to_vec(), [out, CONV1_OUT, 5, 5], "second kernel's shape");
+    assert_eq!(
+        cols.layout().shape().to_vec(),
+        [b * CONV1_POSITIONS, channels * 16],
+        "unfolded input of {b} cases"
+    );
     // First product, as `conv1_matrix` builds it: the kernel reshaped, then transposed (a view).
     let m1 = Flex::float_swap_dims(Flex::float_reshape(w1, Shape::new([CONV1_OUT, channels * 16])), 0, 1);
     let y = Flex::float_matmul(cols.clone(), m1);
@@ -262,8 +296,8 @@ impl Saved {
             let (p, at) = self.pool2[r];
             window[at as usize] = 0.0 + relu1_backward(p, grad[r]);
         });
-        // The bias gradient sums the swapped view `[b, 4, out]` over its first two axes (as autodiff does);
-        // the product reads that view made contiguous.
+        // The bias gradient sums the swapped view `[b, 4, out]` over the axes autodiff sums ([`unbroadcast`]:
+        // both, or only the second for a single case); the product reads that view made contiguous.
         let mut gz = vec![0.0f32; b * 4 * out];
         fill(&mut gz, 4 * out, |case, rows| {
             for o in 0..out {
@@ -273,7 +307,7 @@ impl Saved {
             }
         });
         let swapped = Flex::float_swap_dims(tensor(g2, Shape::new([b, out, 4])), 1, 2);
-        let gb2 = Flex::float_reshape(Flex::float_sum_dims(swapped, &[0, 1]), Shape::new([out]));
+        let gb2 = Flex::float_reshape(unbroadcast(swapped, &[1, 1, out]), Shape::new([out]));
         let gz = tensor(gz, Shape::new([b, 4 * out]));
         let g_map = Flex::float_matmul(gz.clone(), Flex::float_transpose(self.m2));
         let g_m2 = Flex::float_matmul(Flex::float_transpose(self.map), gz);
@@ -298,7 +332,7 @@ impl Saved {
             }
         });
         let g1 = tensor(g1, Shape::new([b * CONV1_POSITIONS, CONV1_OUT]));
-        let gb1 = Flex::float_reshape(Flex::float_sum_dim(g1.clone(), 0), Shape::new([CONV1_OUT]));
+        let gb1 = Flex::float_reshape(unbroadcast(g1.clone(), &[1, CONV1_OUT]), Shape::new([CONV1_OUT]));
         // First product (the input takes no gradient), then back through the transpose and reshape.
         let g_m1 = Flex::float_swap_dims(Flex::float_matmul(Flex::float_transpose(self.cols), g1), 1, 0);
         let gw1 = Flex::float_reshape(g_m1, self.w1_shape);
@@ -338,10 +372,16 @@ mod tests {
         let mut rng = SplitMix64::new(17);
         // Both branches of the network (7 channels → 32, 1 → 8), an odd size, batches of 1 and more; inputs
         // with and without many zeros (ties in pooling, closed ReLUs), gradients arriving through a `cat`
-        // (a strided view) as in the network; 300 cases run the loops on rayon's pool.
-        for (channels, out, b, zeros) in
-            [(7, 32, 16, 0.0), (1, 8, 5, 0.6), (3, 5, 1, 0.3), (7, 32, 3, 0.9), (1, 8, 300, 0.5)]
-        {
+        // (a strided view) as in the network; 300 cases run the loops on rayon's pool (the second stage's
+        // with 32 outputs).
+        for (channels, out, b, zeros) in [
+            (7, 32, 16, 0.0),
+            (1, 8, 5, 0.6),
+            (3, 5, 1, 0.3),
+            (7, 32, 3, 0.9),
+            (1, 8, 300, 0.5),
+            (7, 32, 300, 0.5),
+        ] {
             // Whole rows of zeros: a window of them pools to its bias exactly (a tie of 4, and a closed
             // ReLU where that bias is 0).
             let row = channels * 16;
@@ -390,5 +430,51 @@ mod tests {
             let y_ref = composed(c, inner(&w1), inner1(&b1), inner(&w2), inner1(&b2), b);
             assert_eq!(bits(y), bits(y_ref), "{case}: features without autodiff");
         }
+    }
+
+    #[test]
+    fn pooling_follows_burn_flexs_rule_for_ties_nans_signed_zeros_and_infinities() {
+        // Lanes of 4 rows each (two groups), pooled by `pool4` and by burn-flex (bias added, the 4 rows as
+        // the innermost axis, maximum with its position, and the values-only maximum scoring uses).
+        let inf = f32::INFINITY;
+        let lanes: [[f32; 4]; 8] = [
+            [1.0, 1.0, 0.5, 1.0],            // a tie: the first
+            [0.5, 2.0, 2.0, -1.0],           // a tie after the start
+            [f32::NAN, 3.0, 1.0, 5.0],       // a NaN first
+            [1.0, -f32::NAN, 9.0, f32::NAN], // NaNs later (the first wins, whatever its bits)
+            [-0.0, 0.0, -0.0, 0.0],          // signed zeros tie
+            [-inf, inf, inf, 2.0],           // infinities
+            [1.0, inf, 2.0, 3.0],            // with the bias -inf: -inf, NaN (computed), -inf, -inf
+            [-3.0, -2.0, -1.0, -1.0],        // all negative
+        ];
+        let bias = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -inf, 0.5];
+        let n = lanes.len();
+        let groups = 2;
+        let mut y = vec![0.0f32; groups * 4 * n];
+        for g in 0..groups {
+            for (l, rows) in lanes.iter().enumerate() {
+                for k in 0..4 {
+                    // The second group reads each lane's rows in reverse.
+                    y[(g * 4 + k) * n + l] = rows[if g == 0 { k } else { 3 - k }];
+                }
+            }
+        }
+        let pooled = pool4(&y, &bias, groups, n);
+        let device = Device::flex();
+        let t = Tensor::<2>::from_data(TensorData::new(y, [groups * 4, n]), &device)
+            + Tensor::<1>::from_data(TensorData::new(bias.to_vec(), [n]), &device).reshape([1, n]);
+        let t = t.reshape([groups, 4, n]).swap_dims(1, 2);
+        let (values, at) = t.clone().max_dim_with_indices(2);
+        let at: Vec<i64> = at.into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+        assert_eq!(bits(values), pooled.iter().map(|p| p.0.to_bits()).collect::<Vec<_>>(), "maxima");
+        assert_eq!(
+            bits(t.max_dim(2)),
+            pooled.iter().map(|p| p.0.to_bits()).collect::<Vec<_>>(),
+            "maxima only"
+        );
+        assert_eq!(at, pooled.iter().map(|p| i64::from(p.1)).collect::<Vec<_>>(), "positions");
+        // The cases this test is about do occur: a tie after the start, a computed NaN.
+        assert_eq!(pooled[1].1, 1);
+        assert!(pooled[6].0.is_nan() && pooled[6].1 == 1);
     }
 }

@@ -12,10 +12,12 @@
 //!   of the pooled map `[9·16]` with the 4 sub-windows side by side (`[9·16, 4·out]`, [`conv2_matrix`]).
 //!
 //! The first matrix is the kernel itself reshaped and transposed; the second is gathered from its kernel with
-//! one burn `select` (along the columns of a 1-row matrix: burn-flex's fast path); either way autodiff
-//! carries the gradient back to the kernels. The result is the same function as burn's `Conv2d`/`MaxPool2d`
-//! (tested against them, values and gradients) at a fraction of their cost on these tiny maps: at batch 16,
-//! burn-flex's convolutions took most of a training step.
+//! one burn `select` (along the columns of a 1-row matrix: burn-flex's fast path). The result is the same
+//! function as burn's `Conv2d`/`MaxPool2d` (tested against them, values and gradients) at a fraction of
+//! their cost on these tiny maps: at batch 16, burn-flex's convolutions took most of a training step. The
+//! network runs this form as one fused operation ([`crate::branch_op`], which gathers the second matrix on
+//! the host by [`conv2_offsets_cached`]); [`conv1_matrix`] and [`conv2_matrix`] build the same matrices as
+//! tensors for its reference form, `branch_op::composed`.
 //! (Both branches as one block-diagonal pair of products was measured too: the zero blocks cost more than
 //! the operations they save.)
 
