@@ -695,7 +695,7 @@ fn flush(
 ) -> Result<()> {
     let batch = cols.take_batch(job.recording as i32, schema)?;
     if writer.is_none() {
-        let props = dlc_store::writer_properties(job.zstd_level);
+        let props = dlc_store::without_float_statistics(dlc_store::writer_properties(job.zstd_level), schema);
         let path = dlc_store::tmp_file(store, "tracks");
         *part = Some(path.clone());
         *writer = Some(PartWriter::create(path, Arc::clone(schema), props)?);
