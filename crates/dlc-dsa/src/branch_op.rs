@@ -120,12 +120,12 @@ struct Saved {
     /// The unfolded input (the first product's left side).
     cols: FlexTensor,
     /// First pooling: maxima `[b·9, 16]` (the first ReLU's input), each with its position in its window.
-    pool1: Vec<(f32, u8)>,
+    pool1: Pooled,
     /// The pooled map `[b, 144]` (the second product's left side) and the second kernel's matrix.
     map: FlexTensor,
     m2: FlexTensor,
     /// Second pooling: maxima `[b, out]` and positions.
-    pool2: Vec<(f32, u8)>,
+    pool2: Pooled,
     w1_shape: Shape,
     w2_shape: Shape,
     cases: usize,
@@ -207,35 +207,62 @@ fn fill<T: Send>(out: &mut [T], chunk: usize, f: impl Fn(usize, &mut [T]) + Sync
     }
 }
 
+/// Pooled maxima with the row (0..4) each came from, element by element.
+#[derive(Debug, Clone)]
+struct Pooled {
+    max: Vec<f32>,
+    at: Vec<u32>,
+}
+
 /// Max-pooling with bias: `groups` blocks of 4 rows × `lanes` values (`y`, row-major), each lane's maximum
 /// over its block's 4 rows after adding `bias[lane]`, and the row it came from — burn-flex's
-/// `max_dim_with_indices` rule (the first NaN, else the first strict maximum). Element `group · lanes + lane`.
-fn pool4(y: &[f32], bias: &[f32], groups: usize, lanes: usize) -> Vec<(f32, u8)> {
-    let mut out = vec![(0.0f32, 0u8); groups * lanes];
-    fill(&mut out, lanes, |g, slots| {
+/// `max_dim_with_indices` rule (the first NaN, else the first strict maximum), a NaN kept as the standard
+/// NaN (burn-flex returns `f32::NAN`, not the NaN it met). Element `group · lanes + lane`. Written as
+/// selects over whole rows (no branch per value), on rayon's pool when large.
+fn pool4(y: &[f32], bias: &[f32], groups: usize, lanes: usize) -> Pooled {
+    let mut max = vec![0.0f32; groups * lanes];
+    let mut at = vec![0u32; groups * lanes];
+    let group = |g: usize, max: &mut [f32], at: &mut [u32]| {
         let rows = &y[g * 4 * lanes..(g + 1) * 4 * lanes];
-        // A NaN is kept as the standard NaN (burn-flex returns `f32::NAN`, not the NaN it met).
         let canonical = |v: f32| if v.is_nan() { f32::NAN } else { v };
-        for (slot, (&v, &b)) in slots.iter_mut().zip(rows.iter().zip(bias)) {
-            *slot = (canonical(v + b), 0);
+        for ((m, &v), &b) in max.iter_mut().zip(&rows[..lanes]).zip(bias) {
+            *m = canonical(v + b);
         }
-        for k in 1..4u8 {
+        for k in 1..4u32 {
             let row = &rows[k as usize * lanes..(k as usize + 1) * lanes];
-            for (slot, (&v, &b)) in slots.iter_mut().zip(row.iter().zip(bias)) {
+            for (((m, a), &v), &b) in max.iter_mut().zip(at.iter_mut()).zip(row).zip(bias) {
                 let v = v + b;
-                if !slot.0.is_nan() && (v.is_nan() || v > slot.0) {
-                    *slot = (canonical(v), k);
-                }
+                let take = !m.is_nan() & (v.is_nan() | (v > *m));
+                *m = if take { canonical(v) } else { *m };
+                *a = if take { k } else { *a };
             }
         }
-    });
-    out
+    };
+    if lanes == 0 {
+        return Pooled { max, at };
+    }
+    if max.len() >= PARALLEL_FROM {
+        let min = (4096 / lanes).max(1);
+        max.par_chunks_mut(lanes)
+            .zip(at.par_chunks_mut(lanes))
+            .enumerate()
+            .with_min_len(min)
+            .for_each(|(g, (m, a))| group(g, m, a));
+    } else {
+        for (g, (m, a)) in max.chunks_mut(lanes).zip(at.chunks_mut(lanes)).enumerate() {
+            group(g, m, a);
+        }
+    }
+    Pooled { max, at }
 }
 
 /// The ReLU of pooled maxima as a contiguous tensor of `shape`.
-fn relu_of(pooled: &[(f32, u8)], shape: Shape) -> FlexTensor {
-    let mut v = vec![0.0f32; pooled.len()];
-    fill(&mut v, 1, |i, x| x[0] = relu1(pooled[i].0));
+fn relu_of(pooled: &Pooled, shape: Shape) -> FlexTensor {
+    let v: Vec<f32> = if pooled.max.len() >= PARALLEL_FROM {
+        pooled.max.par_iter().with_min_len(4096).map(|&x| relu1(x)).collect()
+    } else {
+        pooled.max.iter().map(|&x| relu1(x)).collect()
+    };
     tensor(v, shape)
 }
 
@@ -293,7 +320,7 @@ impl Saved {
         let grad = values(&grad);
         let mut g2 = vec![0.0f32; b * out * 4];
         fill(&mut g2, 4, |r, window| {
-            let (p, at) = self.pool2[r];
+            let (p, at) = (self.pool2.max[r], self.pool2.at[r]);
             window[at as usize] = 0.0 + relu1_backward(p, grad[r]);
         });
         // The bias gradient sums the swapped view `[b, 4, out]` over the axes autodiff sums ([`unbroadcast`]:
@@ -327,7 +354,7 @@ impl Saved {
         fill(&mut g1, 4 * CONV1_OUT, |window, rows| {
             for ch in 0..CONV1_OUT {
                 let r = window * CONV1_OUT + ch;
-                let (p, at) = self.pool1[r];
+                let (p, at) = (self.pool1.max[r], self.pool1.at[r]);
                 rows[at as usize * CONV1_OUT + ch] = 0.0 + relu1_backward(p, g_map[r]);
             }
         });
@@ -466,15 +493,15 @@ mod tests {
         let t = t.reshape([groups, 4, n]).swap_dims(1, 2);
         let (values, at) = t.clone().max_dim_with_indices(2);
         let at: Vec<i64> = at.into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
-        assert_eq!(bits(values), pooled.iter().map(|p| p.0.to_bits()).collect::<Vec<_>>(), "maxima");
+        assert_eq!(bits(values), pooled.max.iter().map(|p| p.to_bits()).collect::<Vec<_>>(), "maxima");
         assert_eq!(
             bits(t.max_dim(2)),
-            pooled.iter().map(|p| p.0.to_bits()).collect::<Vec<_>>(),
+            pooled.max.iter().map(|p| p.to_bits()).collect::<Vec<_>>(),
             "maxima only"
         );
-        assert_eq!(at, pooled.iter().map(|p| i64::from(p.1)).collect::<Vec<_>>(), "positions");
+        assert_eq!(at, pooled.at.iter().map(|&p| i64::from(p)).collect::<Vec<_>>(), "positions");
         // The cases this test is about do occur: a tie after the start, a computed NaN.
-        assert_eq!(pooled[1].1, 1);
-        assert!(pooled[6].0.is_nan() && pooled[6].1 == 1);
+        assert_eq!(pooled.at[1], 1);
+        assert!(pooled.max[6].is_nan() && pooled.at[6] == 1);
     }
 }
