@@ -25,7 +25,6 @@ use std::borrow::Cow;
 use std::sync::OnceLock;
 
 use burn::tensor::{Int, Tensor, TensorData};
-use rayon::prelude::*;
 
 /// Rows of the branch input.
 pub const H: usize = 7;
@@ -89,36 +88,18 @@ pub fn unfolded_len(channels: usize) -> usize {
     CONV1_POSITIONS * channels * K1 * K1
 }
 
-/// Cases from which [`unfold_cases`] unfolds on rayon's pool (scoring's large batches; a training batch
-/// is built on a helper thread of its own). Each case is copied on its own, so the result does not depend
-/// on it.
-const PARALLEL_CASES: usize = 64;
-
-/// Cases (each `[channels][7][8]`) → their unfolded rows `[n·36][channels·16]` ([`unfold_offsets`]), case
-/// after case.
-pub fn unfold_cases<'a>(cases: impl ExactSizeIterator<Item = &'a [f32]>, channels: usize) -> Vec<f32> {
+/// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
+fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     static CELLS: [OnceLock<Vec<usize>>; 2] = [OnceLock::new(), OnceLock::new()];
     let offsets = once(channels, [7, 1], &CELLS, unfold_offsets);
-    let len = unfolded_len(channels);
-    let one = |case: &[f32], rows: &mut [f32]| {
-        for (r, &o) in rows.iter_mut().zip(offsets.iter()) {
-            *r = case.get(o).copied().unwrap_or(0.0);
-        }
-    };
-    let cases: Vec<&[f32]> = cases.collect();
-    let mut out = vec![0.0f32; cases.len() * len];
-    if len == 0 {
-        return out;
-    }
-    if cases.len() >= PARALLEL_CASES {
-        out.par_chunks_mut(len)
-            .zip(cases.par_iter())
-            .with_min_len(16)
-            .for_each(|(rows, case)| one(case, rows));
-    } else {
-        for (rows, case) in out.chunks_mut(len).zip(&cases) {
-            one(case, rows);
-        }
+    out.extend(offsets.iter().map(|&o| case.get(o).copied().unwrap_or(0.0)));
+}
+
+/// Cases (each `[channels][7][8]`) → their unfolded rows `[n·36][channels·16]`, case after case.
+pub fn unfold_cases<'a>(cases: impl ExactSizeIterator<Item = &'a [f32]>, channels: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(cases.len() * unfolded_len(channels));
+    for case in cases {
+        unfold_case(case, channels, &mut out);
     }
     out
 }
@@ -226,13 +207,6 @@ mod tests {
         let two = unfold_cases([case.as_slice(), case.as_slice()].into_iter(), 2);
         assert_eq!(two, [rows.clone(), rows].concat());
         assert_eq!(unfold_cases([vec![1.0; 3 * 56].as_slice()].into_iter(), 3).len(), unfolded_len(3));
-        // Enough cases to unfold on rayon's pool: each case's rows as unfolded alone, in order.
-        let many: Vec<Vec<f32>> =
-            (0..150).map(|k| (0..112).map(|v| (k * 1000 + v) as f32).collect()).collect();
-        let together = unfold_cases(many.iter().map(Vec::as_slice), 2);
-        let alone: Vec<f32> = many.iter().flat_map(|c| unfold_cases([c.as_slice()].into_iter(), 2)).collect();
-        assert!(many.len() >= PARALLEL_CASES);
-        assert_eq!(together, alone);
     }
 
     #[test]
