@@ -220,6 +220,8 @@ struct Pooled {
 /// NaN (burn-flex returns `f32::NAN`, not the NaN it met). Element `group · lanes + lane`. Written as
 /// selects over whole rows (no branch per value), on rayon's pool when large.
 fn pool4(y: &[f32], bias: &[f32], groups: usize, lanes: usize) -> Pooled {
+    debug_assert_eq!(bias.len(), lanes, "one bias per lane");
+    debug_assert_eq!(y.len(), groups * 4 * lanes, "4 rows of lanes per group");
     let mut max = vec![0.0f32; groups * lanes];
     let mut at = vec![0u32; groups * lanes];
     let group = |g: usize, max: &mut [f32], at: &mut [u32]| {
@@ -399,8 +401,8 @@ mod tests {
         let mut rng = SplitMix64::new(17);
         // Both branches of the network (7 channels → 32, 1 → 8), an odd size, batches of 1 and more; inputs
         // with and without many zeros (ties in pooling, closed ReLUs), gradients arriving through a `cat`
-        // (a strided view) as in the network; 300 cases run the loops on rayon's pool (the second stage's
-        // with 32 outputs).
+        // (a strided view) as in the network; 300 cases run the first stage's loops on rayon's pool (the
+        // second pooling's parallel path is tested on its own below).
         for (channels, out, b, zeros) in [
             (7, 32, 16, 0.0),
             (1, 8, 5, 0.6),
@@ -503,5 +505,39 @@ mod tests {
         // The cases this test is about do occur: a tie after the start, a computed NaN.
         assert_eq!(pooled.at[1], 1);
         assert!(pooled.max[6].is_nan() && pooled.at[6] == 1);
+    }
+
+    #[test]
+    fn pooling_on_rayons_pool_equals_burn_flexs_for_wide_and_odd_lanes() {
+        // Sizes past the parallel threshold (32 outputs a group as the surroundings' second pooling at
+        // scoring's batch size, and an odd 5), with special values strewn in.
+        let mut rng = SplitMix64::new(29);
+        let special = [f32::NAN, -f32::NAN, f32::INFINITY, f32::NEG_INFINITY, 0.0, -0.0, 1.0];
+        for (groups, lanes) in [(1100, 32), (7000, 5)] {
+            let n = groups * 4 * lanes;
+            let y: Vec<f32> = (0..n)
+                .map(|_| {
+                    let u = rng.next_f64();
+                    if u < 0.02 {
+                        special[(u * 350.0) as usize % special.len()]
+                    } else {
+                        (u * 4.0 - 2.0) as f32
+                    }
+                })
+                .collect();
+            let bias: Vec<f32> =
+                (0..lanes).map(|l| if l == 1 { 0.0 } else { (rng.next_f64() - 0.5) as f32 }).collect();
+            let pooled = pool4(&y, &bias, groups, lanes);
+            assert!(pooled.max.len() >= PARALLEL_FROM);
+            let device = Device::flex();
+            let t = Tensor::<2>::from_data(TensorData::new(y, [groups * 4, lanes]), &device)
+                + Tensor::<1>::from_data(TensorData::new(bias, [lanes]), &device).reshape([1, lanes]);
+            let (values, at) = t.reshape([groups, 4, lanes]).swap_dims(1, 2).max_dim_with_indices(2);
+            let at: Vec<i64> = at.into_data().convert::<i64>().try_to_vec::<i64>().unwrap();
+            let case = format!("{groups} groups of {lanes}");
+            assert_eq!(bits(values), pooled.max.iter().map(|p| p.to_bits()).collect::<Vec<_>>(), "{case}");
+            assert_eq!(at, pooled.at.iter().map(|&p| i64::from(p)).collect::<Vec<_>>(), "{case}");
+            assert!(pooled.max.iter().any(|v| v.is_nan()), "{case}: a NaN pooled");
+        }
     }
 }

@@ -30,7 +30,8 @@ pub fn writer_properties(zstd_level: i32) -> WriterProperties {
 /// `props` without min/max statistics on the float columns of `schema`: for tables whose rows are ordered by
 /// ids and time (`tracks`: by track, then frame), where every row group spans nearly the whole range of a
 /// position, speed or acceleration, so those statistics would cost a pass over every value (≈ 7 % of an
-/// ingest's CPU time, measured) and prune nothing. Integer columns (ids, frames, lanes) keep theirs.
+/// ingest's CPU time, measured) and prune next to nothing (estimated, not measured; across recordings a
+/// file's extreme speed might still prune a little). Integer columns (ids, frames, lanes) keep theirs.
 pub fn without_float_statistics(
     props: WriterProperties,
     schema: &arrow::datatypes::Schema,
