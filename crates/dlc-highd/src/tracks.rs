@@ -18,10 +18,8 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 use crate::columns::TRACKS_META;
 
-use arrow::array::{ArrayRef, BooleanArray, Float64Array, Int32Array};
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
-use arrow::record_batch::RecordBatch;
-use dlc_store::PartWriter;
+use dlc_store::{ColumnValues, ColumnWriter};
 
 use crate::columns::{
     ACCELERATION_LANE, LANE_FROM_RIGHT, RECORDING_ID, ROAD_FRAME, TRACKS, TRACKS_FLOAT, TRACKS_INT,
@@ -514,6 +512,8 @@ struct Columns {
     road: [Vec<f64>; 7],
     lane_from_right: Vec<Option<i32>>,
     accel: Vec<bool>,
+    /// The recording id column, refilled per batch.
+    recording: Vec<i32>,
 }
 
 impl Columns {
@@ -526,6 +526,7 @@ impl Columns {
             road: std::array::from_fn(|_| Vec::with_capacity(n)),
             lane_from_right: Vec::with_capacity(n),
             accel: Vec::with_capacity(n),
+            recording: Vec::with_capacity(n),
         }
     }
 
@@ -533,41 +534,39 @@ impl Columns {
         self.accel.len()
     }
 
-    /// Capacity for a full batch in every buffer, so filling it neither reallocates nor copies.
-    fn reserve_batch(&mut self) {
-        for v in &mut self.ints {
-            v.reserve(BATCH_ROWS);
-        }
-        for v in self.floats.iter_mut().chain(&mut self.road) {
-            v.reserve(BATCH_ROWS);
-        }
-        self.lane_from_right.reserve(BATCH_ROWS);
-        self.accel.reserve(BATCH_ROWS);
-    }
-
-    fn take_batch(&mut self, recording: i32, schema: &SchemaRef) -> Result<RecordBatch> {
-        // Each buffer is handed to Arrow as is; [`Columns::reserve_batch`] gives it a batch's capacity again
-        // once the batch is written (and its memory free for reuse).
-        use std::mem::take;
+    /// The batch as a row group of `writer` (columns in [`tracks_schema`] order); the buffers are emptied and
+    /// keep their capacity for the next batch.
+    fn write_to(&mut self, recording: i32, writer: &mut ColumnWriter) -> Result<()> {
         let n = self.len();
-        let mut cols: Vec<ArrayRef> = Vec::with_capacity(36);
-        cols.push(Arc::new(Int32Array::from(vec![recording; n])));
+        self.recording.clear();
+        self.recording.resize(n, recording);
+        let mut cols = Vec::with_capacity(36);
+        cols.push(ColumnValues::I32(&self.recording));
         let (mut ii, mut fi) = (0, 0);
         for i in 0..TRACKS.len() {
             if TRACKS_INT.contains(&i) {
-                cols.push(Arc::new(Int32Array::from(take(&mut self.ints[ii]))));
+                cols.push(ColumnValues::I32(&self.ints[ii]));
                 ii += 1;
             } else {
-                cols.push(Arc::new(Float64Array::from(take(&mut self.floats[fi]))));
+                cols.push(ColumnValues::F64(&self.floats[fi]));
                 fi += 1;
             }
         }
-        for r in &mut self.road {
-            cols.push(Arc::new(Float64Array::from(take(r))));
+        for r in &self.road {
+            cols.push(ColumnValues::F64(r));
         }
-        cols.push(Arc::new(Int32Array::from(take(&mut self.lane_from_right))));
-        cols.push(Arc::new(BooleanArray::from(take(&mut self.accel))));
-        Ok(RecordBatch::try_new(Arc::clone(schema), cols)?)
+        cols.push(ColumnValues::OptI32(&self.lane_from_right));
+        cols.push(ColumnValues::Bool(&self.accel));
+        writer.write_row_group(&cols)?;
+        for v in &mut self.ints {
+            v.clear();
+        }
+        for v in self.floats.iter_mut().chain(&mut self.road) {
+            v.clear();
+        }
+        self.lane_from_right.clear();
+        self.accel.clear();
+        Ok(())
     }
 }
 
@@ -623,7 +622,7 @@ fn read_range(
         rows_seen: 0,
         issues: IssueSink::default(),
     };
-    let mut writer: Option<PartWriter> = None;
+    let mut writer: Option<ColumnWriter> = None;
     let mut cols = Columns::with_capacity(((end - start) / MIN_ROW_BYTES + 1) as usize);
     let mut buf = vec![0u8; BLOCK];
     let mut filled = 0usize;
@@ -681,31 +680,28 @@ fn read_range(
     if let Some(s) = seg.take() {
         out.segments.push(s);
     }
-    out.part = writer.map(PartWriter::finish).transpose()?;
+    out.part = writer.map(ColumnWriter::finish).transpose()?;
     Ok(out)
 }
 
 fn flush(
     cols: &mut Columns,
-    writer: &mut Option<PartWriter>,
+    writer: &mut Option<ColumnWriter>,
     part: &mut Option<PathBuf>,
     store: &Path,
     job: &TracksJob<'_>,
     schema: &SchemaRef,
 ) -> Result<()> {
-    let batch = cols.take_batch(job.recording as i32, schema)?;
     if writer.is_none() {
         let props = dlc_store::without_float_statistics(dlc_store::writer_properties(job.zstd_level), schema);
         let path = dlc_store::tmp_file(store, "tracks");
         *part = Some(path.clone());
-        *writer = Some(PartWriter::create(path, Arc::clone(schema), props)?);
+        *writer = Some(ColumnWriter::create(path, schema, props)?);
     }
-    if let Some(w) = writer.as_mut() {
-        w.write(&batch)?;
+    match writer.as_mut() {
+        Some(w) => cols.write_to(job.recording as i32, w),
+        None => Ok(()),
     }
-    drop(batch);
-    cols.reserve_batch();
-    Ok(())
 }
 
 /// The 25 values of a row, split by [`split_fields`] and parsed column by column through the header's

@@ -29,6 +29,6 @@ pub use manifest::{
     Manifest, Partition, PartitionCommit, RetiredFile, Store, TableManifest, tmp_file, write_atomic,
 };
 pub use parquet_io::{
-    PartWriter, parquet_schema, read_parquet_columns, read_parquet_file, without_float_statistics,
-    write_parquet_file, writer_properties,
+    ColumnValues, ColumnWriter, PartWriter, parquet_schema, read_parquet_columns, read_parquet_file,
+    without_float_statistics, write_parquet_file, writer_properties,
 };
