@@ -129,7 +129,8 @@ impl ColumnWriter {
         Ok(ColumnWriter { path, writer, rows: 0 })
     }
 
-    /// Writes one row group, its columns in schema order (all of the same length).
+    /// Writes one row group, its columns in schema order (all of the same length; a ragged set is refused
+    /// before anything is written). After any other error the file is unusable: remove it.
     pub fn write_row_group(&mut self, columns: &[ColumnValues<'_>]) -> Result<()> {
         use parquet::data_type::{BoolType, DoubleType, Int32Type};
         let path = self.path.clone();
@@ -266,5 +267,56 @@ mod tests {
         let id = id.unwrap();
         assert_eq!(id.min_bytes_opt(), Some(&1i32.to_le_bytes()[..]), "integer column: min kept");
         assert_eq!(id.max_bytes_opt(), Some(&3i32.to_le_bytes()[..]), "integer column: max kept");
+    }
+
+    #[test]
+    fn the_column_writer_round_trips_every_column_kind_and_refuses_ragged_row_groups() {
+        use arrow::array::{Array, BooleanArray};
+        let dir = tempfile::tempdir().unwrap();
+        let schema = Schema::new(vec![
+            Field::new("id", DataType::Int32, false),
+            Field::new("x", DataType::Float64, false),
+            Field::new("flag", DataType::Boolean, false),
+            Field::new("lane", DataType::Int32, true),
+        ]);
+        let path = dir.path().join("c.parquet");
+        let mut w = ColumnWriter::create(path.clone(), &schema, writer_properties(1)).unwrap();
+        // Two row groups.
+        let lanes = [Some(2), None, Some(-1)];
+        w.write_row_group(&[
+            ColumnValues::I32(&[1, 2, 3]),
+            ColumnValues::F64(&[0.5, -0.0, f64::MAX]),
+            ColumnValues::Bool(&[true, false, true]),
+            ColumnValues::OptI32(&lanes),
+        ])
+        .unwrap();
+        w.write_row_group(&[
+            ColumnValues::I32(&[4]),
+            ColumnValues::F64(&[1e-300]),
+            ColumnValues::Bool(&[false]),
+            ColumnValues::OptI32(&[None]),
+        ])
+        .unwrap();
+        // A ragged row group is refused before anything of it is written.
+        let ragged = [ColumnValues::I32(&[1, 2]), ColumnValues::F64(&[1.0])];
+        assert!(w.write_row_group(&ragged).is_err());
+        let (_, rows) = w.finish().unwrap();
+        assert_eq!(rows, 4);
+        let batches = read_parquet_file(&path).unwrap();
+        let batch = arrow::compute::concat_batches(&batches[0].schema(), &batches).unwrap();
+        assert_eq!(batch.schema().fields(), schema.fields(), "types and nullability as given");
+        let col = |i: usize| batch.column(i).clone();
+        assert_eq!(col(0).as_any().downcast_ref::<Int32Array>().unwrap().values(), &[1, 2, 3, 4]);
+        let x = col(1);
+        let x: Vec<u64> =
+            x.as_any().downcast_ref::<Float64Array>().unwrap().values().iter().map(|v| v.to_bits()).collect();
+        assert_eq!(x, [0.5f64, -0.0, f64::MAX, 1e-300].map(f64::to_bits));
+        let flag = col(2);
+        let flag = flag.as_any().downcast_ref::<BooleanArray>().unwrap();
+        assert_eq!((0..4).map(|i| flag.value(i)).collect::<Vec<_>>(), [true, false, true, false]);
+        let lane = col(3);
+        let lane = lane.as_any().downcast_ref::<Int32Array>().unwrap();
+        let lane: Vec<Option<i32>> = (0..4).map(|i| lane.is_valid(i).then(|| lane.value(i))).collect();
+        assert_eq!(lane, [Some(2), None, Some(-1), None]);
     }
 }
