@@ -35,7 +35,7 @@ use crate::road::{ImageRow, frame_time, to_road_frame};
 
 /// Bytes read per block by a worker.
 const BLOCK: usize = 8 << 20;
-/// Rows per Arrow batch handed to the Parquet writer.
+/// Rows per row group of a tracks part (the column buffers hold one batch of them).
 const BATCH_ROWS: usize = 65_536;
 /// Ranges are not cut smaller than this.
 const MIN_RANGE: u64 = 4 << 20;
@@ -540,7 +540,7 @@ impl Columns {
         let n = self.len();
         self.recording.clear();
         self.recording.resize(n, recording);
-        let mut cols = Vec::with_capacity(36);
+        let mut cols = Vec::with_capacity(TRACKS.len() + ROAD_FRAME.len() + 3);
         cols.push(ColumnValues::I32(&self.recording));
         let (mut ii, mut fi) = (0, 0);
         for i in 0..TRACKS.len() {

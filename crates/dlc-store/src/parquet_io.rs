@@ -13,7 +13,8 @@ use parquet::file::properties::WriterProperties;
 
 use crate::error::{Result, StoreError, io};
 
-/// Writer settings used for every store file: zstd at `level`, large row groups, no dictionary encoding
+/// Writer settings used for every store file: zstd at `level`, row groups of up to 1 M rows where the writer
+/// applies the limit ([`PartWriter`]; [`ColumnWriter`] writes one per call), no dictionary encoding
 /// (the columns are mostly high-cardinality floats, where building dictionaries costs a quarter of the write
 /// time and zstd compresses as well without them).
 pub fn writer_properties(zstd_level: i32) -> WriterProperties {
@@ -91,6 +92,15 @@ pub enum ColumnValues<'a> {
 }
 
 impl ColumnValues<'_> {
+    fn kind(&self) -> &'static str {
+        match self {
+            ColumnValues::I32(_) => "non-null Int32",
+            ColumnValues::F64(_) => "non-null Float64",
+            ColumnValues::Bool(_) => "non-null Boolean",
+            ColumnValues::OptI32(_) => "nullable Int32",
+        }
+    }
+
     fn len(&self) -> usize {
         match self {
             ColumnValues::I32(v) => v.len(),
@@ -102,9 +112,12 @@ impl ColumnValues<'_> {
 }
 
 /// A Parquet file of flat columns written a row group at a time straight from slices through parquet's
-/// column writers. The same file as [`PartWriter`] would write for the same rows and settings (the Arrow
-/// schema embedded as `ARROW:schema`), minus one step: `ArrowWriter` passes every value of every column
-/// through a gather by an index list (also for columns without nulls), ≈ 10 % of a large ingest's CPU time.
+/// column writers: the schema, types, repetition, `ARROW:schema` metadata, compression, statistics and page
+/// settings of [`PartWriter`] for the same `WriterProperties`, without `ArrowWriter`'s gather of every value
+/// through an index list (which it does also for columns without nulls), ≈ 10 % of a large ingest's CPU
+/// time. Not the same bytes: a row group is exactly one [`ColumnWriter::write_row_group`] call (the
+/// properties' row-group limits are not applied), and a nullable column's pages are cut by the write batch
+/// size rather than by the page row limit.
 pub struct ColumnWriter {
     path: PathBuf,
     writer: parquet::file::writer::SerializedFileWriter<File>,
@@ -129,19 +142,45 @@ impl ColumnWriter {
         Ok(ColumnWriter { path, writer, rows: 0 })
     }
 
-    /// Writes one row group, its columns in schema order (all of the same length; a ragged set is refused
-    /// before anything is written). After any other error the file is unusable: remove it.
+    /// Writes one row group, its columns in schema order (all of the same length, each of its column's kind;
+    /// otherwise refused before anything is written). After any other error the file is unusable: remove it.
     pub fn write_row_group(&mut self, columns: &[ColumnValues<'_>]) -> Result<()> {
         use parquet::data_type::{BoolType, DoubleType, Int32Type};
         let path = self.path.clone();
         let err = |source| StoreError::Parquet { path: path.clone(), source };
+        let refuse = |message: String| StoreError::Parquet {
+            path: path.clone(),
+            source: parquet::errors::ParquetError::General(message),
+        };
         let rows = columns.first().map_or(0, ColumnValues::len);
         if columns.iter().any(|c| c.len() != rows) {
-            let message = "columns of one row group differ in length".to_string();
-            return Err(StoreError::Parquet {
-                path,
-                source: parquet::errors::ParquetError::General(message),
-            });
+            return Err(refuse("columns of one row group differ in length".into()));
+        }
+        // Every caller error is refused before anything of the row group is written.
+        let schema = self.writer.schema_descr();
+        if columns.len() != schema.num_columns() {
+            return Err(refuse(format!(
+                "{} columns given, the schema has {}",
+                columns.len(),
+                schema.num_columns()
+            )));
+        }
+        for (i, values) in columns.iter().enumerate() {
+            use parquet::basic::Type;
+            let c = schema.column(i);
+            let (want, nullable) = match values {
+                ColumnValues::I32(_) => (Type::INT32, false),
+                ColumnValues::F64(_) => (Type::DOUBLE, false),
+                ColumnValues::Bool(_) => (Type::BOOLEAN, false),
+                ColumnValues::OptI32(_) => (Type::INT32, true),
+            };
+            if c.physical_type() != want || (c.max_def_level() > 0) != nullable {
+                return Err(refuse(format!(
+                    "column {i} ({}) does not take {} values",
+                    c.name(),
+                    values.kind()
+                )));
+            }
         }
         let mut rg = self.writer.next_row_group().map_err(err)?;
         for values in columns {
@@ -300,8 +339,27 @@ mod tests {
         // A ragged row group is refused before anything of it is written.
         let ragged = [ColumnValues::I32(&[1, 2]), ColumnValues::F64(&[1.0])];
         assert!(w.write_row_group(&ragged).is_err());
+        // So are too few columns and a column of the wrong kind (a float where an int or a bool is, a
+        // non-null column for the nullable one).
+        assert!(w.write_row_group(&[ColumnValues::I32(&[1])]).is_err());
+        for i in [0, 2, 3] {
+            let mut c = vec![
+                ColumnValues::I32(&[1]),
+                ColumnValues::F64(&[1.0]),
+                ColumnValues::Bool(&[true]),
+                ColumnValues::OptI32(&[None]),
+            ];
+            c[i] = if i == 3 { ColumnValues::I32(&[1]) } else { ColumnValues::F64(&[2.0]) };
+            let e = w.write_row_group(&c).unwrap_err().to_string();
+            assert!(e.contains("does not take"), "{e}");
+        }
         let (_, rows) = w.finish().unwrap();
         assert_eq!(rows, 4);
+        use parquet::file::reader::FileReader;
+        let meta = parquet::file::reader::SerializedFileReader::new(File::open(&path).unwrap()).unwrap();
+        assert_eq!(meta.metadata().num_row_groups(), 2, "a row group per call");
+        let kv = meta.metadata().file_metadata().key_value_metadata().cloned().unwrap_or_default();
+        assert!(kv.iter().any(|e| e.key == "ARROW:schema"), "the Arrow schema is embedded");
         let batches = read_parquet_file(&path).unwrap();
         let batch = arrow::compute::concat_batches(&batches[0].schema(), &batches).unwrap();
         assert_eq!(batch.schema().fields(), schema.fields(), "types and nullability as given");
