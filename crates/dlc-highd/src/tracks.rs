@@ -692,16 +692,17 @@ fn flush(
     job: &TracksJob<'_>,
     schema: &SchemaRef,
 ) -> Result<()> {
-    if writer.is_none() {
-        let props = dlc_store::without_float_statistics(dlc_store::writer_properties(job.zstd_level), schema);
-        let path = dlc_store::tmp_file(store, "tracks");
-        *part = Some(path.clone());
-        *writer = Some(ColumnWriter::create(path, schema, props)?);
-    }
-    match writer.as_mut() {
-        Some(w) => cols.write_to(job.recording as i32, w),
-        None => Ok(()),
-    }
+    let w = match writer.take() {
+        Some(w) => w,
+        None => {
+            let props =
+                dlc_store::without_float_statistics(dlc_store::writer_properties(job.zstd_level), schema);
+            let path = dlc_store::tmp_file(store, "tracks");
+            *part = Some(path.clone());
+            ColumnWriter::create(path, schema, props)?
+        }
+    };
+    cols.write_to(job.recording as i32, writer.insert(w))
 }
 
 /// The 25 values of a row, split by [`split_fields`] and parsed column by column through the header's

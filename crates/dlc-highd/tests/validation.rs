@@ -63,32 +63,18 @@ fn the_clean_fixture_ingests_without_warnings() {
     assert_eq!(rep.recordings.iter().map(|r| r.rows).sum::<u64>(), rows as u64);
     // The tracks store's float columns carry no min/max statistics, its integer columns do.
     use parquet::file::reader::{FileReader, SerializedFileReader};
-    let mut parts = 0;
-    for entry in walk(&dir.path().join("store").join("tracks")) {
-        if entry.extension().is_some_and(|e| e == "parquet") {
-            let reader = SerializedFileReader::new(std::fs::File::open(&entry).unwrap()).unwrap();
-            let meta = reader.metadata();
-            let column = |name: &str| {
-                let cols =
-                    meta.file_metadata().schema_descr().columns().iter().position(|c| c.name() == name);
-                meta.row_group(0).column(cols.unwrap()).statistics().cloned()
-            };
-            assert!(column("x").is_none() && column("xVelocity").is_none(), "{entry:?}: float statistics");
-            assert!(column("frame").is_some() && column("id").is_some(), "{entry:?}: integer statistics");
-            parts += 1;
-        }
+    let parts = dlc_store::Store::open_read(dir.path().join("store")).unwrap().table_files("tracks").unwrap();
+    assert!(parts.len() >= 2, "one tracks part per recording at least, found {}", parts.len());
+    for part in &parts {
+        let reader = SerializedFileReader::new(std::fs::File::open(part).unwrap()).unwrap();
+        let meta = reader.metadata();
+        let column = |name: &str| {
+            let cols = meta.file_metadata().schema_descr().columns().iter().position(|c| c.name() == name);
+            meta.row_group(0).column(cols.unwrap()).statistics().cloned()
+        };
+        assert!(column("x").is_none() && column("xVelocity").is_none(), "{part:?}: float statistics");
+        assert!(column("frame").is_some() && column("id").is_some(), "{part:?}: integer statistics");
     }
-    assert!(parts >= 2, "one tracks part per recording at least, found {parts}");
-}
-
-/// Every file below `dir`.
-fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap() {
-        let p = e.unwrap().path();
-        if p.is_dir() { out.extend(walk(&p)) } else { out.push(p) }
-    }
-    out
 }
 
 #[test]
