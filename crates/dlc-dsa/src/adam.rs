@@ -109,29 +109,34 @@ impl Mapper<'_> {
             let t = Tensor::<D>::from_data(data, &device);
             if require_grad { t.require_grad() } else { t }
         };
-        let problem = if data.dtype() != DType::F32 {
-            Some(format!("{:?} weights (f32 expected)", data.dtype()))
+        // Checked before the weights' buffer is taken, so that a failed step hands the old values back.
+        let checked = if data.dtype() != DType::F32 {
+            Err(format!("{:?} weights (f32 expected)", data.dtype()))
         } else {
             match grad.into_data().try_into_vec::<f32>() {
-                Ok(g) if g.len() == shape.num_elements() => match data.try_into_vec::<f32>() {
-                    Ok(mut w) => {
-                        self.adam.update(id, &mut w, &g, self.lr);
-                        return restore(TensorData::new(w, shape));
-                    }
-                    // Unreachable after the dtype check; the step fails, so the zeros are never used.
-                    Err(e) => {
-                        self.error = Some(fail(format!("{e:?}")));
-                        return Tensor::zeros(shape, &device);
-                    }
-                },
-                Ok(g) => Some(format!("{} gradient values for {} weights", g.len(), shape.num_elements())),
-                Err(e) => Some(format!("{e:?}")),
+                Ok(g) if g.len() == shape.num_elements() => Ok(g),
+                Ok(g) => Err(format!("{} gradient values for {} weights", g.len(), shape.num_elements())),
+                Err(e) => Err(format!("{e:?}")),
             }
         };
-        if let Some(p) = problem {
-            self.error = Some(fail(p));
+        let g = match checked {
+            Ok(g) => g,
+            Err(problem) => {
+                self.error = Some(fail(problem));
+                return restore(data);
+            }
+        };
+        match data.try_into_vec::<f32>() {
+            Ok(mut w) => {
+                self.adam.update(id, &mut w, &g, self.lr);
+                restore(TensorData::new(w, shape))
+            }
+            // Unreachable after the dtype check; the step fails, so the zeros are never used.
+            Err(e) => {
+                self.error = Some(fail(format!("{e:?}")));
+                Tensor::zeros(shape, &device)
+            }
         }
-        restore(data)
     }
 }
 
