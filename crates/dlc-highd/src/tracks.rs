@@ -742,7 +742,8 @@ fn parse_fields(
 /// scanned, integers of at most 9 digits and plain decimals of at most 15 digits (the cases whose values are
 /// exact, the same as [`parse_fields`] gives). `None` for anything else (another field count, an exponent, a
 /// long or malformed number): the caller then reads the row with [`parse_fields`], which gives its value or
-/// its error.
+/// its error. The scan keeps each decimal as its digits and scale; the 14 divisions (one correctly rounded
+/// operation each, as in the reference) run after it, side by side instead of each stalling the scan.
 #[inline]
 fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
     /// Skips an optional `+` or `-` at `i`; true for `-`.
@@ -780,9 +781,10 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
         *pos = end_of_field(line, i, last)?;
         Some(if neg { -v } else { v })
     }
-    /// An optional sign, then 1 to 15 digits with at most one `.` among or around them.
+    /// An optional sign, then 1 to 15 digits with at most one `.` among or around them: the digits as an
+    /// integer, the number of them after the dot, and the sign.
     #[inline(always)]
-    fn float(line: &[u8], pos: &mut usize) -> Option<f64> {
+    fn float(line: &[u8], pos: &mut usize) -> Option<(u64, u32, bool)> {
         let mut i = *pos;
         let neg = sign(line, &mut i);
         let mut mantissa: u64 = 0;
@@ -808,8 +810,7 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
             return None;
         }
         *pos = end_of_field(line, i, false)?;
-        let v = mantissa as f64 / POW10[frac_digits as usize];
-        Some(if neg { -v } else { v })
+        Some((mantissa, frac_digits, neg))
     }
     /// The start of the next field: a comma must follow (or, for the last field, the line must end).
     #[inline(always)]
@@ -825,11 +826,21 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
     let mut floats = [0f64; 14];
     ints[0] = int(line, &mut pos, false)?;
     ints[1] = int(line, &mut pos, false)?;
-    for f in &mut floats {
-        *f = float(line, &mut pos)?;
+    let mut mantissas = [0u64; 14];
+    let mut scales = [0u32; 14];
+    let mut signs = [0u64; 14];
+    for k in 0..14 {
+        let (m, d, neg) = float(line, &mut pos)?;
+        (mantissas[k], scales[k], signs[k]) = (m, d, u64::from(neg) << 63);
     }
     for (k, v) in ints[2..].iter_mut().enumerate() {
         *v = int(line, &mut pos, k == 8)?;
+    }
+    for k in 0..14 {
+        // Below 10^15 the digits convert exactly (as i64, one instruction), and the power of ten is exact:
+        // the quotient is the correctly rounded value. It is not negative, so the sign is its top bit.
+        let v = mantissas[k] as i64 as f64 / POW10[(scales[k] & 15) as usize];
+        floats[k] = f64::from_bits(v.to_bits() | signs[k]);
     }
     Some((ints, floats))
 }
