@@ -1197,6 +1197,7 @@ mod tests {
             proptest::sample::select(vec![
                 "0", "12", "-3", "+7", "999999999", "1000000000", "-2147483648", "12345678901",
                 "0.5", "-12.25", "+1.5", "5.", ".5", "1e3", "1.0255e+03", "3.14159265358979", "1234567890123456",
+                "1234567", "12345678", "123456.7", "1234567.8", ".123456", "-.5", "0.000001", "9999999", "405.00",
                 ".", "-", "+", "", "abc", "1.2.3", "--1", "7 ", " 7", "0x10", "nan",
             ]),
             23..28,
@@ -1205,6 +1206,24 @@ mod tests {
             let want = reference(line.as_bytes());
             if let Some(got) = parse_in_order(line.as_bytes()) {
                 proptest::prop_assert_eq!(Some(bits(&got)), want.as_ref().map(bits), "{}", line);
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// Decimals of every length from none to past the 15 digits the one-pass reader takes, with and
+        /// without sign and dot, in all 14 float columns: its values are the reference's, bit for bit, and it
+        /// hands back only what it must (more than 15 digits).
+        #[test]
+        fn one_pass_decimals_agree_with_the_reference(
+            floats in proptest::collection::vec("[+-]?[0-9]{0,9}\\.?[0-9]{0,8}", 14),
+        ) {
+            let line = format!("3,7,{},0,0,0,0,0,0,0,0,2", floats.join(","));
+            let want = reference(line.as_bytes());
+            let got = parse_in_order(line.as_bytes());
+            let long = floats.iter().any(|f| f.bytes().filter(u8::is_ascii_digit).count() > 15);
+            if got.is_some() || !long {
+                proptest::prop_assert_eq!(got.as_ref().map(bits), want.as_ref().map(bits), "{}", line);
             }
         }
     }
