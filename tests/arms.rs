@@ -119,6 +119,10 @@ fn arms_share_ingest_and_the_comparison_is_the_predictions_recomputed() {
         ["seeds"];
     assert_eq!(paper["seeds"], 2, "{paper}");
     assert!(md.contains("## Seeds"));
+    // The interval over seeds (seeds and test cases resampled together) is in the JSON and in the table.
+    let iv: (f64, f64) = serde_json::from_value(paper["ci"]["accuracy"].clone()).unwrap();
+    assert!(0.0 <= iv.0 && iv.0 <= iv.1 && iv.1 <= 1.0, "{paper}");
+    assert!(md.contains(&format!("[{:.4}, {:.4}]", iv.0, iv.1)), "{md}");
     // A rerun changes nothing and is skipped stage by stage.
     let again = ok(&["run", s(&exp)]);
     assert!(

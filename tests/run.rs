@@ -91,6 +91,7 @@ fn config_errors_name_the_key() {
         ("\"gap_acceptance\"]", "\"gap_acceptence\"]", "gap_acceptence"),
         ("reference = \"dsa_dlc_no_ds\"", "reference = \"mobil\"", "report.reference"),
         ("figures = false", "figures = 2", "figures"),
+        ("figures = false", "figures = false\nreference_arm = \"b32\"", "report.reference_arm"),
     ] {
         std::fs::write(&exp, base.replace(from, to)).unwrap();
         let err = String::from_utf8_lossy(&fails(&["run", s(&exp)]).stderr).to_string();

@@ -342,6 +342,109 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
     })
 }
 
+/// Percentile-bootstrap 95 % intervals of a metric's mean over training seeds, resampling the seeds and the
+/// test cases together: what one more set of runs of the same training would give, not only one run's test
+/// sample (the interval of [`bootstrap`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SeedBootstrapCi {
+    /// Number of resamples.
+    pub resamples: usize,
+    /// Seed of the [`SplitMix64`] generator.
+    pub seed: u64,
+    /// Accuracy.
+    #[serde(with = "crate::nan_null")]
+    pub accuracy: (f64, f64),
+    /// Macro-F1.
+    #[serde(with = "crate::nan_null")]
+    pub macro_f1: (f64, f64),
+    /// Balanced accuracy.
+    #[serde(with = "crate::nan_null")]
+    pub balanced_accuracy: (f64, f64),
+    /// Recall of the lane changes.
+    #[serde(with = "crate::nan_null")]
+    pub lc_recall: (f64, f64),
+}
+
+/// [`SeedBootstrapCi`] of the seeds' predictions `preds` (one slice per seed, all on the cases of `truth`).
+///
+/// Each resample draws as many seeds as there are, with replacement, and `truth.len()` cases with
+/// replacement, the same cases for every drawn seed (the seeds share the split, so their errors on a case
+/// are correlated and the case draw must be shared); each drawn seed's metric on the drawn cases is
+/// computed from its 3×3 confusion counts, and the resample's value is their mean. A metric undefined for a
+/// drawn seed is left out of that mean; a resample with no defined value is skipped.
+pub fn bootstrap_over_seeds(
+    truth: &[u8],
+    preds: &[&[u8]],
+    resamples: usize,
+    seed: u64,
+) -> Result<SeedBootstrapCi> {
+    if preds.is_empty() {
+        return Err(MetricsError::Empty("a bootstrap over seeds needs at least one seed".into()));
+    }
+    for p in preds {
+        check_labels(truth, p, "pred")?;
+    }
+    if truth.is_empty() {
+        return Err(MetricsError::Empty("bootstrap needs at least one case".into()));
+    }
+    if resamples == 0 {
+        return Err(MetricsError::InvalidArgument("bootstrap needs at least one resample".into()));
+    }
+    let cells: Vec<Vec<u8>> = preds
+        .iter()
+        .map(|p| truth.iter().zip(p.iter()).map(|(&t, &q)| t * N_CLASSES as u8 + q).collect())
+        .collect();
+    let (n, k) = (truth.len() as u64, preds.len());
+    let mut rng = SplitMix64::new(seed);
+    let mut out: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(resamples));
+    let mut times = vec![0u64; k];
+    let mut flat = vec![[0u64; N_CLASSES * N_CLASSES]; k];
+    for _ in 0..resamples {
+        times.iter_mut().for_each(|t| *t = 0);
+        for _ in 0..k {
+            times[rng.below(k as u64) as usize] += 1;
+        }
+        flat.iter_mut().for_each(|f| *f = [0; N_CLASSES * N_CLASSES]);
+        for _ in 0..n {
+            let i = rng.below(n) as usize;
+            for (f, c) in flat.iter_mut().zip(&cells) {
+                f[usize::from(c[i])] += 1;
+            }
+        }
+        let mut sums = [(0.0f64, 0u64); 4];
+        for (f, &t) in flat.iter().zip(&times) {
+            if t == 0 {
+                continue;
+            }
+            let c =
+                Confusion { counts: std::array::from_fn(|a| std::array::from_fn(|b| f[a * N_CLASSES + b])) };
+            let sc = ClassScores::of(&c);
+            for (sum, v) in
+                sums.iter_mut().zip([c.accuracy(), sc.macro_f1, sc.balanced_accuracy, c.lc_recall()])
+            {
+                if v.is_finite() {
+                    sum.0 += v * t as f64;
+                    sum.1 += t;
+                }
+            }
+        }
+        for (o, (sum, count)) in out.iter_mut().zip(sums) {
+            if count > 0 {
+                o.push(sum / count as f64);
+            }
+        }
+    }
+    let [accuracy, macro_f1, balanced, lc_recall] = out;
+    Ok(SeedBootstrapCi {
+        resamples,
+        seed,
+        accuracy: percentile_interval(accuracy),
+        macro_f1: percentile_interval(macro_f1),
+        balanced_accuracy: percentile_interval(balanced),
+        lc_recall: percentile_interval(lc_recall),
+    })
+}
+
 /// McNemar's test of two classifiers on the same cases.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct McNemar {
@@ -543,6 +646,57 @@ mod tests {
         assert!(back.recall[2].0.is_nan() && back.recall[2].1.is_nan());
         assert_eq!(back.accuracy, ci.accuracy);
         assert_eq!(back.recall[..2], ci.recall[..2]);
+    }
+
+    #[test]
+    fn seed_bootstrap_matches_a_naive_resampling_and_covers_the_seeds_spread() {
+        let mut rng = SplitMix64::new(21);
+        let truth = random_labels(&mut rng, 400, 3);
+        let seeds: Vec<Vec<u8>> = (0..4)
+            .map(|s| {
+                truth.iter().map(|&t| if rng.below(10) < 2 + s { rng.below(3) as u8 } else { t }).collect()
+            })
+            .collect();
+        let preds: Vec<&[u8]> = seeds.iter().map(Vec::as_slice).collect();
+        let ci = bootstrap_over_seeds(&truth, &preds, 200, 5).unwrap();
+        // The same resampling written out: draw the seeds, draw the cases, score each drawn seed from its
+        // labels, average.
+        let mut rng = SplitMix64::new(5);
+        let mut acc = Vec::new();
+        let mut bal = Vec::new();
+        for _ in 0..200 {
+            let drawn: Vec<usize> =
+                (0..preds.len()).map(|_| rng.below(preds.len() as u64) as usize).collect();
+            let cases: Vec<usize> =
+                (0..truth.len()).map(|_| rng.below(truth.len() as u64) as usize).collect();
+            let t: Vec<u8> = cases.iter().map(|&i| truth[i]).collect();
+            let ms: Vec<Metrics> = drawn
+                .iter()
+                .map(|&s| {
+                    Metrics::from_labels(&t, &cases.iter().map(|&i| preds[s][i]).collect::<Vec<_>>()).unwrap()
+                })
+                .collect();
+            acc.push(ms.iter().map(|m| m.accuracy).sum::<f64>() / ms.len() as f64);
+            bal.push(ms.iter().map(|m| m.balanced_accuracy).sum::<f64>() / ms.len() as f64);
+        }
+        let (a, b) = (percentile_interval(acc), percentile_interval(bal));
+        assert!(close(ci.accuracy.0, a.0) && close(ci.accuracy.1, a.1), "{:?} vs {a:?}", ci.accuracy);
+        assert!(close(ci.balanced_accuracy.0, b.0) && close(ci.balanced_accuracy.1, b.1));
+
+        // Two seeds far apart: the interval of their mean reaches from near the worse to near the better
+        // (a quarter of the resamples draw the same seed twice), far wider than one seed's test interval.
+        let good: Vec<u8> = truth.clone();
+        let bad: Vec<u8> =
+            truth.iter().enumerate().map(|(i, &t)| if i % 3 == 0 { (t + 1) % 3 } else { t }).collect();
+        let ci = bootstrap_over_seeds(&truth, &[&good, &bad], 400, 9).unwrap();
+        let bad_acc = Metrics::from_labels(&truth, &bad).unwrap().accuracy;
+        assert!(ci.accuracy.0 < bad_acc + 0.03 && ci.accuracy.1 > 0.99, "{:?}, bad {bad_acc}", ci.accuracy);
+        let one = bootstrap(&truth, &bad, 400, 9).unwrap();
+        assert!(ci.accuracy.1 - ci.accuracy.0 > 3.0 * (one.accuracy.1 - one.accuracy.0));
+
+        assert!(bootstrap_over_seeds(&truth, &[], 10, 1).is_err());
+        assert!(bootstrap_over_seeds(&truth, &[&truth[1..]], 10, 1).is_err());
+        assert!(bootstrap_over_seeds(&truth, &[&truth], 0, 1).is_err());
     }
 
     #[test]

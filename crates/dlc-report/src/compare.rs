@@ -17,7 +17,7 @@ use serde::Serialize;
 use crate::collect::err;
 use crate::data::{ModelResult, ReportData};
 use crate::error::Result;
-use crate::metrics::{BootstrapCi, Metrics, N_CLASSES};
+use crate::metrics::{BootstrapCi, Metrics, N_CLASSES, SeedBootstrapCi, bootstrap_over_seeds};
 
 pub use dlc_label::Horizon;
 
@@ -34,6 +34,8 @@ pub struct ArmInput {
     pub report: ReportData,
     /// Further seeds' reports (their DSA models only).
     pub replicas: Vec<ReportData>,
+    /// Their stores, in the same order (their test predictions, for the interval over seeds).
+    pub replica_stores: Vec<PathBuf>,
     /// Settings worth stating (keep subsampling, test fraction, …), one line each.
     pub notes: Vec<String>,
     /// Path of the arm's own report, relative to the comparison report.
@@ -81,6 +83,9 @@ pub struct SeedSpread {
     pub balanced_accuracy: Spread,
     /// Recall of lane changes (left or right predicted as that change).
     pub lc_recall: Spread,
+    /// 95 % intervals of the means, seeds and test cases resampled together (none without resamples, or
+    /// when a seed's test cases differ from the first seed's).
+    pub ci: Option<SeedBootstrapCi>,
 }
 
 /// One model of one arm.
@@ -181,6 +186,8 @@ pub struct Comparison {
     pub quoted: Vec<QuotedRow>,
     /// How many lane-change events (and keep windows) every sweep arm shares on its test side.
     pub shared_cases: Option<[u64; N_CLASSES]>,
+    /// The arm whose interval over seeds the other arms' means are read against (`[report] reference_arm`).
+    pub reference_arm: Option<String>,
 }
 
 /// The key of a case that survives a change of horizon: an LC case's event, or a keep window's track and
@@ -252,6 +259,7 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
             macro_f1: of(|x| x.macro_f1),
             balanced_accuracy: of(|x| x.balanced_accuracy),
             lc_recall: of(|x| x.lc_recall),
+            ci: None,
         }
     });
     ArmModel {
@@ -267,12 +275,49 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
     }
 }
 
-/// Builds the comparison of `arms` (reads each arm's store for the overlap share and the shared events).
+/// How the comparison resamples and what it reads the arms against.
+#[derive(Clone, Debug, Default)]
+pub struct ComparisonOptions {
+    /// Bootstrap resamples of the intervals over seeds (0 = none).
+    pub resamples: usize,
+    /// The arm the others are read against (its name).
+    pub reference_arm: Option<String>,
+}
+
+/// The interval over seeds of one model: the first seed's test rows and those of every replica that has the
+/// model (the seeds [`SeedSpread`] averages), aligned by case; `None` when a replica lacks one of the first
+/// seed's cases.
+fn seed_interval(
+    first: &[(CaseKey, u8, u8)],
+    replicas: &[TestRows],
+    key: &(String, String),
+    resamples: usize,
+    seed: u64,
+) -> Result<Option<SeedBootstrapCi>> {
+    let truth: Vec<u8> = first.iter().map(|r| r.1).collect();
+    let mut preds = vec![first.iter().map(|r| r.2).collect::<Vec<u8>>()];
+    for rows in replicas.iter().filter_map(|t| t.get(key)) {
+        let by_case: BTreeMap<CaseKey, u8> = rows.iter().map(|r| (r.0, r.2)).collect();
+        let Some(p) = first.iter().map(|r| by_case.get(&r.0).copied()).collect::<Option<Vec<u8>>>() else {
+            return Ok(None);
+        };
+        preds.push(p);
+    }
+    if truth.is_empty() {
+        return Ok(None);
+    }
+    let slices: Vec<&[u8]> = preds.iter().map(Vec::as_slice).collect();
+    Ok(Some(bootstrap_over_seeds(&truth, &slices, resamples, seed).map_err(|e| err("seed interval", e))?))
+}
+
+/// Builds the comparison of `arms` (reads each arm's store for the overlap share and the shared events, and
+/// the replicas' stores for the intervals over seeds).
 pub fn build_comparison(
     experiment: &str,
     data_source: &str,
     seed: u64,
     arms: &[ArmInput],
+    opts: &ComparisonOptions,
 ) -> Result<Comparison> {
     let mut facts = Vec::with_capacity(arms.len());
     for a in arms {
@@ -333,6 +378,24 @@ pub fn build_comparison(
             }
         }
     }
+    if opts.resamples > 0 {
+        for (i, a) in arms.iter().enumerate() {
+            if a.replica_stores.is_empty() {
+                continue;
+            }
+            let replicas = a
+                .replica_stores
+                .iter()
+                .map(|p| read_store_facts(p).map(|f| f.test))
+                .collect::<Result<Vec<TestRows>>>()?;
+            for m in &mut results[i].models {
+                let key = (m.name.clone(), m.selection.clone());
+                if let (Some(spread), Some(first)) = (&mut m.seeds, facts[i].test.get(&key)) {
+                    spread.ci = seed_interval(first, &replicas, &key, opts.resamples, seed)?;
+                }
+            }
+        }
+    }
     Ok(Comparison {
         experiment: experiment.to_string(),
         data_source: data_source.to_string(),
@@ -340,6 +403,7 @@ pub fn build_comparison(
         arms: results,
         quoted: paper_rows(),
         shared_cases,
+        reference_arm: opts.reference_arm.clone(),
     })
 }
 

@@ -23,7 +23,9 @@ pub use dlc_core::metrics;
 pub mod render;
 
 pub use collect::{BuiltReport, ReportOptions, build_report, metrics_json, write_report};
-pub use compare::{ArmInput, ArmReport, Comparison, Horizon, build_comparison, write_comparison};
+pub use compare::{
+    ArmInput, ArmReport, Comparison, ComparisonOptions, Horizon, build_comparison, write_comparison,
+};
 pub use data::{
     Curve, Figure, ImpactSection, LabellingSummary, MAX_TEST_OVER_STEPS, McNemarRow, ModelResult, Quantiles,
     ReportData, TruthSummary,
@@ -35,6 +37,7 @@ pub use figures::{
 };
 pub use impact::{FollowerObs, GroupImpact, ImpactCase, ImpactGroup, ImpactTable, SafetyImpact};
 pub use metrics::{
-    BootstrapCi, CLASS_NAMES, Confusion, McNemar, Metrics, N_CLASSES, SplitMix64, bootstrap, mcnemar,
+    BootstrapCi, CLASS_NAMES, Confusion, McNemar, Metrics, N_CLASSES, SeedBootstrapCi, SplitMix64, bootstrap,
+    bootstrap_over_seeds, mcnemar,
 };
 pub use render::{latex, markdown};

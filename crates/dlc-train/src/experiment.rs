@@ -101,11 +101,20 @@ pub struct ReportSection {
     pub figures: bool,
     /// Reference model of the McNemar tests and the impact analysis.
     pub reference: String,
+    /// The arm whose interval over seeds (seeds and test cases resampled together) the comparison reads the
+    /// other arms' means against, e.g. batch 16 in `experiments/batch-size.toml`.
+    pub reference_arm: Option<String>,
 }
 
 impl Default for ReportSection {
     fn default() -> Self {
-        Self { dir: None, bootstrap_resamples: 1000, figures: true, reference: "dsa_dlc".into() }
+        Self {
+            dir: None,
+            bootstrap_resamples: 1000,
+            figures: true,
+            reference: "dsa_dlc".into(),
+            reference_arm: None,
+        }
     }
 }
 
@@ -178,9 +187,23 @@ impl Check for Experiment {
         i.nested("features", self.features.check());
         i.nested("train", self.train.check());
         i.nested("report", self.report.check());
-        if let Err(arm_issues) = arms::resolve(self) {
-            for issue in arm_issues {
-                i.push(&issue.key, issue.message);
+        match arms::resolve(self) {
+            Err(arm_issues) => {
+                for issue in arm_issues {
+                    i.push(&issue.key, issue.message);
+                }
+            }
+            Ok(resolved) => {
+                if let Some(name) = &self.report.reference_arm {
+                    i.require(
+                        resolved.iter().any(|a| &a.name == name),
+                        "report.reference_arm",
+                        format!(
+                            "no arm is named \"{name}\" (arms: {})",
+                            resolved.iter().map(|a| a.name.as_str()).collect::<Vec<_>>().join(", ")
+                        ),
+                    );
+                }
             }
         }
         if !self.train.models.is_empty() && !self.train.models.contains(&self.report.reference) {

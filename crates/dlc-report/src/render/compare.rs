@@ -16,12 +16,64 @@ fn ci_of(f: Format, x: f64, ci: Option<(f64, f64)>) -> String {
     f.ci(x, ci)
 }
 
-fn spread(f: Format, s: &Spread) -> String {
+/// `0.9408 ± 0.0121`, with the interval of the mean over seeds when there is one: `… [0.9312, 0.9497]`.
+fn spread(f: Format, s: &Spread, interval: Option<(f64, f64)>) -> String {
     let pm = match f {
         Format::Markdown => "±",
         Format::Latex => "$\\pm$",
     };
-    format!("{} {pm} {}", f.num(s.mean, 4), f.num(s.sd, 4))
+    let base = format!("{} {pm} {}", f.num(s.mean, 4), f.num(s.sd, 4));
+    match interval {
+        Some((lo, hi)) if lo.is_finite() && hi.is_finite() => {
+            format!("{base} [{}, {}]", f.num(lo, 4), f.num(hi, 4))
+        }
+        _ => base,
+    }
+}
+
+/// Where a mean lies against an interval: inside, above or below.
+fn against(mean: f64, (lo, hi): (f64, f64)) -> &'static str {
+    if mean < lo {
+        "below"
+    } else if mean > hi {
+        "above"
+    } else {
+        "inside"
+    }
+}
+
+/// One sentence per other arm's model: its means over seeds against the reference arm's intervals over
+/// seeds of the same model (accuracy and balanced accuracy).
+fn reference_lines(f: Format, c: &Comparison) -> Vec<String> {
+    let Some(name) = &c.reference_arm else { return Vec::new() };
+    let Some(reference) = c.arms.iter().find(|a| &a.name == name) else { return Vec::new() };
+    let mut lines = Vec::new();
+    for a in c.arms.iter().filter(|a| &a.name != name) {
+        for m in &a.models {
+            let Some(s) = &m.seeds else { continue };
+            let r = reference.models.iter().find(|r| r.name == m.name && r.selection == m.selection);
+            let Some(ci) = r.and_then(|r| r.seeds.as_ref()).and_then(|r| r.ci.as_ref()) else { continue };
+            let part = |label: &str, mean: f64, iv: (f64, f64)| {
+                format!(
+                    "{label} {} {} {}'s [{}, {}]",
+                    f.num(mean, 4),
+                    against(mean, iv),
+                    f.text(name),
+                    f.num(iv.0, 4),
+                    f.num(iv.1, 4)
+                )
+            };
+            lines.push(format!(
+                "{} ({}, {} seeds): {}; {}.",
+                f.text(&a.name),
+                f.text(&m.display),
+                s.seeds,
+                part("accuracy", s.accuracy.mean, ci.accuracy),
+                part("balanced accuracy", s.balanced_accuracy.mean, ci.balanced_accuracy),
+            ));
+        }
+    }
+    lines
 }
 
 fn counts(c: &[u64; N_CLASSES]) -> String {
@@ -94,10 +146,10 @@ fn seed_rows(f: Format, c: &Comparison) -> Vec<Vec<String>> {
                     f.text(&a.name),
                     model_cell(f, m),
                     s.seeds.to_string(),
-                    spread(f, &s.accuracy),
-                    spread(f, &s.macro_f1),
-                    spread(f, &s.balanced_accuracy),
-                    spread(f, &s.lc_recall),
+                    spread(f, &s.accuracy, s.ci.as_ref().map(|c| c.accuracy)),
+                    spread(f, &s.macro_f1, s.ci.as_ref().map(|c| c.macro_f1)),
+                    spread(f, &s.balanced_accuracy, s.ci.as_ref().map(|c| c.balanced_accuracy)),
+                    spread(f, &s.lc_recall, s.ci.as_ref().map(|c| c.lc_recall)),
                 ]);
             }
         }
@@ -203,8 +255,22 @@ pub fn comparison_markdown(c: &Comparison, figures: &[Figure], simulated: bool) 
     let seeds = seed_rows(f, c);
     if !seeds.is_empty() {
         out.push_str("## Seeds\n\nMean ± sample standard deviation over the networks' seeds (the split is the \
-                      same for every seed; the table above shows the first seed with its bootstrap interval).\n\n");
+                      same for every seed; the table above shows the first seed with its bootstrap interval), \
+                      and in brackets the 95 % bootstrap interval of the mean with the seeds and the test cases \
+                      resampled together: the spread another set of training runs would show, which one run's \
+                      interval (test cases only) does not cover.\n\n");
         md_table(&mut out, &strings(&SEED_HEADER), &seeds);
+        let lines = reference_lines(f, c);
+        if !lines.is_empty() {
+            out.push_str(&format!(
+                "The other arms' means over seeds against {}'s intervals over seeds:\n\n",
+                f.text(c.reference_arm.as_deref().unwrap_or_default())
+            ));
+            for l in lines {
+                out.push_str(&format!("- {l}\n"));
+            }
+            out.push('\n');
+        }
     }
     if !sweep_arms(c).is_empty() {
         out.push_str(
@@ -315,7 +381,11 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
             &mut out,
             &esc(strings(&SEED_HEADER)),
             &seeds,
-            "Mean $\\pm$ standard deviation over the networks' seeds (same split).",
+            &format!(
+                "Mean $\\pm$ standard deviation over the networks' seeds (same split), with the 95\\% bootstrap \
+                 interval of the mean (seeds and test cases resampled together). {}",
+                reference_lines(f, c).join(" ")
+            ),
             "tab:seeds",
         );
     }
@@ -339,4 +409,89 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::compare::{ArmModel, SeedSpread, Spread};
+    use crate::metrics::{Metrics, SeedBootstrapCi};
+
+    fn arm(name: &str, accuracy: f64, balanced: f64, ci: Option<SeedBootstrapCi>) -> ArmResult {
+        let spread = |mean| Spread { mean, sd: 0.01 };
+        ArmResult {
+            name: name.into(),
+            protocol: "paper".into(),
+            split: "recording".into(),
+            horizon: None,
+            cases: [10, 1, 1],
+            test_cases: [4, 1, 1],
+            overlap_share: 0.0,
+            models: vec![ArmModel {
+                name: "dsa_dlc".into(),
+                display: "DSA-DLC".into(),
+                selection: "valid".into(),
+                selection_label: "best validation macro-F1".into(),
+                flagged: false,
+                metrics: Metrics::from_labels(&[0, 0, 1, 2], &[0, 0, 1, 2]).unwrap(),
+                ci: None,
+                seeds: Some(SeedSpread {
+                    seeds: 3,
+                    accuracy: spread(accuracy),
+                    macro_f1: spread(0.5),
+                    balanced_accuracy: spread(balanced),
+                    lc_recall: spread(0.5),
+                    ci,
+                }),
+                shared: None,
+            }],
+            notes: Vec::new(),
+            link: String::new(),
+            leak_best: None,
+            leak_sentence: None,
+        }
+    }
+
+    #[test]
+    fn other_arms_are_read_against_the_reference_arms_interval_over_seeds() {
+        let ci = SeedBootstrapCi {
+            resamples: 10,
+            seed: 1,
+            accuracy: (0.90, 0.95),
+            macro_f1: (0.4, 0.6),
+            balanced_accuracy: (0.70, 0.75),
+            lc_recall: (0.4, 0.6),
+        };
+        let mut c = Comparison {
+            experiment: "t".into(),
+            data_source: "simulated".into(),
+            seed: 1,
+            arms: vec![
+                arm("b16", 0.92, 0.72, Some(ci)),
+                arm("b64", 0.96, 0.69, None),
+                arm("b256", 0.93, 0.72, None),
+            ],
+            quoted: Vec::new(),
+            shared_cases: None,
+            reference_arm: Some("b16".into()),
+        };
+        let lines = reference_lines(Format::Markdown, &c);
+        assert_eq!(lines.len(), 2, "{lines:?}");
+        assert!(
+            lines[0].starts_with("b64") && lines[0].contains("accuracy 0.9600 above b16's [0.9000, 0.9500]")
+        );
+        assert!(lines[0].contains("balanced accuracy 0.6900 below b16's [0.7000, 0.7500]"), "{}", lines[0]);
+        assert!(
+            lines[1].contains("accuracy 0.9300 inside")
+                && lines[1].contains("balanced accuracy 0.7200 inside")
+        );
+        let md = comparison_markdown(&c, &[], true);
+        assert!(md.contains("0.9200 ± 0.0100 [0.9000, 0.9500]"), "{md}");
+        assert!(md.contains("- b64 (DSA-DLC, 3 seeds): accuracy 0.9600 above"), "{md}");
+        // Without a reference arm, or when it has no interval, nothing is read against it.
+        c.reference_arm = None;
+        assert!(reference_lines(Format::Markdown, &c).is_empty());
+        c.reference_arm = Some("b64".into());
+        assert!(reference_lines(Format::Markdown, &c).is_empty());
+    }
 }

@@ -242,13 +242,18 @@ fn run_stages(path: &Path, exp: &Experiment, explain: bool, wait: bool, quiet: b
             store: arm.store.clone(),
             report: b.data.clone(),
             replicas,
+            replica_stores: arm.replicas.iter().map(|r| r.store.clone()).collect(),
             notes: arm_notes(arm),
             link: format!("{}/{}/report.md", dlc_report::compare::ARMS_DIR, arm.name),
         });
         built.push(b);
     }
     let data_source = data_source(exp);
-    let comparison = dlc_report::build_comparison(&exp.name, &data_source, exp.seed, &inputs)?;
+    let compare = dlc_report::ComparisonOptions {
+        resamples: exp.report.bootstrap_resamples,
+        reference_arm: exp.report.reference_arm.clone(),
+    };
+    let comparison = dlc_report::build_comparison(&exp.name, &data_source, exp.seed, &inputs, &compare)?;
     timings.0.push(("report (metrics)".into(), t_report.elapsed().as_secs_f64()));
     timings.0.push(("total".into(), t_all.elapsed().as_secs_f64()));
     let mut arm_manifests = Vec::with_capacity(arms.len());
