@@ -285,6 +285,24 @@ fn percentile_interval(mut values: Vec<f64>) -> (f64, f64) {
     (quantile_sorted(&values, tail), quantile_sorted(&values, 1.0 - tail))
 }
 
+/// The arguments of a bootstrap: at least one prediction list, each valid against `truth`, at least one case
+/// and one resample.
+fn check_bootstrap(truth: &[u8], preds: &[&[u8]], resamples: usize) -> Result<()> {
+    if preds.is_empty() {
+        return Err(MetricsError::Empty("a bootstrap over seeds needs at least one seed".into()));
+    }
+    for p in preds {
+        check_labels(truth, p, "pred")?;
+    }
+    if truth.is_empty() {
+        return Err(MetricsError::Empty("bootstrap needs at least one case".into()));
+    }
+    if resamples == 0 {
+        return Err(MetricsError::InvalidArgument("bootstrap needs at least one resample".into()));
+    }
+    Ok(())
+}
+
 /// Percentile-bootstrap 95 % intervals (2.5 % and 97.5 % quantiles, linear interpolation between order
 /// statistics, see [`quantile_sorted`]) of accuracy, macro-F1, balanced accuracy, LC recall and per-class
 /// precision, recall and F1.
@@ -294,13 +312,7 @@ fn percentile_interval(mut values: Vec<f64>) -> (f64, f64) {
 /// A statistic undefined in a resample (e.g. the recall of a class that drew no case) is skipped for that
 /// resample; an interval with no defined value at all is `(NaN, NaN)`.
 pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Result<BootstrapCi> {
-    check_labels(truth, pred, "pred")?;
-    if truth.is_empty() {
-        return Err(MetricsError::Empty("bootstrap needs at least one case".into()));
-    }
-    if resamples == 0 {
-        return Err(MetricsError::InvalidArgument("bootstrap needs at least one resample".into()));
-    }
+    check_bootstrap(truth, &[pred], resamples)?;
     let cells: Vec<u8> = truth.iter().zip(pred).map(|(&t, &p)| t * N_CLASSES as u8 + p).collect();
     let n = cells.len() as u64;
     let mut rng = SplitMix64::new(seed);
@@ -378,18 +390,7 @@ pub fn bootstrap_over_seeds(
     resamples: usize,
     seed: u64,
 ) -> Result<SeedBootstrapCi> {
-    if preds.is_empty() {
-        return Err(MetricsError::Empty("a bootstrap over seeds needs at least one seed".into()));
-    }
-    for p in preds {
-        check_labels(truth, p, "pred")?;
-    }
-    if truth.is_empty() {
-        return Err(MetricsError::Empty("bootstrap needs at least one case".into()));
-    }
-    if resamples == 0 {
-        return Err(MetricsError::InvalidArgument("bootstrap needs at least one resample".into()));
-    }
+    check_bootstrap(truth, preds, resamples)?;
     let cells: Vec<Vec<u8>> = preds
         .iter()
         .map(|p| truth.iter().zip(p.iter()).map(|(&t, &q)| t * N_CLASSES as u8 + q).collect())
