@@ -354,9 +354,10 @@ pub fn bootstrap(truth: &[u8], pred: &[u8], resamples: usize, seed: u64) -> Resu
     })
 }
 
-/// Percentile-bootstrap 95 % intervals of a metric's mean over training seeds, resampling the seeds and the
-/// test cases together: what one more set of runs of the same training would give, not only one run's test
-/// sample (the interval of [`bootstrap`]).
+/// Percentile-bootstrap 95 % intervals of a metric's mean over training seeds, the seeds and the test cases
+/// resampled together: the uncertainty of that mean, which one run's interval (test cases only, [`bootstrap`])
+/// does not cover. From [`bootstrap_over_seeds`]; [`bootstrap_difference_over_seeds`] gives the same for the
+/// difference of two such means.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SeedBootstrapCi {
     /// Number of resamples.
@@ -391,59 +392,117 @@ pub fn bootstrap_over_seeds(
     seed: u64,
 ) -> Result<SeedBootstrapCi> {
     check_bootstrap(truth, preds, resamples)?;
-    let cells: Vec<Vec<u8>> = preds
+    let means = resampled_seed_means(truth, &[preds], resamples, seed);
+    Ok(seed_intervals(resamples, seed, means.iter().map(|m| m[0])))
+}
+
+/// [`SeedBootstrapCi`] of the difference `mean(a) − mean(b)` of two sets of seeds on the same test cases
+/// (e.g. two batch sizes): each resample draws `a`'s seeds and `b`'s seeds apart, with replacement, and one
+/// draw of cases for both, as in [`bootstrap_over_seeds`]. An interval that contains 0 is a difference the
+/// test cases and the seeds cannot tell from none.
+pub fn bootstrap_difference_over_seeds(
+    truth: &[u8],
+    a: &[&[u8]],
+    b: &[&[u8]],
+    resamples: usize,
+    seed: u64,
+) -> Result<SeedBootstrapCi> {
+    check_bootstrap(truth, a, resamples)?;
+    check_bootstrap(truth, b, resamples)?;
+    let means = resampled_seed_means(truth, &[a, b], resamples, seed);
+    let diff = |x: Option<f64>, y: Option<f64>| x.zip(y).map(|(x, y)| x - y);
+    Ok(seed_intervals(resamples, seed, means.iter().map(|m| std::array::from_fn(|k| diff(m[0][k], m[1][k])))))
+}
+
+/// Per resample and per group of seeds, the mean over the group's drawn seeds of accuracy, macro-F1,
+/// balanced accuracy and LC recall (`None` where no drawn seed has the metric defined). Per resample the
+/// generator draws each group's seeds in group order, then the cases.
+fn resampled_seed_means(
+    truth: &[u8],
+    groups: &[&[&[u8]]],
+    resamples: usize,
+    seed: u64,
+) -> Vec<Vec<[Option<f64>; 4]>> {
+    let cells: Vec<Vec<Vec<u8>>> = groups
         .iter()
-        .map(|p| truth.iter().zip(p.iter()).map(|(&t, &q)| t * N_CLASSES as u8 + q).collect())
+        .map(|g| {
+            g.iter()
+                .map(|p| truth.iter().zip(p.iter()).map(|(&t, &q)| t * N_CLASSES as u8 + q).collect())
+                .collect()
+        })
         .collect();
-    let (n, k) = (truth.len() as u64, preds.len());
+    let n = truth.len() as u64;
     let mut rng = SplitMix64::new(seed);
-    let mut out: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(resamples));
-    let mut times = vec![0u64; k];
-    let mut flat = vec![[0u64; N_CLASSES * N_CLASSES]; k];
+    let mut times: Vec<Vec<u64>> = groups.iter().map(|g| vec![0; g.len()]).collect();
+    let mut flat: Vec<Vec<[u64; N_CLASSES * N_CLASSES]>> =
+        groups.iter().map(|g| vec![[0; N_CLASSES * N_CLASSES]; g.len()]).collect();
+    let mut out = Vec::with_capacity(resamples);
     for _ in 0..resamples {
-        times.iter_mut().for_each(|t| *t = 0);
-        for _ in 0..k {
-            times[rng.below(k as u64) as usize] += 1;
+        for t in &mut times {
+            let k = t.len() as u64;
+            t.iter_mut().for_each(|x| *x = 0);
+            for _ in 0..k {
+                t[rng.below(k) as usize] += 1;
+            }
         }
-        flat.iter_mut().for_each(|f| *f = [0; N_CLASSES * N_CLASSES]);
+        flat.iter_mut().flatten().for_each(|f| *f = [0; N_CLASSES * N_CLASSES]);
         for _ in 0..n {
             let i = rng.below(n) as usize;
-            for (f, c) in flat.iter_mut().zip(&cells) {
-                f[usize::from(c[i])] += 1;
-            }
-        }
-        let mut sums = [(0.0f64, 0u64); 4];
-        for (f, &t) in flat.iter().zip(&times) {
-            if t == 0 {
-                continue;
-            }
-            let c =
-                Confusion { counts: std::array::from_fn(|a| std::array::from_fn(|b| f[a * N_CLASSES + b])) };
-            let sc = ClassScores::of(&c);
-            for (sum, v) in
-                sums.iter_mut().zip([c.accuracy(), sc.macro_f1, sc.balanced_accuracy, c.lc_recall()])
-            {
-                if v.is_finite() {
-                    sum.0 += v * t as f64;
-                    sum.1 += t;
+            for (fg, cg) in flat.iter_mut().zip(&cells) {
+                for (f, c) in fg.iter_mut().zip(cg) {
+                    f[usize::from(c[i])] += 1;
                 }
             }
         }
-        for (o, (sum, count)) in out.iter_mut().zip(sums) {
-            if count > 0 {
-                o.push(sum / count as f64);
-            }
+        let means = flat
+            .iter()
+            .zip(&times)
+            .map(|(fg, tg)| {
+                let mut sums = [(0.0f64, 0u64); 4];
+                for (f, &t) in fg.iter().zip(tg).filter(|(_, t)| **t > 0) {
+                    let c = Confusion {
+                        counts: std::array::from_fn(|a| std::array::from_fn(|b| f[a * N_CLASSES + b])),
+                    };
+                    let sc = ClassScores::of(&c);
+                    for (sum, v) in
+                        sums.iter_mut().zip([c.accuracy(), sc.macro_f1, sc.balanced_accuracy, c.lc_recall()])
+                    {
+                        if v.is_finite() {
+                            sum.0 += v * t as f64;
+                            sum.1 += t;
+                        }
+                    }
+                }
+                sums.map(|(sum, count)| (count > 0).then(|| sum / count as f64))
+            })
+            .collect();
+        out.push(means);
+    }
+    out
+}
+
+/// The percentile intervals of resampled values (accuracy, macro-F1, balanced accuracy, LC recall); a
+/// resample without a value for a metric is left out of that metric's interval.
+fn seed_intervals(
+    resamples: usize,
+    seed: u64,
+    values: impl Iterator<Item = [Option<f64>; 4]>,
+) -> SeedBootstrapCi {
+    let mut out: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(resamples));
+    for v in values {
+        for (o, x) in out.iter_mut().zip(v) {
+            o.extend(x);
         }
     }
     let [accuracy, macro_f1, balanced, lc_recall] = out;
-    Ok(SeedBootstrapCi {
+    SeedBootstrapCi {
         resamples,
         seed,
         accuracy: percentile_interval(accuracy),
         macro_f1: percentile_interval(macro_f1),
         balanced_accuracy: percentile_interval(balanced),
         lc_recall: percentile_interval(lc_recall),
-    })
+    }
 }
 
 /// McNemar's test of two classifiers on the same cases.
@@ -665,6 +724,8 @@ mod tests {
         let mut rng = SplitMix64::new(5);
         let mut acc = Vec::new();
         let mut bal = Vec::new();
+        let mut f1 = Vec::new();
+        let mut lc = Vec::new();
         for _ in 0..200 {
             let drawn: Vec<usize> =
                 (0..preds.len()).map(|_| rng.below(preds.len() as u64) as usize).collect();
@@ -677,12 +738,26 @@ mod tests {
                     Metrics::from_labels(&t, &cases.iter().map(|&i| preds[s][i]).collect::<Vec<_>>()).unwrap()
                 })
                 .collect();
-            acc.push(ms.iter().map(|m| m.accuracy).sum::<f64>() / ms.len() as f64);
-            bal.push(ms.iter().map(|m| m.balanced_accuracy).sum::<f64>() / ms.len() as f64);
+            let mean = |f: fn(&Metrics) -> f64| ms.iter().map(f).sum::<f64>() / ms.len() as f64;
+            acc.push(mean(|m| m.accuracy));
+            bal.push(mean(|m| m.balanced_accuracy));
+            f1.push(mean(|m| m.macro_f1));
+            lc.push(mean(|m| m.lc_recall));
         }
-        let (a, b) = (percentile_interval(acc), percentile_interval(bal));
-        assert!(close(ci.accuracy.0, a.0) && close(ci.accuracy.1, a.1), "{:?} vs {a:?}", ci.accuracy);
-        assert!(close(ci.balanced_accuracy.0, b.0) && close(ci.balanced_accuracy.1, b.1));
+        let same = |got: (f64, f64), want: Vec<f64>| {
+            let w = percentile_interval(want);
+            assert!(close(got.0, w.0) && close(got.1, w.1), "{got:?} vs {w:?}");
+        };
+        same(ci.accuracy, acc);
+        same(ci.balanced_accuracy, bal);
+        same(ci.macro_f1, f1);
+        same(ci.lc_recall, lc);
+
+        // No lane change in the test cases: LC recall is undefined in every resample, the rest is not.
+        let keeps = vec![0u8; 50];
+        let ci = bootstrap_over_seeds(&keeps, &[&keeps, &[0; 50]], 30, 2).unwrap();
+        assert!(ci.lc_recall.0.is_nan() && ci.lc_recall.1.is_nan());
+        assert_eq!(ci.accuracy, (1.0, 1.0));
 
         // Two seeds far apart: the interval of their mean reaches from near the worse to near the better
         // (a quarter of the resamples draw the same seed twice), far wider than one seed's test interval.
@@ -695,7 +770,33 @@ mod tests {
         let one = bootstrap(&truth, &bad, 400, 9).unwrap();
         assert!(ci.accuracy.1 - ci.accuracy.0 > 3.0 * (one.accuracy.1 - one.accuracy.0));
 
+        // The difference of two sets of seeds: equal predictions differ by exactly 0 in every resample; a
+        // better set lies above 0; and it is the two groups' means from one case draw, written out.
+        let zero = bootstrap_difference_over_seeds(&truth, &[&bad], &[&bad], 50, 3).unwrap();
+        assert_eq!((zero.accuracy, zero.balanced_accuracy), ((0.0, 0.0), (0.0, 0.0)));
+        let up = bootstrap_difference_over_seeds(&truth, &[&good, &good], &[&bad, &bad], 50, 3).unwrap();
+        assert!(up.accuracy.0 > 0.2 && up.accuracy.1 < 0.45, "{:?}", up.accuracy);
+        let d = bootstrap_difference_over_seeds(&truth, &preds[..2], &preds[2..], 100, 4).unwrap();
+        let mut rng = SplitMix64::new(4);
+        let mut want = Vec::new();
+        for _ in 0..100 {
+            let a: Vec<usize> = (0..2).map(|_| rng.below(2) as usize).collect();
+            let b: Vec<usize> = (0..2).map(|_| 2 + rng.below(2) as usize).collect();
+            let cases: Vec<usize> =
+                (0..truth.len()).map(|_| rng.below(truth.len() as u64) as usize).collect();
+            let t: Vec<u8> = cases.iter().map(|&i| truth[i]).collect();
+            let acc = |s: usize| {
+                Metrics::from_labels(&t, &cases.iter().map(|&i| preds[s][i]).collect::<Vec<_>>())
+                    .unwrap()
+                    .accuracy
+            };
+            want.push((acc(a[0]) + acc(a[1])) / 2.0 - (acc(b[0]) + acc(b[1])) / 2.0);
+        }
+        let w = percentile_interval(want);
+        assert!(close(d.accuracy.0, w.0) && close(d.accuracy.1, w.1), "{:?} vs {w:?}", d.accuracy);
+
         assert!(bootstrap_over_seeds(&truth, &[], 10, 1).is_err());
+        assert!(bootstrap_difference_over_seeds(&truth, &[&truth], &[], 10, 1).is_err());
         assert!(bootstrap_over_seeds(&truth, &[&truth[1..]], 10, 1).is_err());
         assert!(bootstrap_over_seeds(&truth, &[&truth], 0, 1).is_err());
     }

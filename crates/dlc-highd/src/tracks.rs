@@ -1234,6 +1234,9 @@ mod tests {
         let got = parse_in_order(row.as_bytes()).map(|v| bits(&v));
         assert_eq!(got, reference(row.as_bytes()).map(|v| bits(&v)));
         assert_eq!(got.map(|(i, f)| (i[1], f64::from_bits(f[0]), i[10])), Some((7, 362.11, 2)));
+        // A negative zero stays negative (its sign bit), as the reference reads it.
+        let neg = parse_in_order(row.replace("-32.80", "-0.00").as_bytes()).unwrap();
+        assert_eq!(neg.1[4].to_bits(), (-0.0f64).to_bits());
         // An exponent, a 10-digit integer and a 26th field go to the reference reader.
         for odd in
             [row.replace("362.11", "3.6211e2"), row.replacen("1,7", "1,1000000007", 1), format!("{row},0")]

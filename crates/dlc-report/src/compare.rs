@@ -17,7 +17,9 @@ use serde::Serialize;
 use crate::collect::err;
 use crate::data::{ModelResult, ReportData};
 use crate::error::Result;
-use crate::metrics::{BootstrapCi, Metrics, N_CLASSES, SeedBootstrapCi, bootstrap_over_seeds};
+use crate::metrics::{
+    BootstrapCi, Metrics, N_CLASSES, SeedBootstrapCi, bootstrap_difference_over_seeds, bootstrap_over_seeds,
+};
 
 pub use dlc_label::Horizon;
 
@@ -109,6 +111,25 @@ pub struct ArmModel {
     pub seeds: Option<SeedSpread>,
     /// Test metrics on the cases of the events every sweep arm shares (sweep arms only).
     pub shared: Option<Metrics>,
+    /// This arm's means over seeds minus the reference arm's (`[report] reference_arm`), with 95 % intervals
+    /// (each arm's seeds resampled apart, the test cases together); only when both arms have this model over
+    /// the same test cases.
+    pub against_reference: Option<Difference>,
+}
+
+/// A difference of means over seeds from the reference arm's, with its intervals.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Difference {
+    /// The reference arm.
+    pub reference: String,
+    /// Accuracy (this arm's mean minus the reference's).
+    #[serde(with = "dlc_core::nan_null")]
+    pub accuracy: f64,
+    /// Balanced accuracy.
+    #[serde(with = "dlc_core::nan_null")]
+    pub balanced_accuracy: f64,
+    /// The intervals of the difference.
+    pub ci: SeedBootstrapCi,
 }
 
 /// One arm in the comparison.
@@ -272,6 +293,7 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
         ci: m.ci.clone(),
         seeds,
         shared: None,
+        against_reference: None,
     }
 }
 
@@ -284,30 +306,125 @@ pub struct ComparisonOptions {
     pub reference_arm: Option<String>,
 }
 
-/// The interval over seeds of one model: the first seed's test rows and those of every replica that has the
-/// model (the seeds [`SeedSpread`] averages), aligned by case; `None` when a replica lacks one of the first
-/// seed's cases.
-fn seed_interval(
-    first: &[(CaseKey, u8, u8)],
-    replicas: &[TestRows],
-    key: &(String, String),
-    resamples: usize,
+/// One model's test predictions over an arm's seeds, aligned case by case with the first seed's rows.
+struct SeedPredictions {
+    keys: Vec<CaseKey>,
+    truth: Vec<u8>,
+    /// One list per seed, the first seed's first.
+    preds: Vec<Vec<u8>>,
+}
+
+impl SeedPredictions {
+    /// The first seed's rows and those of every replica that has the model (the seeds [`SeedSpread`]
+    /// averages); `None` when a replica's test cases are not the first seed's (another count, a case missing,
+    /// another true class).
+    fn align(first: &[(CaseKey, u8, u8)], replicas: &[TestRows], key: &(String, String)) -> Option<Self> {
+        let truth: Vec<u8> = first.iter().map(|r| r.1).collect();
+        let mut preds = vec![first.iter().map(|r| r.2).collect::<Vec<u8>>()];
+        for rows in replicas.iter().filter_map(|t| t.get(key)) {
+            let by_case: BTreeMap<CaseKey, (u8, u8)> = rows.iter().map(|r| (r.0, (r.1, r.2))).collect();
+            if rows.len() != first.len() || by_case.len() != first.len() {
+                return None;
+            }
+            let p = first
+                .iter()
+                .map(|r| by_case.get(&r.0).filter(|(t, _)| *t == r.1).map(|&(_, p)| p))
+                .collect::<Option<Vec<u8>>>()?;
+            preds.push(p);
+        }
+        (!truth.is_empty()).then(|| SeedPredictions {
+            keys: first.iter().map(|r| r.0).collect(),
+            truth,
+            preds,
+        })
+    }
+
+    fn slices(&self) -> Vec<&[u8]> {
+        self.preds.iter().map(Vec::as_slice).collect()
+    }
+
+    /// The predictions of `other` (the same cases in another order) in this one's case order; `None` when
+    /// the cases or their true classes differ.
+    fn reordered(&self, other: &SeedPredictions) -> Option<Vec<Vec<u8>>> {
+        if other.keys.len() != self.keys.len() {
+            return None;
+        }
+        let at: BTreeMap<CaseKey, usize> = other.keys.iter().enumerate().map(|(i, &k)| (k, i)).collect();
+        let idx = self
+            .keys
+            .iter()
+            .zip(&self.truth)
+            .map(|(k, &t)| at.get(k).copied().filter(|&i| other.truth[i] == t))
+            .collect::<Option<Vec<usize>>>()?;
+        Some(other.preds.iter().map(|p| idx.iter().map(|&i| p[i]).collect()).collect())
+    }
+}
+
+/// The intervals over seeds of every model with replicas, and each one's difference from the reference arm's.
+fn seed_intervals(
+    arms: &[ArmInput],
+    facts: &[StoreFacts],
+    results: &mut [ArmResult],
+    opts: &ComparisonOptions,
     seed: u64,
-) -> Result<Option<SeedBootstrapCi>> {
-    let truth: Vec<u8> = first.iter().map(|r| r.1).collect();
-    let mut preds = vec![first.iter().map(|r| r.2).collect::<Vec<u8>>()];
-    for rows in replicas.iter().filter_map(|t| t.get(key)) {
-        let by_case: BTreeMap<CaseKey, u8> = rows.iter().map(|r| (r.0, r.2)).collect();
-        let Some(p) = first.iter().map(|r| by_case.get(&r.0).copied()).collect::<Option<Vec<u8>>>() else {
-            return Ok(None);
-        };
-        preds.push(p);
+) -> Result<()> {
+    let e = |x| err("interval over seeds", x);
+    let mut aligned: Vec<BTreeMap<(String, String), SeedPredictions>> = Vec::with_capacity(arms.len());
+    for (i, a) in arms.iter().enumerate() {
+        let replicas = a
+            .replica_stores
+            .iter()
+            .map(|p| read_store_facts(p).map(|f| f.test))
+            .collect::<Result<Vec<TestRows>>>()?;
+        let mut by_model = BTreeMap::new();
+        for m in &mut results[i].models {
+            let key = (m.name.clone(), m.selection.clone());
+            let (Some(spread), Some(first)) = (&mut m.seeds, facts[i].test.get(&key)) else { continue };
+            let Some(sp) = SeedPredictions::align(first, &replicas, &key) else { continue };
+            if sp.preds.len() != spread.seeds {
+                continue;
+            }
+            spread.ci = Some(bootstrap_over_seeds(&sp.truth, &sp.slices(), opts.resamples, seed).map_err(e)?);
+            by_model.insert(key, sp);
+        }
+        aligned.push(by_model);
     }
-    if truth.is_empty() {
-        return Ok(None);
+    let Some(name) = &opts.reference_arm else { return Ok(()) };
+    let Some(r) = arms.iter().position(|a| &a.name == name) else { return Ok(()) };
+    let reference_means: BTreeMap<(String, String), (f64, f64)> = results[r]
+        .models
+        .iter()
+        .filter_map(|x| {
+            let s = x.seeds.as_ref()?;
+            Some(((x.name.clone(), x.selection.clone()), (s.accuracy.mean, s.balanced_accuracy.mean)))
+        })
+        .collect();
+    for i in (0..arms.len()).filter(|&i| i != r) {
+        for m in &mut results[i].models {
+            let key = (m.name.clone(), m.selection.clone());
+            let (Some(this), Some(refp)) = (aligned[i].get(&key), aligned[r].get(&key)) else { continue };
+            let Some(ref_preds) = this.reordered(refp) else { continue };
+            let ref_slices: Vec<&[u8]> = ref_preds.iter().map(Vec::as_slice).collect();
+            let ci = bootstrap_difference_over_seeds(
+                &this.truth,
+                &this.slices(),
+                &ref_slices,
+                opts.resamples,
+                seed,
+            )
+            .map_err(e)?;
+            let (Some(mine), Some(&(acc, bal))) = (m.seeds.as_ref(), reference_means.get(&key)) else {
+                continue;
+            };
+            m.against_reference = Some(Difference {
+                reference: name.clone(),
+                accuracy: mine.accuracy.mean - acc,
+                balanced_accuracy: mine.balanced_accuracy.mean - bal,
+                ci,
+            });
+        }
     }
-    let slices: Vec<&[u8]> = preds.iter().map(Vec::as_slice).collect();
-    Ok(Some(bootstrap_over_seeds(&truth, &slices, resamples, seed).map_err(|e| err("seed interval", e))?))
+    Ok(())
 }
 
 /// Builds the comparison of `arms` (reads each arm's store for the overlap share and the shared events, and
@@ -379,22 +496,7 @@ pub fn build_comparison(
         }
     }
     if opts.resamples > 0 {
-        for (i, a) in arms.iter().enumerate() {
-            if a.replica_stores.is_empty() {
-                continue;
-            }
-            let replicas = a
-                .replica_stores
-                .iter()
-                .map(|p| read_store_facts(p).map(|f| f.test))
-                .collect::<Result<Vec<TestRows>>>()?;
-            for m in &mut results[i].models {
-                let key = (m.name.clone(), m.selection.clone());
-                if let (Some(spread), Some(first)) = (&mut m.seeds, facts[i].test.get(&key)) {
-                    spread.ci = seed_interval(first, &replicas, &key, opts.resamples, seed)?;
-                }
-            }
-        }
+        seed_intervals(arms, &facts, &mut results, opts, seed)?;
     }
     Ok(Comparison {
         experiment: experiment.to_string(),
@@ -504,3 +606,41 @@ pub fn write_comparison(
 
 /// Folder (under the comparison report) of the arms' own reports.
 pub const ARMS_DIR: &str = "arms";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(v: &[(i64, u8, u8)]) -> Vec<(CaseKey, u8, u8)> {
+        v.iter().map(|&(e, t, p)| (CaseKey::Event(e), t, p)).collect()
+    }
+
+    #[test]
+    fn seed_predictions_align_by_case_and_refuse_other_cases() {
+        let key = ("dsa_dlc".to_string(), "valid".to_string());
+        let first = rows(&[(1, 0, 0), (2, 1, 2), (3, 2, 2)]);
+        let replica = |r: Vec<(CaseKey, u8, u8)>| -> TestRows { BTreeMap::from([(key.clone(), r)]) };
+        // Another order: aligned to the first seed's.
+        let sp = SeedPredictions::align(&first, &[replica(rows(&[(3, 2, 1), (1, 0, 0), (2, 1, 1)]))], &key)
+            .unwrap();
+        assert_eq!(sp.preds, vec![vec![0, 2, 2], vec![0, 1, 1]]);
+        assert_eq!(sp.truth, vec![0, 1, 2]);
+        // A missing case, an extra case, another true class: no alignment.
+        for bad in [
+            rows(&[(1, 0, 0), (2, 1, 1)]),
+            rows(&[(1, 0, 0), (2, 1, 1), (3, 2, 2), (4, 0, 0)]),
+            rows(&[(1, 0, 0), (2, 2, 1), (3, 2, 2)]),
+            rows(&[(1, 0, 0), (2, 1, 1), (9, 2, 2)]),
+        ] {
+            assert!(SeedPredictions::align(&first, &[replica(bad.clone())], &key).is_none(), "{bad:?}");
+        }
+        // A replica without the model is not one of its seeds.
+        let other: TestRows = BTreeMap::from([(("mobil".to_string(), "rule".to_string()), first.clone())]);
+        assert_eq!(SeedPredictions::align(&first, &[other], &key).unwrap().preds.len(), 1);
+        // Reordering another arm's predictions onto these cases, and refusing other cases.
+        let theirs = SeedPredictions::align(&rows(&[(2, 1, 0), (3, 2, 0), (1, 0, 1)]), &[], &key).unwrap();
+        assert_eq!(sp.reordered(&theirs), Some(vec![vec![1, 0, 0]]));
+        let elsewhere = SeedPredictions::align(&rows(&[(2, 1, 0), (3, 2, 0), (7, 0, 1)]), &[], &key).unwrap();
+        assert_eq!(sp.reordered(&elsewhere), None);
+    }
+}

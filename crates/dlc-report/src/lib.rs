@@ -38,6 +38,6 @@ pub use figures::{
 pub use impact::{FollowerObs, GroupImpact, ImpactCase, ImpactGroup, ImpactTable, SafetyImpact};
 pub use metrics::{
     BootstrapCi, CLASS_NAMES, Confusion, McNemar, Metrics, N_CLASSES, SeedBootstrapCi, SplitMix64, bootstrap,
-    bootstrap_over_seeds, mcnemar,
+    bootstrap_difference_over_seeds, bootstrap_over_seeds, mcnemar,
 };
 pub use render::{latex, markdown};

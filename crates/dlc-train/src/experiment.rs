@@ -196,6 +196,11 @@ impl Check for Experiment {
             Ok(resolved) => {
                 if let Some(name) = &self.report.reference_arm {
                     i.require(
+                        self.report.bootstrap_resamples > 0,
+                        "report.reference_arm",
+                        "reading arms against a reference arm needs bootstrap_resamples > 0",
+                    );
+                    i.require(
                         resolved.iter().any(|a| &a.name == name),
                         "report.reference_arm",
                         format!(

@@ -31,45 +31,30 @@ fn spread(f: Format, s: &Spread, interval: Option<(f64, f64)>) -> String {
     }
 }
 
-/// Where a mean lies against an interval: inside, above or below.
-fn against(mean: f64, (lo, hi): (f64, f64)) -> &'static str {
-    if mean < lo {
-        "below"
-    } else if mean > hi {
-        "above"
-    } else {
-        "inside"
-    }
+/// A difference with its sign: `+0.0077`, `-0.0294`.
+fn signed(f: Format, x: f64) -> String {
+    let v = f.num(x, 4);
+    if x > 0.0 { format!("+{v}") } else { v }
 }
 
-/// One sentence per other arm's model: its means over seeds against the reference arm's intervals over
-/// seeds of the same model (accuracy and balanced accuracy).
+/// One sentence per other arm's model with a difference from the reference arm: the difference of its means
+/// over seeds (accuracy, balanced accuracy) with their intervals.
 fn reference_lines(f: Format, c: &Comparison) -> Vec<String> {
-    let Some(name) = &c.reference_arm else { return Vec::new() };
-    let Some(reference) = c.arms.iter().find(|a| &a.name == name) else { return Vec::new() };
     let mut lines = Vec::new();
-    for a in c.arms.iter().filter(|a| &a.name != name) {
+    for a in &c.arms {
         for m in &a.models {
-            let Some(s) = &m.seeds else { continue };
-            let r = reference.models.iter().find(|r| r.name == m.name && r.selection == m.selection);
-            let Some(ci) = r.and_then(|r| r.seeds.as_ref()).and_then(|r| r.ci.as_ref()) else { continue };
-            let part = |label: &str, mean: f64, iv: (f64, f64)| {
-                format!(
-                    "{label} {} {} {}'s [{}, {}]",
-                    f.num(mean, 4),
-                    against(mean, iv),
-                    f.text(name),
-                    f.num(iv.0, 4),
-                    f.num(iv.1, 4)
-                )
+            let (Some(d), Some(s)) = (&m.against_reference, &m.seeds) else { continue };
+            let part = |label: &str, x: f64, (lo, hi): (f64, f64)| {
+                format!("{label} {} [{}, {}]", signed(f, x), signed(f, lo), signed(f, hi))
             };
             lines.push(format!(
-                "{} ({}, {} seeds): {}; {}.",
+                "{} − {} ({}, {} seeds): {}; {}.",
                 f.text(&a.name),
-                f.text(&m.display),
+                f.text(&d.reference),
+                model_cell(f, m),
                 s.seeds,
-                part("accuracy", s.accuracy.mean, ci.accuracy),
-                part("balanced accuracy", s.balanced_accuracy.mean, ci.balanced_accuracy),
+                part("accuracy", d.accuracy, d.ci.accuracy),
+                part("balanced accuracy", d.balanced_accuracy, d.ci.balanced_accuracy),
             ));
         }
     }
@@ -155,6 +140,11 @@ fn seed_rows(f: Format, c: &Comparison) -> Vec<Vec<String>> {
         }
     }
     rows
+}
+
+/// Whether any model's means over seeds carry an interval.
+fn has_seed_intervals(c: &Comparison) -> bool {
+    c.arms.iter().flat_map(|a| &a.models).any(|m| m.seeds.as_ref().is_some_and(|s| s.ci.is_some()))
 }
 
 const SEED_HEADER: [&str; 7] =
@@ -254,16 +244,24 @@ pub fn comparison_markdown(c: &Comparison, figures: &[Figure], simulated: bool) 
     out.push('\n');
     let seeds = seed_rows(f, c);
     if !seeds.is_empty() {
-        out.push_str("## Seeds\n\nMean ± sample standard deviation over the networks' seeds (the split is the \
-                      same for every seed; the table above shows the first seed with its bootstrap interval), \
-                      and in brackets the 95 % bootstrap interval of the mean with the seeds and the test cases \
-                      resampled together: the spread another set of training runs would show, which one run's \
-                      interval (test cases only) does not cover.\n\n");
+        out.push_str(
+            "## Seeds\n\nMean ± sample standard deviation over the networks' seeds (the split is the same for \
+             every seed; the table above shows the first seed with its bootstrap interval)",
+        );
+        out.push_str(if has_seed_intervals(c) {
+            ", and in brackets the 95 % bootstrap interval of the mean with the seeds and the test cases \
+             resampled together: the uncertainty of the mean over seeds, which one run's interval (test cases \
+             only) does not cover.\n\n"
+        } else {
+            ".\n\n"
+        });
         md_table(&mut out, &strings(&SEED_HEADER), &seeds);
         let lines = reference_lines(f, c);
         if !lines.is_empty() {
             out.push_str(&format!(
-                "The other arms' means over seeds against {}'s intervals over seeds:\n\n",
+                "Differences of the other arms' means over seeds from {}'s, with 95 % intervals (each arm's \
+                 seeds resampled apart, the test cases together): an interval that contains 0 is a difference \
+                 these seeds and test cases cannot tell from none.\n\n",
                 f.text(c.reference_arm.as_deref().unwrap_or_default())
             ));
             for l in lines {
@@ -382,8 +380,12 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
             &esc(strings(&SEED_HEADER)),
             &seeds,
             &format!(
-                "Mean $\\pm$ standard deviation over the networks' seeds (same split), with the 95\\% bootstrap \
-                 interval of the mean (seeds and test cases resampled together). {}",
+                "Mean $\\pm$ standard deviation over the networks' seeds (same split){}. {}",
+                if has_seed_intervals(c) {
+                    ", with the 95\\% bootstrap interval of the mean (seeds and test cases resampled together)"
+                } else {
+                    ""
+                },
                 reference_lines(f, c).join(" ")
             ),
             "tab:seeds",
@@ -414,7 +416,7 @@ pub fn comparison_latex(c: &Comparison, simulated: bool) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::compare::{ArmModel, SeedSpread, Spread};
+    use crate::compare::{ArmModel, Difference, SeedSpread, Spread};
     use crate::metrics::{Metrics, SeedBootstrapCi};
 
     fn arm(name: &str, accuracy: f64, balanced: f64, ci: Option<SeedBootstrapCi>) -> ArmResult {
@@ -444,6 +446,7 @@ mod tests {
                     ci,
                 }),
                 shared: None,
+                against_reference: None,
             }],
             notes: Vec::new(),
             link: String::new(),
@@ -453,45 +456,49 @@ mod tests {
     }
 
     #[test]
-    fn other_arms_are_read_against_the_reference_arms_interval_over_seeds() {
-        let ci = SeedBootstrapCi {
+    fn other_arms_differences_from_the_reference_arm_are_printed_with_their_intervals() {
+        let ci = |acc, bal| SeedBootstrapCi {
             resamples: 10,
             seed: 1,
-            accuracy: (0.90, 0.95),
+            accuracy: acc,
             macro_f1: (0.4, 0.6),
-            balanced_accuracy: (0.70, 0.75),
+            balanced_accuracy: bal,
             lc_recall: (0.4, 0.6),
         };
+        let mut b64 = arm("b64", 0.96, 0.69, Some(ci((0.94, 0.97), (0.65, 0.72))));
+        b64.models[0].against_reference = Some(Difference {
+            reference: "b16".into(),
+            accuracy: 0.04,
+            balanced_accuracy: -0.03,
+            ci: ci((0.01, 0.07), (-0.08, 0.02)),
+        });
         let mut c = Comparison {
             experiment: "t".into(),
             data_source: "simulated".into(),
             seed: 1,
-            arms: vec![
-                arm("b16", 0.92, 0.72, Some(ci)),
-                arm("b64", 0.96, 0.69, None),
-                arm("b256", 0.93, 0.72, None),
-            ],
+            arms: vec![arm("b16", 0.92, 0.72, Some(ci((0.90, 0.95), (0.70, 0.75)))), b64],
             quoted: Vec::new(),
             shared_cases: None,
             reference_arm: Some("b16".into()),
         };
         let lines = reference_lines(Format::Markdown, &c);
-        assert_eq!(lines.len(), 2, "{lines:?}");
-        assert!(
-            lines[0].starts_with("b64") && lines[0].contains("accuracy 0.9600 above b16's [0.9000, 0.9500]")
-        );
-        assert!(lines[0].contains("balanced accuracy 0.6900 below b16's [0.7000, 0.7500]"), "{}", lines[0]);
-        assert!(
-            lines[1].contains("accuracy 0.9300 inside")
-                && lines[1].contains("balanced accuracy 0.7200 inside")
+        assert_eq!(
+            lines,
+            vec![
+                "b64 − b16 (DSA-DLC, 3 seeds): accuracy +0.0400 [+0.0100, +0.0700]; balanced accuracy -0.0300 \
+                 [-0.0800, +0.0200]."
+                    .to_string()
+            ]
         );
         let md = comparison_markdown(&c, &[], true);
         assert!(md.contains("0.9200 ± 0.0100 [0.9000, 0.9500]"), "{md}");
-        assert!(md.contains("- b64 (DSA-DLC, 3 seeds): accuracy 0.9600 above"), "{md}");
-        // Without a reference arm, or when it has no interval, nothing is read against it.
-        c.reference_arm = None;
-        assert!(reference_lines(Format::Markdown, &c).is_empty());
-        c.reference_arm = Some("b64".into());
-        assert!(reference_lines(Format::Markdown, &c).is_empty());
+        assert!(md.contains("in brackets the 95 % bootstrap interval") && md.contains("- b64 − b16"), "{md}");
+        // Without intervals the paragraph does not promise brackets.
+        for a in &mut c.arms {
+            a.models[0].seeds.as_mut().unwrap().ci = None;
+            a.models[0].against_reference = None;
+        }
+        let md = comparison_markdown(&c, &[], true);
+        assert!(!md.contains("in brackets") && !md.contains(" − b16"), "{md}");
     }
 }
