@@ -112,12 +112,13 @@ pub struct ArmModel {
     /// Test metrics on the cases of the events every sweep arm shares (sweep arms only).
     pub shared: Option<Metrics>,
     /// This arm's means over seeds minus the reference arm's (`[report] reference_arm`), with 95 % intervals
-    /// (each arm's seeds resampled apart, the test cases together); only when both arms have this model over
-    /// the same test cases.
-    pub against_reference: Option<Difference>,
+    /// (each arm's seeds resampled apart, the test cases together), or why it could not be computed; `None`
+    /// without a reference arm, for the reference arm itself and for models without seeds in either arm.
+    pub against_reference: Option<std::result::Result<Difference, String>>,
 }
 
-/// A difference of means over seeds from the reference arm's, with its intervals.
+/// A difference of means over seeds from the reference arm's, with its intervals; the points are the
+/// differences of the means of the per-seed metrics on the aligned test cases the intervals resample.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Difference {
     /// The reference arm.
@@ -125,9 +126,15 @@ pub struct Difference {
     /// Accuracy (this arm's mean minus the reference's).
     #[serde(with = "dlc_core::nan_null")]
     pub accuracy: f64,
+    /// Macro-F1.
+    #[serde(with = "dlc_core::nan_null")]
+    pub macro_f1: f64,
     /// Balanced accuracy.
     #[serde(with = "dlc_core::nan_null")]
     pub balanced_accuracy: f64,
+    /// LC recall.
+    #[serde(with = "dlc_core::nan_null")]
+    pub lc_recall: f64,
     /// The intervals of the difference.
     pub ci: SeedBootstrapCi,
 }
@@ -207,7 +214,8 @@ pub struct Comparison {
     pub quoted: Vec<QuotedRow>,
     /// How many lane-change events (and keep windows) every sweep arm shares on its test side.
     pub shared_cases: Option<[u64; N_CLASSES]>,
-    /// The arm whose interval over seeds the other arms' means are read against (`[report] reference_arm`).
+    /// The arm the other arms' means over seeds are compared with (`[report] reference_arm`): their
+    /// differences from it, with intervals.
     pub reference_arm: Option<String>,
 }
 
@@ -302,7 +310,7 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
 pub struct ComparisonOptions {
     /// Bootstrap resamples of the intervals over seeds (0 = none).
     pub resamples: usize,
-    /// The arm the others are read against (its name).
+    /// The arm the others are compared with (its name; an error when no arm has it).
     pub reference_arm: Option<String>,
 }
 
@@ -341,6 +349,17 @@ impl SeedPredictions {
 
     fn slices(&self) -> Vec<&[u8]> {
         self.preds.iter().map(Vec::as_slice).collect()
+    }
+
+    /// The means over seeds of accuracy, macro-F1, balanced accuracy and LC recall on these cases (a metric
+    /// undefined for a seed is left out of its mean, as in the bootstrap).
+    fn means(&self) -> Result<[f64; 4]> {
+        let mut all = Vec::with_capacity(self.preds.len());
+        for p in &self.preds {
+            let m = Metrics::from_labels(&self.truth, p).map_err(|e| err("metrics over seeds", e))?;
+            all.push([m.accuracy, m.macro_f1, m.balanced_accuracy, m.lc_recall]);
+        }
+        Ok(std::array::from_fn(|k| Spread::of(&all.iter().map(|v| v[k]).collect::<Vec<_>>()).mean))
     }
 
     /// The predictions of `other` (the same cases in another order) in this one's case order; `None` when
@@ -390,38 +409,50 @@ fn seed_intervals(
         aligned.push(by_model);
     }
     let Some(name) = &opts.reference_arm else { return Ok(()) };
-    let Some(r) = arms.iter().position(|a| &a.name == name) else { return Ok(()) };
-    let reference_means: BTreeMap<(String, String), (f64, f64)> = results[r]
+    let Some(r) = arms.iter().position(|a| &a.name == name) else {
+        return Err(err("reference arm", format!("no arm is named \"{name}\"")));
+    };
+    let with_seeds: BTreeSet<(String, String)> = results[r]
         .models
         .iter()
-        .filter_map(|x| {
-            let s = x.seeds.as_ref()?;
-            Some(((x.name.clone(), x.selection.clone()), (s.accuracy.mean, s.balanced_accuracy.mean)))
-        })
+        .filter(|m| m.seeds.is_some())
+        .map(|m| (m.name.clone(), m.selection.clone()))
         .collect();
     for i in (0..arms.len()).filter(|&i| i != r) {
         for m in &mut results[i].models {
             let key = (m.name.clone(), m.selection.clone());
-            let (Some(this), Some(refp)) = (aligned[i].get(&key), aligned[r].get(&key)) else { continue };
-            let Some(ref_preds) = this.reordered(refp) else { continue };
-            let ref_slices: Vec<&[u8]> = ref_preds.iter().map(Vec::as_slice).collect();
-            let ci = bootstrap_difference_over_seeds(
-                &this.truth,
-                &this.slices(),
-                &ref_slices,
-                opts.resamples,
-                seed,
-            )
-            .map_err(e)?;
-            let (Some(mine), Some(&(acc, bal))) = (m.seeds.as_ref(), reference_means.get(&key)) else {
+            if m.seeds.is_none() || !with_seeds.contains(&key) {
                 continue;
+            }
+            let not = |why: &str| Some(Err(why.to_string()));
+            m.against_reference = match (aligned[i].get(&key), aligned[r].get(&key)) {
+                (None, _) => not("this arm's seeds do not share their test cases"),
+                (_, None) => not("the reference arm's seeds do not share their test cases"),
+                (Some(this), Some(refp)) => match this.reordered(refp) {
+                    None => not("the two arms' test cases differ"),
+                    Some(ref_preds) => {
+                        let ref_slices: Vec<&[u8]> = ref_preds.iter().map(Vec::as_slice).collect();
+                        let ci = bootstrap_difference_over_seeds(
+                            &this.truth,
+                            &this.slices(),
+                            &ref_slices,
+                            opts.resamples,
+                            seed,
+                        )
+                        .map_err(e)?;
+                        let (mine, theirs) = (this.means()?, refp.means()?);
+                        let d = |k: usize| mine[k] - theirs[k];
+                        Some(Ok(Difference {
+                            reference: name.clone(),
+                            accuracy: d(0),
+                            macro_f1: d(1),
+                            balanced_accuracy: d(2),
+                            lc_recall: d(3),
+                            ci,
+                        }))
+                    }
+                },
             };
-            m.against_reference = Some(Difference {
-                reference: name.clone(),
-                accuracy: mine.accuracy.mean - acc,
-                balanced_accuracy: mine.balanced_accuracy.mean - bal,
-                ci,
-            });
         }
     }
     Ok(())

@@ -101,8 +101,9 @@ pub struct ReportSection {
     pub figures: bool,
     /// Reference model of the McNemar tests and the impact analysis.
     pub reference: String,
-    /// The arm whose interval over seeds (seeds and test cases resampled together) the comparison reads the
-    /// other arms' means against, e.g. batch 16 in `experiments/batch-size.toml`.
+    /// The arm the comparison compares the other arms with: each one's difference of means over seeds from
+    /// it, with 95 % intervals (each arm's seeds resampled apart, the test cases together), e.g. batch 16 in
+    /// `experiments/batch-size.toml`.
     pub reference_arm: Option<String>,
 }
 

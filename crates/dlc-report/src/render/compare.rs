@@ -37,25 +37,36 @@ fn signed(f: Format, x: f64) -> String {
     if x > 0.0 { format!("+{v}") } else { v }
 }
 
-/// One sentence per other arm's model with a difference from the reference arm: the difference of its means
-/// over seeds (accuracy, balanced accuracy) with their intervals.
+/// One sentence per other arm's model compared with the reference arm: the difference of its means over
+/// seeds (accuracy, balanced accuracy) with their intervals, or why it was not computed.
 fn reference_lines(f: Format, c: &Comparison) -> Vec<String> {
+    let Some(reference) = &c.reference_arm else { return Vec::new() };
+    let minus = match f {
+        Format::Markdown => "−",
+        Format::Latex => "$-$",
+    };
     let mut lines = Vec::new();
     for a in &c.arms {
         for m in &a.models {
             let (Some(d), Some(s)) = (&m.against_reference, &m.seeds) else { continue };
+            let head = format!(
+                "{} {minus} {} ({}, {} seeds)",
+                f.text(&a.name),
+                f.text(reference),
+                model_cell(f, m),
+                s.seeds
+            );
             let part = |label: &str, x: f64, (lo, hi): (f64, f64)| {
                 format!("{label} {} [{}, {}]", signed(f, x), signed(f, lo), signed(f, hi))
             };
-            lines.push(format!(
-                "{} − {} ({}, {} seeds): {}; {}.",
-                f.text(&a.name),
-                f.text(&d.reference),
-                model_cell(f, m),
-                s.seeds,
-                part("accuracy", d.accuracy, d.ci.accuracy),
-                part("balanced accuracy", d.balanced_accuracy, d.ci.balanced_accuracy),
-            ));
+            lines.push(match d {
+                Ok(d) => format!(
+                    "{head}: {}; {}.",
+                    part("accuracy", d.accuracy, d.ci.accuracy),
+                    part("balanced accuracy", d.balanced_accuracy, d.ci.balanced_accuracy),
+                ),
+                Err(why) => format!("{head}: not computed ({}).", f.text(why)),
+            });
         }
     }
     lines
@@ -466,17 +477,21 @@ mod tests {
             lc_recall: (0.4, 0.6),
         };
         let mut b64 = arm("b64", 0.96, 0.69, Some(ci((0.94, 0.97), (0.65, 0.72))));
-        b64.models[0].against_reference = Some(Difference {
+        b64.models[0].against_reference = Some(Ok(Difference {
             reference: "b16".into(),
             accuracy: 0.04,
+            macro_f1: 0.0,
             balanced_accuracy: -0.03,
+            lc_recall: 0.0,
             ci: ci((0.01, 0.07), (-0.08, 0.02)),
-        });
+        }));
+        let mut b32 = arm("b32", 0.9, 0.7, None);
+        b32.models[0].against_reference = Some(Err("the two arms' test cases differ".into()));
         let mut c = Comparison {
             experiment: "t".into(),
             data_source: "simulated".into(),
             seed: 1,
-            arms: vec![arm("b16", 0.92, 0.72, Some(ci((0.90, 0.95), (0.70, 0.75)))), b64],
+            arms: vec![arm("b16", 0.92, 0.72, Some(ci((0.90, 0.95), (0.70, 0.75)))), b64, b32],
             quoted: Vec::new(),
             shared_cases: None,
             reference_arm: Some("b16".into()),
@@ -487,13 +502,17 @@ mod tests {
             vec![
                 "b64 − b16 (DSA-DLC, 3 seeds): accuracy +0.0400 [+0.0100, +0.0700]; balanced accuracy -0.0300 \
                  [-0.0800, +0.0200]."
-                    .to_string()
+                    .to_string(),
+                "b32 − b16 (DSA-DLC, 3 seeds): not computed (the two arms' test cases differ).".to_string(),
             ]
         );
+        let tex = reference_lines(Format::Latex, &c);
+        assert!(tex[0].starts_with("b64 $-$ b16") && !tex.concat().contains('−'), "{tex:?}");
         let md = comparison_markdown(&c, &[], true);
         assert!(md.contains("0.9200 ± 0.0100 [0.9000, 0.9500]"), "{md}");
         assert!(md.contains("in brackets the 95 % bootstrap interval") && md.contains("- b64 − b16"), "{md}");
         // Without intervals the paragraph does not promise brackets.
+        c.arms.truncate(2);
         for a in &mut c.arms {
             a.models[0].seeds.as_mut().unwrap().ci = None;
             a.models[0].against_reference = None;
