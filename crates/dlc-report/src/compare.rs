@@ -236,6 +236,8 @@ struct StoreFacts {
     overlap_share: f64,
     /// Test predictions per (model, selection): (key, truth, predicted).
     test: TestRows,
+    /// Each case id's key and true class (the replicas of the arm share these cases).
+    by_id: BTreeMap<i64, (CaseKey, u8)>,
 }
 
 fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
@@ -260,6 +262,14 @@ fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
         };
         by_id.insert(c.case_id, (key, label as u8));
     }
+    let test = read_test_rows(store_dir, &by_id)?;
+    let overlap_share = if lc == 0 { f64::NAN } else { overlapping as f64 / lc as f64 };
+    Ok(StoreFacts { cases: counts, overlap_share, test, by_id })
+}
+
+/// The test predictions of the store at `store_dir` joined with cases `by_id` (its own, or for a seed
+/// replica the arm's, which it links).
+fn read_test_rows(store_dir: &Path, by_id: &BTreeMap<i64, (CaseKey, u8)>) -> Result<TestRows> {
     let mut test = BTreeMap::new();
     for p in read_predictions(store_dir).map_err(|e| err("predictions", e))? {
         if p.split != "test" {
@@ -273,8 +283,7 @@ fn read_store_facts(store_dir: &Path) -> Result<StoreFacts> {
             .collect();
         test.insert((p.model.clone(), p.selection.clone()), rows);
     }
-    let overlap_share = if lc == 0 { f64::NAN } else { overlapping as f64 / lc as f64 };
-    Ok(StoreFacts { cases: counts, overlap_share, test })
+    Ok(test)
 }
 
 fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
@@ -393,7 +402,7 @@ fn seed_intervals(
         let replicas = a
             .replica_stores
             .iter()
-            .map(|p| read_store_facts(p).map(|f| f.test))
+            .map(|p| read_test_rows(p, &facts[i].by_id))
             .collect::<Result<Vec<TestRows>>>()?;
         let mut by_model = BTreeMap::new();
         for m in &mut results[i].models {

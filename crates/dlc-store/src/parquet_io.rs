@@ -185,11 +185,7 @@ impl ColumnWriter {
         let mut rg = self.writer.next_row_group().map_err(err)?;
         for values in columns {
             let Some(mut col) = rg.next_column().map_err(err)? else {
-                let message = "more columns than the schema has".to_string();
-                return Err(StoreError::Parquet {
-                    path,
-                    source: parquet::errors::ParquetError::General(message),
-                });
+                return Err(refuse("more columns than the schema has".into()));
             };
             match *values {
                 ColumnValues::I32(v) => col.typed::<Int32Type>().write_batch(v, None, None),
