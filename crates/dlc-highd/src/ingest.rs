@@ -21,7 +21,7 @@ use serde::Serialize;
 
 use crate::columns::{RECORDING_ID, RECORDING_META, TRACKS_META, tables};
 use crate::error::{HighdError, IssueKind, Result};
-use crate::hash::{hash_file, hash_file_serial};
+use crate::hash::{hash_bytes, hash_file};
 use crate::meta::{RecordingMeta, TrackMeta, parse_recording_meta, parse_tracks_meta, read_small};
 use crate::select::RecordingFiles;
 use crate::tracks::{IssueSink, Mode, TracksJob, WarningBudget, read_tracks};
@@ -232,16 +232,17 @@ fn ingest_one(
 ) -> Result<RecordingReport> {
     let started = Instant::now();
     let key = format!("{:02}", rec.id);
-    let hash_inputs = |hash_file: fn(&Path) -> Result<String>| -> Result<BTreeMap<String, String>> {
-        let mut inputs = BTreeMap::new();
-        inputs.insert("recordingMeta".to_string(), hash_file(&rec.recording_meta)?);
-        inputs.insert("tracksMeta".to_string(), hash_file(&rec.tracks_meta)?);
-        inputs.insert("tracks".to_string(), hash_file(&rec.tracks)?);
-        inputs.insert(
-            "reader".to_string(),
-            format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
-        );
-        Ok(inputs)
+    // The three files' content hashes (in this order) and the reader's version and mode.
+    let inputs_of = |[recording_meta, tracks_meta, tracks]: [String; 3]| -> BTreeMap<String, String> {
+        BTreeMap::from([
+            ("recordingMeta".to_string(), recording_meta),
+            ("tracksMeta".to_string(), tracks_meta),
+            ("tracks".to_string(), tracks),
+            (
+                "reader".to_string(),
+                format!("{READER_VERSION} {}", if opts.lenient { "lenient" } else { "strict" }),
+            ),
+        ])
     };
     let tables = [tables::RECORDINGS, tables::TRACKS_META, tables::TRACKS];
     // Only a recording with all three partitions can be skipped: hash it first, and read it only when it
@@ -250,8 +251,12 @@ fn ingest_one(
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
         tables.iter().all(|t| s.partition(t, &key).is_some())
     };
-    let (inputs, read) = if may_skip {
-        let inputs = hash_inputs(hash_file)?;
+    if may_skip {
+        let inputs = inputs_of([
+            hash_file(&rec.recording_meta)?,
+            hash_file(&rec.tracks_meta)?,
+            hash_file(&rec.tracks)?,
+        ]);
         let s = store.lock().map_err(|_| HighdError::Cancelled)?;
         if tables.iter().all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs)) {
             on_bytes(rec.total_bytes());
@@ -267,21 +272,11 @@ fn ingest_one(
                 seconds: started.elapsed().as_secs_f64(),
             });
         }
-        drop(s);
-        (inputs, read_recording(rec, store, opts, abort, on_bytes))
-    } else {
-        // The hashes are computed on a thread of their own, beside rayon's workers, so that the operating
-        // system shares the cores between hashing and the (fixed) ranges of the read; as a rayon task it would
-        // delay one range by the whole hash. A hashing error is reported before any error of the read, as
-        // when hashing came first; the read's temporary files are then removed with `read`.
-        let (inputs, read) = std::thread::scope(|sc| {
-            let hashing = sc.spawn(|| hash_inputs(hash_file_serial));
-            let read = read_recording(rec, store, opts, abort, on_bytes);
-            (hashing.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)), read)
-        });
-        (inputs?, read)
-    };
-    let mut read = read?;
+    }
+    // The hashes of what is read come from the read itself (the bytes it parsed): they describe the
+    // content these tables were made from, even if a file changed since it was hashed above.
+    let mut read = read_recording(rec, store, opts, abort, on_bytes)?;
+    let inputs = inputs_of(std::mem::take(&mut read.hashes));
     let reason = if opts.force {
         "forced".to_string()
     } else {
@@ -338,6 +333,8 @@ struct ReadRecording {
     tracks: u64,
     issues: IssueSink,
     tmp: TmpFiles,
+    /// Content hashes of recordingMeta, tracksMeta and tracks, from the bytes read.
+    hashes: [String; 3],
 }
 
 /// Parses and validates a recording's three files and writes its three tables' temporary files; the two
@@ -352,8 +349,10 @@ fn read_recording(
     let mut sink = IssueSink::default();
     let mut issues = Vec::new();
     let rm_bytes = read_small(&rec.recording_meta)?;
+    let rm_hash = hash_bytes(&rm_bytes);
     let meta = parse_recording_meta(&rec.recording_meta, &rm_bytes, rec.id, &mut issues)?;
     let tm_bytes = read_small(&rec.tracks_meta)?;
+    let tm_hash = hash_bytes(&tm_bytes);
     let (tracks_meta, meta_columns) = parse_tracks_meta(&rec.tracks_meta, &tm_bytes, rec.id, &mut issues)?;
     let claimed_rows: u64 = tracks_meta.iter().map(|m| m.num_frames.max(0) as u64).sum();
     let budget = WarningBudget::new(opts.warning_limit(claimed_rows));
@@ -412,6 +411,7 @@ fn read_recording(
         tracks: tracks_meta.len() as u64,
         issues: sink,
         tmp,
+        hashes: [rm_hash, tm_hash, out.hash],
     })
 }
 

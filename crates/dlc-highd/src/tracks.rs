@@ -2,8 +2,10 @@
 //! layout, adds the road-frame columns and writes Parquet parts.
 //!
 //! The file body is cut into one contiguous byte range per worker (at line boundaries); each worker reads its
-//! range in fixed-size blocks and writes its own part file, so the parts in range order hold the rows in file
-//! order, memory stays bounded by the block size whatever the file size, and both cores are busy.
+//! range in small pieces into a fixed-size buffer and writes its own part file, so the parts in range order
+//! hold the rows in file order, memory stays bounded by the buffer whatever the file size, and both cores are
+//! busy. Each piece is hashed into the file's content hash ([`RangeHasher`]) and parsed while it is in the
+//! core's cache: the file is read once.
 //! Frame contiguity and duplicates are checked with one bit per (track, frame) of tracksMeta's frame span, set
 //! atomically by the workers, so rows need not be grouped or sorted. Those spans are claims: before anything is
 //! allocated for them their sum is bounded by a multiple of the rows the file can hold ([`MIN_ROW_BYTES`] per
@@ -26,6 +28,7 @@ use crate::columns::{
     TRACKS_NEIGHBOURS,
 };
 use crate::error::{HighdError, Issue, IssueKind, Result, io};
+use crate::hash::RangeHasher;
 use crate::fields::{
     FieldAt, MAX_LINE, POW10, header_index, line_too_long, parse_f64, parse_i32, split_fields, trim_cr,
 };
@@ -33,10 +36,13 @@ use crate::lanes::LaneLayout;
 use crate::meta::TrackMeta;
 use crate::road::{ImageRow, frame_time, to_road_frame};
 
-/// Bytes read per block by a worker.
-const BLOCK: usize = 8 << 20;
+/// A worker's read buffer: room for a piece after a partial line (lines are at most [`MAX_LINE`]).
+const BUFFER: usize = MAX_LINE + 4 * READ_STEP;
+/// Bytes asked for per read: each piece is hashed and parsed while it is still in the core's cache (whole
+/// 8 MiB reads measured ≈ 3 % slower at 1 GB).
+const READ_STEP: usize = 256 << 10;
 /// Rows per row group of a tracks part (the column buffers hold one batch of them).
-const BATCH_ROWS: usize = 65_536;
+const BATCH_ROWS: usize = 131_072;
 /// Ranges are not cut smaller than this.
 const MIN_RANGE: u64 = 4 << 20;
 /// The shortest possible tracks row: 25 one-character fields, 24 commas and a newline. A file of `n` body
@@ -157,6 +163,8 @@ struct RangeOutput {
     /// Non-empty lines (rows, whether kept or not).
     rows_seen: u64,
     issues: IssueSink,
+    /// The digests of the content-hash blocks this range owns ([`RangeHasher`]).
+    digests: Vec<u128>,
 }
 
 /// Strict mode (a consistency issue is an error) or lenient mode (counted warnings up to a ceiling).
@@ -271,6 +279,8 @@ pub struct TracksOutput {
     pub rows: u64,
     /// Warnings (lenient mode).
     pub issues: IssueSink,
+    /// The file's content hash ([`crate::hash::hash_file`]'s digest), from the bytes the workers read.
+    pub hash: String,
 }
 
 /// Reads, validates and converts a tracks file into Parquet parts under the tmp folder of the store at
@@ -310,8 +320,13 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
 
     let results: Vec<std::result::Result<RangeOutput, HighdError>> = ranges
         .par_iter()
-        .map(|&(start, end)| {
-            let r = process_range(&shared, store_root, start, end);
+        .enumerate()
+        .map(|(i, &(start, end))| {
+            let mut hasher = RangeHasher::new(len, start, end, i == 0);
+            if i == 0 {
+                hasher.feed(0, &head[..body_start as usize]);
+            }
+            let r = process_range(&shared, store_root, start, end, hasher);
             if r.is_err() {
                 job.abort.store(true, Ordering::Relaxed);
             }
@@ -350,7 +365,9 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     let mut rows = 0;
     let mut segments = Vec::new();
     let mut rows_seen = 0;
+    let mut digests = Vec::new();
     for o in outputs {
+        digests.extend_from_slice(&o.digests);
         issues.merge(o.issues, line_base);
         rows_seen += o.rows_seen;
         if let Some((p, n)) = o.part {
@@ -373,7 +390,7 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
         }
         return Err(e);
     }
-    Ok(TracksOutput { parts, rows, issues })
+    Ok(TracksOutput { parts, rows, issues, hash: crate::hash::combine(len, &digests) })
 }
 
 fn remove_part(o: &RangeOutput) {
@@ -590,9 +607,15 @@ const fn slot_of(i: usize) -> (bool, usize) {
 }
 
 /// Reads one range; on failure removes the part file it was writing.
-fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<RangeOutput> {
+fn process_range(
+    sh: &Shared<'_>,
+    store: &Path,
+    start: u64,
+    end: u64,
+    hasher: RangeHasher,
+) -> Result<RangeOutput> {
     let mut part = None;
-    let r = read_range(sh, store, start, end, &mut part);
+    let r = read_range(sh, store, start, end, hasher, &mut part);
     if r.is_err()
         && let Some(p) = part
     {
@@ -601,12 +624,13 @@ fn process_range(sh: &Shared<'_>, store: &Path, start: u64, end: u64) -> Result<
     r
 }
 
-/// `part` is set to the part file's path as soon as it is created.
+/// `part` is set to the part file's path as soon as it is created; `hasher` is fed every byte read.
 fn read_range(
     sh: &Shared<'_>,
     store: &Path,
     start: u64,
     end: u64,
+    mut hasher: RangeHasher,
     part: &mut Option<PathBuf>,
 ) -> Result<RangeOutput> {
     let job = sh.job;
@@ -621,10 +645,12 @@ fn read_range(
         lines: 0,
         rows_seen: 0,
         issues: IssueSink::default(),
+        digests: Vec::new(),
     };
+    let mut offset = start;
     let mut writer: Option<ColumnWriter> = None;
     let mut cols = Columns::with_capacity(((end - start) / MIN_ROW_BYTES + 1) as usize);
-    let mut buf = vec![0u8; BLOCK];
+    let mut buf = vec![0u8; BUFFER];
     let mut filled = 0usize;
     let mut fields = Vec::with_capacity(32);
     let mut seg: Option<Segment> = None;
@@ -632,8 +658,11 @@ fn read_range(
         if job.abort.load(Ordering::Relaxed) {
             return Err(HighdError::Cancelled);
         }
-        // The buffer (BLOCK > MAX_LINE) never grows: a line that does not fit is over the limit.
-        let got = reader.read(&mut buf[filled..]).map_err(io("read", path))?;
+        // The buffer (BUFFER > MAX_LINE + READ_STEP) never grows: a line that does not fit is over the limit.
+        let want = (filled + READ_STEP).min(buf.len());
+        let got = reader.read(&mut buf[filled..want]).map_err(io("read", path))?;
+        hasher.feed(offset, &buf[filled..filled + got]);
+        offset += got as u64;
         filled += got;
         let eof = got == 0;
         let upto = if eof {
@@ -680,6 +709,7 @@ fn read_range(
     if let Some(s) = seg.take() {
         out.segments.push(s);
     }
+    out.digests = hasher.finish(path)?;
     out.part = writer.map(ColumnWriter::finish).transpose()?;
     Ok(out)
 }
@@ -782,35 +812,32 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
         Some(if neg { -v } else { v })
     }
     /// An optional sign, then 1 to 15 digits with at most one `.` among or around them: the digits as an
-    /// integer, the number of them after the dot, and the sign.
+    /// integer, the number of them after the dot, and the sign. The loop only accumulates (wrapping: a
+    /// field of more than 15 digits is refused after it, whatever it accumulated); the counts come from
+    /// the positions of the dot and of the field's end.
     #[inline(always)]
     fn float(line: &[u8], pos: &mut usize) -> Option<(u64, u32, bool)> {
         let mut i = *pos;
         let neg = sign(line, &mut i);
+        let start = i;
         let mut mantissa: u64 = 0;
-        let mut digits = 0u32;
-        let mut frac_digits = 0u32;
-        let mut seen_dot = false;
+        let mut dot = usize::MAX;
         while let Some(&b) = line.get(i) {
             match b {
-                b'0'..=b'9' => {
-                    if digits == 15 {
-                        return None;
-                    }
-                    mantissa = mantissa * 10 + u64::from(b - b'0');
-                    digits += 1;
-                    frac_digits += u32::from(seen_dot);
-                }
-                b'.' if !seen_dot => seen_dot = true,
+                b'0'..=b'9' => mantissa = mantissa.wrapping_mul(10).wrapping_add(u64::from(b - b'0')),
+                b'.' if dot == usize::MAX => dot = i,
                 _ => break,
             }
             i += 1;
         }
-        if digits == 0 {
+        let seen_dot = dot != usize::MAX;
+        let digits = i - start - usize::from(seen_dot);
+        if digits == 0 || digits > 15 {
             return None;
         }
+        let frac_digits = if seen_dot { i - dot - 1 } else { 0 };
         *pos = end_of_field(line, i, false)?;
-        Some((mantissa, frac_digits, neg))
+        Some((mantissa, frac_digits as u32, neg))
     }
     /// The start of the next field: a comma must follow (or, for the last field, the line must end).
     #[inline(always)]

@@ -400,6 +400,14 @@ fn line_numbers_are_exact_when_the_file_is_read_in_parallel_ranges() {
     let target = 91_234;
     set_field(&mut tr, target, 7, "bad");
     assert!(tr.len() > 8 << 20, "file must span several ranges, is {} bytes", tr.len());
+    // Clean, it is read in ranges whose workers hash what they read: the content hash stored must be the
+    // whole-file digest, or the second ingest would read the recording again instead of leaving it.
+    let clean = r.tracks_csv();
+    r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &clean).unwrap();
+    assert_eq!(run(dir.path(), false).unwrap().recordings[0].status, dlc_highd::RecordingStatus::Ingested);
+    let again = run(dir.path(), false).unwrap();
+    assert_eq!(again.recordings[0].status, dlc_highd::RecordingStatus::Unchanged, "{:?}", again.recordings[0]);
+    std::fs::remove_dir_all(dir.path().join("store")).unwrap();
     r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &tr).unwrap();
     let e = run(dir.path(), false).unwrap_err();
     assert!(e.contains(&format!("01_tracks.csv:{target}:8:")), "{e}");
