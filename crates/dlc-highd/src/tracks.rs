@@ -28,10 +28,10 @@ use crate::columns::{
     TRACKS_NEIGHBOURS,
 };
 use crate::error::{HighdError, Issue, IssueKind, Result, io};
-use crate::hash::RangeHasher;
 use crate::fields::{
     FieldAt, MAX_LINE, POW10, header_index, line_too_long, parse_f64, parse_i32, split_fields, trim_cr,
 };
+use crate::hash::RangeHasher;
 use crate::lanes::LaneLayout;
 use crate::meta::TrackMeta;
 use crate::road::{ImageRow, frame_time, to_road_frame};

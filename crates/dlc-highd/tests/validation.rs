@@ -406,7 +406,12 @@ fn line_numbers_are_exact_when_the_file_is_read_in_parallel_ranges() {
     r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &clean).unwrap();
     assert_eq!(run(dir.path(), false).unwrap().recordings[0].status, dlc_highd::RecordingStatus::Ingested);
     let again = run(dir.path(), false).unwrap();
-    assert_eq!(again.recordings[0].status, dlc_highd::RecordingStatus::Unchanged, "{:?}", again.recordings[0]);
+    assert_eq!(
+        again.recordings[0].status,
+        dlc_highd::RecordingStatus::Unchanged,
+        "{:?}",
+        again.recordings[0]
+    );
     std::fs::remove_dir_all(dir.path().join("store")).unwrap();
     r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), &tr).unwrap();
     let e = run(dir.path(), false).unwrap_err();
