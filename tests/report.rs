@@ -86,6 +86,9 @@ fn report_numbers_are_the_predictions_recomputed() {
     assert_eq!(manifest["seed"], 5);
     assert_eq!(manifest["config"]["train"]["dsa"]["epochs"], 2);
     assert!(manifest["versions"]["burn"].is_string() && manifest["git_commit"].is_string());
+    // The machine: its architecture and the SIMD features the matrix kernels choose between.
+    assert_eq!(manifest["machine"]["arch"], std::env::consts::ARCH);
+    assert!(manifest["machine"]["simd"].is_array(), "{}", manifest["machine"]);
     // The manifest's commit is the one the binary was built from, as `dlc --version` prints it with the
     // versions of the stack; in a git checkout it is the checkout's HEAD.
     let version = ok(&["--version"]);

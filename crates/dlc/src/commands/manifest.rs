@@ -1,8 +1,8 @@
 //! The report's `manifest.json`: what produced it — the experiment config (as run, seeds applied, and the
 //! file's hash), the seed, the content hashes of every input recording, the store generations, the versions
 //! of dlc and of the crates that compute (read from the Cargo.lock the binary was built with), the git
-//! commit the binary was built from (`build.rs`), the threads and the wall time of each stage; and the text
-//! of `dlc --version`, from the same facts.
+//! commit the binary was built from (`build.rs`), the machine's architecture and SIMD features, the threads
+//! and the wall time of each stage; and the text of `dlc --version`, from the same facts.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -67,6 +67,29 @@ pub fn version_text() -> &'static str {
     })
 }
 
+/// The x86-64 SIMD features that the matrix kernels (gemm, under burn-flex) choose between at run time, as
+/// `/proc/cpuinfo` names them. Same code, config, seed and threads give the same stores and metrics bit for
+/// bit on one machine; on a machine with another list the full DSA-DLC network's weights may differ in their
+/// last bits, and then its predictions, because another kernel sums in another order (seen: the reproduction's
+/// full-net rows moved between two machines while every other model's stayed identical).
+#[cfg(target_arch = "x86_64")]
+pub fn simd_features() -> Vec<&'static str> {
+    let detected = [
+        ("sse4_1", std::arch::is_x86_feature_detected!("sse4.1")),
+        ("avx", std::arch::is_x86_feature_detected!("avx")),
+        ("fma", std::arch::is_x86_feature_detected!("fma")),
+        ("avx2", std::arch::is_x86_feature_detected!("avx2")),
+        ("avx512f", std::arch::is_x86_feature_detected!("avx512f")),
+    ];
+    detected.into_iter().filter_map(|(name, on)| on.then_some(name)).collect()
+}
+
+/// The SIMD features the kernels choose between (none recorded on this architecture).
+#[cfg(not(target_arch = "x86_64"))]
+pub fn simd_features() -> Vec<&'static str> {
+    Vec::new()
+}
+
 /// The manifest as pretty JSON bytes.
 pub fn manifest(
     config_path: &Path,
@@ -100,6 +123,7 @@ pub fn manifest(
         "store_generations": generations,
         "versions": crate_versions(),
         "git_commit": GIT_COMMIT,
+        "machine": { "arch": std::env::consts::ARCH, "simd": simd_features() },
         "threads": rayon::current_num_threads(),
         "timings_s": timings.iter().map(|(k, v)| serde_json::json!({ "stage": k, "seconds": v })).collect::<Vec<_>>(),
     });
@@ -116,6 +140,28 @@ mod tests {
         assert_eq!(v.get("burn").map(String::as_str), Some("0.22.1"));
         assert!(v.get("datafusion").is_some_and(|d| d.starts_with("56.")), "{v:?}");
         assert!(v.contains_key("dlc") && v.contains_key("plotters"));
+    }
+
+    /// Where `/proc/cpuinfo` lists flags, each feature is recorded exactly when the kernel lists it.
+    #[test]
+    fn simd_features_agree_with_proc_cpuinfo() {
+        let found = super::simd_features();
+        if let Ok(info) = std::fs::read_to_string("/proc/cpuinfo") {
+            let flags: std::collections::BTreeSet<&str> = info
+                .lines()
+                .find_map(|l| l.strip_prefix("flags").and_then(|r| r.split_once(':')))
+                .map(|(_, f)| f.split_whitespace().collect())
+                .unwrap_or_default();
+            if !flags.is_empty() {
+                for f in &found {
+                    assert!(flags.contains(f), "{f} detected but not in /proc/cpuinfo flags");
+                }
+                #[cfg(target_arch = "x86_64")]
+                for f in ["sse4_1", "avx", "fma", "avx2", "avx512f"] {
+                    assert_eq!(found.contains(&f), flags.contains(f), "{f}: detection vs /proc/cpuinfo");
+                }
+            }
+        }
     }
 
     #[test]
