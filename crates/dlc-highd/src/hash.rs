@@ -2,7 +2,8 @@
 //! the digest does not depend on the number of threads. Each block is streamed through a 1 MiB buffer, so
 //! hashing a file costs no more memory (and no page faults of fresh 64 MiB buffers) whatever its size.
 //! [`RangeHasher`] gives the same digest from the buffers of a reader that reads the file anyway, in ranges
-//! cut anywhere: the tracks reader's workers hash what they parse instead of the file being read twice.
+//! cut anywhere: the tracks reader's workers hash what they parse instead of the file being read twice (a
+//! range re-reads only the rest of a block that runs past its end).
 
 use std::fs::File;
 use std::io::Read;
@@ -38,21 +39,38 @@ pub fn hash_file(path: &Path) -> Result<String> {
 
 /// The digest of block `b` of the file at `path` (`len` bytes).
 fn hash_block(path: &Path, len: u64, b: u64) -> Result<u128> {
+    let mut h = Xxh3Default::new();
+    let start = b * BLOCK;
+    let want = BLOCK.min(len.saturating_sub(start));
+    if read_span(path, start, want, |bytes| h.update(bytes))? < want {
+        return Err(io("read", path)(std::io::Error::new(
+            std::io::ErrorKind::UnexpectedEof,
+            "the file became shorter while it was hashed",
+        )));
+    }
+    Ok(h.digest128())
+}
+
+/// Streams up to `n` bytes of the file at `path` from `start` through a buffer of at most [`READ`] bytes,
+/// handing each piece to `on`; returns how many bytes it read (fewer than `n` if the file ends first).
+fn read_span(path: &Path, start: u64, n: u64, mut on: impl FnMut(&[u8])) -> Result<u64> {
     use std::io::{Seek, SeekFrom};
     let mut f = File::open(path).map_err(io("open", path))?;
-    f.seek(SeekFrom::Start(b * BLOCK)).map_err(io("seek", path))?;
-    let mut r = f.take(BLOCK);
-    let mut buf = vec![0u8; READ.min(len.max(1) as usize)];
-    let mut h = Xxh3Default::new();
+    f.seek(SeekFrom::Start(start)).map_err(io("seek", path))?;
+    let mut r = f.take(n);
+    let mut buf = vec![0u8; READ.min(n.max(1) as usize)];
+    let mut total = 0;
     loop {
         match r.read(&mut buf) {
-            Ok(0) => break,
-            Ok(n) => h.update(&buf[..n]),
+            Ok(0) => return Ok(total),
+            Ok(k) => {
+                on(&buf[..k]);
+                total += k as u64;
+            }
             Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
             Err(e) => return Err(io("read", path)(e)),
         }
     }
-    Ok(h.digest128())
 }
 
 /// The digests of the blocks that start inside one byte range of a file, fed with the range's bytes in order
@@ -141,23 +159,11 @@ impl RangeHasher {
     /// Reads from the file the rest of a block running past the range, and returns the owned blocks'
     /// digests in order.
     pub(crate) fn finish(mut self, path: &Path) -> Result<Vec<u128>> {
-        use std::io::{Seek, SeekFrom};
         if self.gap {
             return Err(io("hash", path)(std::io::Error::other("bytes were hashed out of order (a bug)")));
         }
         if self.pos < self.own_end {
-            let mut f = File::open(path).map_err(io("open", path))?;
-            f.seek(SeekFrom::Start(self.pos)).map_err(io("seek", path))?;
-            let mut r = f.take(self.own_end - self.pos);
-            let mut buf = vec![0u8; READ.min((self.own_end - self.pos) as usize)];
-            loop {
-                match r.read(&mut buf) {
-                    Ok(0) => break,
-                    Ok(n) => self.absorb(&buf[..n]),
-                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                    Err(e) => return Err(io("read", path)(e)),
-                }
-            }
+            read_span(path, self.pos, self.own_end - self.pos, |bytes| self.absorb(bytes))?;
             if self.pos < self.own_end {
                 return Err(io("read", path)(std::io::Error::new(
                     std::io::ErrorKind::UnexpectedEof,

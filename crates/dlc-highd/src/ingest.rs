@@ -273,8 +273,9 @@ fn ingest_one(
             });
         }
     }
-    // The hashes of what is read come from the read itself (the bytes it parsed): they describe the
-    // content these tables were made from, even if a file changed since it was hashed above.
+    // The hashes of what is read come from the read itself (the bytes it parsed, and for the tracks file
+    // the rest of each range's last block, read again): they describe the content these tables were made
+    // from even if a file changed since it was hashed above, unless it changed during the read itself.
     let mut read = read_recording(rec, store, opts, abort, on_bytes)?;
     let inputs = inputs_of(std::mem::take(&mut read.hashes));
     let reason = if opts.force {

@@ -5,7 +5,8 @@
 //! range in small pieces into a fixed-size buffer and writes its own part file, so the parts in range order
 //! hold the rows in file order, memory stays bounded by the buffer whatever the file size, and both cores are
 //! busy. Each piece is hashed into the file's content hash ([`RangeHasher`]) and parsed while it is in the
-//! core's cache: the file is read once.
+//! core's cache: the file is read once, except that a range whose last hash block runs past its end reads
+//! the rest of that block again (at most one block, 64 MiB, per range; about 35 MB of a 1 GB file on 2 cores).
 //! Frame contiguity and duplicates are checked with one bit per (track, frame) of tracksMeta's frame span, set
 //! atomically by the workers, so rows need not be grouped or sorted. Those spans are claims: before anything is
 //! allocated for them their sum is bounded by a multiple of the rows the file can hold ([`MIN_ROW_BYTES`] per
@@ -305,6 +306,13 @@ pub fn read_tracks(job: &TracksJob<'_>, store_root: &Path) -> Result<TracksOutpu
     };
     let (col_idx, width) = header_index(job.path, &head[..nl], &TRACKS)?;
     let body_start = nl as u64 + 1;
+    if body_start > len {
+        // The header was read past the length stat gave: the file grew in between.
+        return Err(HighdError::Format {
+            file: job.path.into(),
+            message: "the file changed while it was read (it is longer than when it was opened)".into(),
+        });
+    }
     (job.on_bytes)(body_start);
     let workers = rayon::current_num_threads().max(1) as u64;
     let n_ranges = ((len - body_start) / MIN_RANGE).clamp(1, workers);

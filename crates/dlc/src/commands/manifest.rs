@@ -69,9 +69,9 @@ pub fn version_text() -> &'static str {
 
 /// The x86-64 SIMD features that the matrix kernels (gemm, under burn-flex) choose between at run time, as
 /// `/proc/cpuinfo` names them. Same code, config, seed and threads give the same stores and metrics bit for
-/// bit on one machine; on a machine with another list the full DSA-DLC network's weights may differ in their
-/// last bits, and then its predictions, because another kernel sums in another order (seen: the reproduction's
-/// full-net rows moved between two machines while every other model's stayed identical).
+/// bit on one machine. Between two machines the reproduction's full DSA-DLC rows moved while every other
+/// model's stayed identical; the likely cause (not verified, the earlier machine's CPU was not recorded) is
+/// another kernel, which sums in another order: this list lets a reader tell such machines apart.
 #[cfg(target_arch = "x86_64")]
 pub fn simd_features() -> Vec<&'static str> {
     let detected = [
