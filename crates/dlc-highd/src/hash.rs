@@ -41,19 +41,13 @@ pub fn hash_file(path: &Path) -> Result<String> {
 fn hash_block(path: &Path, len: u64, b: u64) -> Result<u128> {
     let mut h = Xxh3Default::new();
     let start = b * BLOCK;
-    let want = BLOCK.min(len.saturating_sub(start));
-    if read_span(path, start, want, |bytes| h.update(bytes))? < want {
-        return Err(io("read", path)(std::io::Error::new(
-            std::io::ErrorKind::UnexpectedEof,
-            "the file became shorter while it was hashed",
-        )));
-    }
+    read_span(path, start, BLOCK.min(len.saturating_sub(start)), |bytes| h.update(bytes))?;
     Ok(h.digest128())
 }
 
-/// Streams up to `n` bytes of the file at `path` from `start` through a buffer of at most [`READ`] bytes,
-/// handing each piece to `on`; returns how many bytes it read (fewer than `n` if the file ends first).
-fn read_span(path: &Path, start: u64, n: u64, mut on: impl FnMut(&[u8])) -> Result<u64> {
+/// Streams `n` bytes of the file at `path` from `start` through a buffer of at most [`READ`] bytes, handing
+/// each piece to `on`; a file that ends first (it became shorter since its length was taken) is an error.
+fn read_span(path: &Path, start: u64, n: u64, mut on: impl FnMut(&[u8])) -> Result<()> {
     use std::io::{Seek, SeekFrom};
     let mut f = File::open(path).map_err(io("open", path))?;
     f.seek(SeekFrom::Start(start)).map_err(io("seek", path))?;
@@ -62,7 +56,13 @@ fn read_span(path: &Path, start: u64, n: u64, mut on: impl FnMut(&[u8])) -> Resu
     let mut total = 0;
     loop {
         match r.read(&mut buf) {
-            Ok(0) => return Ok(total),
+            Ok(0) if total == n => return Ok(()),
+            Ok(0) => {
+                return Err(io("read", path)(std::io::Error::new(
+                    std::io::ErrorKind::UnexpectedEof,
+                    "the file became shorter while it was read",
+                )));
+            }
             Ok(k) => {
                 on(&buf[..k]);
                 total += k as u64;
@@ -164,12 +164,6 @@ impl RangeHasher {
         }
         if self.pos < self.own_end {
             read_span(path, self.pos, self.own_end - self.pos, |bytes| self.absorb(bytes))?;
-            if self.pos < self.own_end {
-                return Err(io("read", path)(std::io::Error::new(
-                    std::io::ErrorKind::UnexpectedEof,
-                    "the file became shorter while it was read",
-                )));
-            }
         }
         if self.digests.len() < self.blocks {
             // The one (empty) block of an empty file.
@@ -204,6 +198,18 @@ mod tests {
         std::fs::write(&p, b"hello,world\n").unwrap();
         assert_eq!(hash_file(&p).unwrap(), hash_bytes(b"hello,world\n"));
         assert_ne!(hash_bytes(b"hello,world\n"), hash_bytes(b"hello,world!\n"));
+    }
+
+    #[test]
+    fn a_span_past_the_end_of_the_file_is_an_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("short.csv");
+        std::fs::write(&p, b"0123456789").unwrap();
+        let mut got = Vec::new();
+        read_span(&p, 2, 8, |b| got.extend_from_slice(b)).unwrap();
+        assert_eq!(got, b"23456789");
+        let err = read_span(&p, 5, 10, |_| {}).unwrap_err().to_string();
+        assert!(err.contains("short.csv") && err.contains("shorter"), "{err}");
     }
 
     #[test]
