@@ -459,7 +459,7 @@ struct Shared<'a> {
     bits: &'a [AtomicU64],
     col_idx: [usize; 25],
     width: usize,
-    /// The header is exactly [`TRACKS`] in order: rows go through [`parse_in_order`] first.
+    /// The header is exactly [`TRACKS`] in order: rows go through [`parse_in_order_from`] first.
     in_order: bool,
 }
 
@@ -529,6 +529,9 @@ fn shift_line(e: HighdError, base: u64) -> HighdError {
         other => other,
     }
 }
+
+/// A tracks row's 11 integer and 14 float values, in [`TRACKS_INT`] and [`TRACKS_FLOAT`] order.
+type RowValues = ([i32; 11], [f64; 14]);
 
 /// Column buffers of one batch.
 struct Columns {
@@ -685,18 +688,30 @@ fn read_range(
         let chunk = &buf[..upto];
         let mut s = 0usize;
         while s < chunk.len() {
-            let e = memchr::memchr(b'\n', &chunk[s..]).map_or(chunk.len(), |i| s + i);
             out.lines += 1;
-            if e - s > MAX_LINE {
-                return Err(line_too_long(path, out.lines));
-            }
-            let line = trim_cr(&chunk[s..e]);
-            s = e + 1;
-            if line.is_empty() {
-                continue;
-            }
+            // A row in the highD order is parsed in the pass that finds its end; any other line is cut at
+            // its newline first and read column by column.
+            let fast = if sh.in_order { parse_in_order_from(&chunk[s..]) } else { None };
+            let values = match fast {
+                Some((values, _, next)) => {
+                    s += next;
+                    values
+                }
+                None => {
+                    let e = memchr::memchr(b'\n', &chunk[s..]).map_or(chunk.len(), |i| s + i);
+                    if e - s > MAX_LINE {
+                        return Err(line_too_long(path, out.lines));
+                    }
+                    let line = trim_cr(&chunk[s..e]);
+                    s = e + 1;
+                    if line.is_empty() {
+                        continue;
+                    }
+                    parse_fields(sh, line, out.lines, &mut fields)?
+                }
+            };
             out.rows_seen += 1;
-            parse_row(sh, line, out.lines, &mut fields, &mut cols, &mut seg, &mut out)?;
+            store_row(sh, out.lines, values, &mut cols, &mut seg, &mut out)?;
             if cols.len() >= BATCH_ROWS {
                 flush(&mut cols, &mut writer, part, store, job, &schema)?;
             }
@@ -782,8 +797,13 @@ fn parse_fields(
 /// long or malformed number): the caller then reads the row with [`parse_fields`], which gives its value or
 /// its error. The scan keeps each decimal as its digits and scale; the 14 divisions (one correctly rounded
 /// operation each, as in the reference) run after it, side by side instead of each stalling the scan.
+///
+/// `line` starts at the row and may run on past it: the row ends where its last field does, which must be
+/// the end of `line`, a `\n`, or a `\r` before either (the line [`trim_cr`] would give). Returns the values,
+/// the row's length without its line end and the length with it, so a caller scanning a buffer of lines
+/// finds each line's end in the same pass instead of searching for it first.
 #[inline]
-fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
+fn parse_in_order_from(line: &[u8]) -> Option<(RowValues, usize, usize)> {
     /// Skips an optional `+` or `-` at `i`; true for `-`.
     #[inline(always)]
     fn sign(line: &[u8], i: &mut usize) -> bool {
@@ -795,7 +815,7 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
             _ => false,
         }
     }
-    /// An optional sign and 1 to 9 digits, ending at `end` (a comma, or the line's end for the last field).
+    /// An optional sign and 1 to 9 digits, ending at a comma (or, for the last field, at the row's end).
     #[inline(always)]
     fn int(line: &[u8], pos: &mut usize, last: bool) -> Option<i32> {
         let mut i = *pos;
@@ -847,12 +867,14 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
         *pos = end_of_field(line, i, false)?;
         Some((mantissa, frac_digits as u32, neg))
     }
-    /// The start of the next field: a comma must follow (or, for the last field, the line must end).
+    /// The start of the next field: a comma must follow (or, for the last field, the row's end: the end of
+    /// the bytes, a `\n`, or a `\r` before either; the row's end is returned).
     #[inline(always)]
     fn end_of_field(line: &[u8], i: usize, last: bool) -> Option<usize> {
         match (line.get(i), last) {
             (Some(b','), false) => Some(i + 1),
-            (None, true) => Some(i),
+            (None | Some(b'\n'), true) => Some(i),
+            (Some(b'\r'), true) if matches!(line.get(i + 1), None | Some(b'\n')) => Some(i),
             _ => None,
         }
     }
@@ -877,24 +899,35 @@ fn parse_in_order(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
         let v = mantissas[k] as i64 as f64 / POW10[(scales[k] & 15) as usize];
         floats[k] = f64::from_bits(v.to_bits() | signs[k]);
     }
-    Some((ints, floats))
+    // `pos` is the row's end; the line end after it is `\r\n`, `\r`, `\n` or nothing.
+    let mut next = pos;
+    if line.get(next) == Some(&b'\r') {
+        next += 1;
+    }
+    if line.get(next) == Some(&b'\n') {
+        next += 1;
+    }
+    Some(((ints, floats), pos, next))
 }
 
+/// [`parse_in_order_from`] on one line without its line end.
+#[cfg(test)]
+fn parse_in_order(line: &[u8]) -> Option<RowValues> {
+    parse_in_order_from(line).filter(|&(_, len, _)| len == line.len()).map(|(v, _, _)| v)
+}
+
+/// Checks a parsed row (track, frame span, duplicates, neighbours, lane) and stores it with its road-frame
+/// values.
 #[inline]
-fn parse_row(
+fn store_row(
     sh: &Shared<'_>,
-    line: &[u8],
     line_no: u64,
-    fields: &mut Vec<(usize, usize)>,
+    (ints, floats): RowValues,
     cols: &mut Columns,
     seg: &mut Option<Segment>,
     out: &mut RangeOutput,
 ) -> Result<()> {
     let job = sh.job;
-    let (ints, floats) = match if sh.in_order { parse_in_order(line) } else { None } {
-        Some(values) => values,
-        None => parse_fields(sh, line, line_no, fields)?,
-    };
     let frame = ints[0];
     let id = ints[1];
     let lane = ints[10];
@@ -1198,7 +1231,7 @@ fn locate_missing(segs: &[&Segment], frame: i32) -> (u64, &'static str) {
 
 #[cfg(test)]
 mod tests {
-    use super::{TRACKS, TrackIndex, parse_in_order, slot_of};
+    use super::{TRACKS, TrackIndex, parse_in_order, parse_in_order_from, slot_of};
     use crate::fields::{FieldAt, parse_f64, parse_i32, split_fields};
 
     /// The reference reader of a row in header order: split, then each column parsed on its own.
@@ -1277,6 +1310,31 @@ mod tests {
             [row.replace("362.11", "3.6211e2"), row.replacen("1,7", "1,1000000007", 1), format!("{row},0")]
         {
             assert_eq!(parse_in_order(odd.as_bytes()), None, "{odd}");
+        }
+    }
+
+    #[test]
+    fn one_pass_row_reader_finds_the_line_end_as_trim_cr_would() {
+        let row = "1,7,362.11,21.68,4.85,2.12,-32.80,0.01,0.02,0.00,0.00,0.00,0.00,0.00,0.00,0.00,0,0,0,0,0,0,0,0,2";
+        let want = parse_in_order(row.as_bytes()).map(|v| bits(&v));
+        assert!(want.is_some());
+        let n = row.len();
+        // (what follows the row, the row's length, the length with its line end)
+        for (end, len, next) in
+            [("\n3,7", n, n + 1), ("\r\n3,7", n, n + 2), ("", n, n), ("\r", n, n + 1), ("\n\n", n, n + 1)]
+        {
+            let buf = format!("{row}{end}");
+            let got = parse_in_order_from(buf.as_bytes());
+            assert_eq!(
+                got.map(|(v, l, x)| (bits(&v), l, x)),
+                want.clone().map(|w| (w, len, next)),
+                "{end:?}"
+            );
+        }
+        // Anything else after the last field is not a line end: the row goes to the reference reader,
+        // which cuts the line at its newline and reports the field.
+        for end in ["\rx\n", " \n", ",\n", "\r\r\n", "x"] {
+            assert!(parse_in_order_from(format!("{row}{end}").as_bytes()).is_none(), "{end:?}");
         }
     }
 
