@@ -533,7 +533,10 @@ fn shift_line(e: HighdError, base: u64) -> HighdError {
 /// A tracks row's 11 integer and 14 float values, in [`TRACKS_INT`] and [`TRACKS_FLOAT`] order.
 type RowValues = ([i32; 11], [f64; 14]);
 
-/// Column buffers of one batch.
+/// Column buffers of one batch. A row's values go first into a small row-major block (≈ 110 KB, which stays
+/// in the core's cache) and move to the 32 value columns a column at a time every [`BLOCK_ROWS`] rows: each
+/// column then receives a run of contiguous values instead of one value per row into 32 interleaved streams
+/// through memory (the batch's columns, ≈ 33 MB, do not fit in the cache).
 struct Columns {
     ints: [Vec<i32>; 11],
     floats: [Vec<f64>; 14],
@@ -542,7 +545,14 @@ struct Columns {
     accel: Vec<bool>,
     /// The recording id column, refilled per batch.
     recording: Vec<i32>,
+    /// The latest rows' values, row-major, until [`BLOCK_ROWS`] of them are moved to the columns.
+    block_ints: Vec<[i32; 11]>,
+    block_floats: Vec<[f64; 21]>,
 }
+
+/// Rows kept row-major before they are moved to the columns a column at a time (a divisor of
+/// [`BATCH_ROWS`]; 128 and 2048 measured no better).
+const BLOCK_ROWS: usize = 512;
 
 impl Columns {
     /// Buffers for up to `rows` rows (at most a batch), allocated once.
@@ -555,7 +565,36 @@ impl Columns {
             lane_from_right: Vec::with_capacity(n),
             accel: Vec::with_capacity(n),
             recording: Vec::with_capacity(n),
+            block_ints: Vec::with_capacity(BLOCK_ROWS),
+            block_floats: Vec::with_capacity(BLOCK_ROWS),
         }
+    }
+
+    /// Stores a row: its values in the block, moved to the columns when the block is full.
+    #[inline]
+    fn push(&mut self, ints: [i32; 11], floats: &[f64; 14], road: &[f64; 7], lane: Option<i32>, accel: bool) {
+        self.block_ints.push(ints);
+        let mut f = [0f64; 21];
+        f[..14].copy_from_slice(floats);
+        f[14..].copy_from_slice(road);
+        self.block_floats.push(f);
+        self.lane_from_right.push(lane);
+        self.accel.push(accel);
+        if self.block_ints.len() == BLOCK_ROWS {
+            self.drain_block();
+        }
+    }
+
+    /// Moves the block's rows to the end of the columns.
+    fn drain_block(&mut self) {
+        for (k, col) in self.ints.iter_mut().enumerate() {
+            col.extend(self.block_ints.iter().map(|r| r[k]));
+        }
+        for (k, col) in self.floats.iter_mut().chain(&mut self.road).enumerate() {
+            col.extend(self.block_floats.iter().map(|r| r[k]));
+        }
+        self.block_ints.clear();
+        self.block_floats.clear();
     }
 
     fn len(&self) -> usize {
@@ -565,6 +604,7 @@ impl Columns {
     /// The batch as a row group of `writer` (columns in [`tracks_schema`] order); the buffers are emptied and
     /// keep their capacity for the next batch.
     fn write_to(&mut self, recording: i32, writer: &mut ColumnWriter) -> Result<()> {
+        self.drain_block();
         let n = self.len();
         self.recording.clear();
         self.recording.resize(n, recording);
@@ -1031,18 +1071,8 @@ fn store_row(
         ay: floats[7],
     };
     let r = to_road_frame(dir, &img);
-    for (k, v) in ints.iter().enumerate() {
-        cols.ints[k].push(*v);
-    }
-    for (k, v) in floats.iter().enumerate() {
-        cols.floats[k].push(*v);
-    }
     let road = [frame_time(frame as i64, job.frame_rate), r.s, r.l, r.v_lon, r.v_lat, r.a_lon, r.a_lat];
-    for (k, v) in road.iter().enumerate() {
-        cols.road[k].push(*v);
-    }
-    cols.lane_from_right.push(lane_from_right);
-    cols.accel.push(job.layout.is_acceleration_lane(lane));
+    cols.push(ints, &floats, &road, lane_from_right, job.layout.is_acceleration_lane(lane));
 
     match seg {
         Some(s) if s.track == t => {
@@ -1231,7 +1261,7 @@ fn locate_missing(segs: &[&Segment], frame: i32) -> (u64, &'static str) {
 
 #[cfg(test)]
 mod tests {
-    use super::{TRACKS, TrackIndex, parse_in_order, parse_in_order_from, slot_of};
+    use super::{BLOCK_ROWS, Columns, TRACKS, TrackIndex, parse_in_order, parse_in_order_from, slot_of};
     use crate::fields::{FieldAt, parse_f64, parse_i32, split_fields};
 
     /// The reference reader of a row in header order: split, then each column parsed on its own.
@@ -1336,6 +1366,40 @@ mod tests {
         for end in ["\rx\n", " \n", ",\n", "\r\r\n", "x"] {
             assert!(parse_in_order_from(format!("{row}{end}").as_bytes()).is_none(), "{end:?}");
         }
+    }
+
+    #[test]
+    fn rows_reach_their_columns_in_order_across_blocks() {
+        // Every value distinct and traceable to its row and column, over two and a half blocks.
+        let n = 2 * BLOCK_ROWS + BLOCK_ROWS / 2;
+        let mut cols = Columns::with_capacity(n);
+        for r in 0..n {
+            let ints: [i32; 11] = std::array::from_fn(|k| (r * 100 + k) as i32);
+            let floats: [f64; 14] = std::array::from_fn(|k| r as f64 + k as f64 / 100.0);
+            let road: [f64; 7] = std::array::from_fn(|k| -(r as f64) - k as f64 / 100.0);
+            cols.push(ints, &floats, &road, (r % 3 != 0).then_some(r as i32), r % 2 == 0);
+            assert_eq!(cols.len(), r + 1);
+        }
+        cols.drain_block();
+        for (k, c) in cols.ints.iter().enumerate() {
+            assert_eq!(*c, (0..n).map(|r| (r * 100 + k) as i32).collect::<Vec<_>>(), "int column {k}");
+        }
+        for (k, c) in cols.floats.iter().enumerate() {
+            assert_eq!(
+                *c,
+                (0..n).map(|r| r as f64 + k as f64 / 100.0).collect::<Vec<_>>(),
+                "float column {k}"
+            );
+        }
+        for (k, c) in cols.road.iter().enumerate() {
+            assert_eq!(*c, (0..n).map(|r| -(r as f64) - k as f64 / 100.0).collect::<Vec<_>>(), "road {k}");
+        }
+        assert_eq!(
+            cols.lane_from_right,
+            (0..n).map(|r| (r % 3 != 0).then_some(r as i32)).collect::<Vec<_>>()
+        );
+        assert_eq!(cols.accel, (0..n).map(|r| r % 2 == 0).collect::<Vec<_>>());
+        assert!(cols.block_ints.is_empty() && cols.block_floats.is_empty());
     }
 
     #[test]
