@@ -533,10 +533,11 @@ fn shift_line(e: HighdError, base: u64) -> HighdError {
 /// A tracks row's 11 integer and 14 float values, in [`TRACKS_INT`] and [`TRACKS_FLOAT`] order.
 type RowValues = ([i32; 11], [f64; 14]);
 
-/// Column buffers of one batch. A row's values go first into a small row-major block (≈ 110 KB, which stays
-/// in the core's cache) and move to the 32 value columns a column at a time every [`BLOCK_ROWS`] rows: each
-/// column then receives a run of contiguous values instead of one value per row into 32 interleaved streams
-/// through memory (the batch's columns, ≈ 33 MB, do not fit in the cache).
+/// Column buffers of one batch. A row's 32 values go first into a small row-major block (≈ 110 KB, which
+/// stays in the core's cache) and move to their columns a column at a time every [`BLOCK_ROWS`] rows and
+/// before the batch is written: each column then receives a run of contiguous values instead of one value
+/// per row into 32 interleaved streams through memory (the batch's columns, ≈ 28 MB, do not fit in the
+/// cache). The lane and acceleration-lane columns, 9 bytes a row, are still pushed a row at a time.
 struct Columns {
     ints: [Vec<i32>; 11],
     floats: [Vec<f64>; 14],
@@ -550,9 +551,10 @@ struct Columns {
     block_floats: Vec<[f64; 21]>,
 }
 
-/// Rows kept row-major before they are moved to the columns a column at a time (a divisor of
-/// [`BATCH_ROWS`]; 128 and 2048 measured no better).
+/// Rows kept row-major before they are moved to the columns a column at a time (128 and 2048 measured no
+/// better). A divisor of [`BATCH_ROWS`], so a full batch has no rows left in the block.
 const BLOCK_ROWS: usize = 512;
+const _: () = assert!(BATCH_ROWS.is_multiple_of(BLOCK_ROWS));
 
 impl Columns {
     /// Buffers for up to `rows` rows (at most a batch), allocated once.
@@ -834,9 +836,10 @@ fn parse_fields(
 /// One pass over a row of a file whose header is exactly [`TRACKS`] in order: each field parsed as it is
 /// scanned, integers of at most 9 digits and plain decimals of at most 15 digits (the cases whose values are
 /// exact, the same as [`parse_fields`] gives). `None` for anything else (another field count, an exponent, a
-/// long or malformed number): the caller then reads the row with [`parse_fields`], which gives its value or
-/// its error. The scan keeps each decimal as its digits and scale; the 14 divisions (one correctly rounded
-/// operation each, as in the reference) run after it, side by side instead of each stalling the scan.
+/// long or malformed number, anything but a line end after the last field): the caller then reads the row
+/// with [`parse_fields`], which gives its value or its error. The scan keeps each decimal as its digits and
+/// scale; the 14 divisions (one correctly rounded operation each, as in the reference) run after it, side by
+/// side instead of each stalling the scan.
 ///
 /// `line` starts at the row and may run on past it: the row ends where its last field does, which must be
 /// the end of `line`, a `\n`, or a `\r` before either (the line [`trim_cr`] would give). Returns the values,
@@ -1262,7 +1265,7 @@ fn locate_missing(segs: &[&Segment], frame: i32) -> (u64, &'static str) {
 #[cfg(test)]
 mod tests {
     use super::{BLOCK_ROWS, Columns, TRACKS, TrackIndex, parse_in_order, parse_in_order_from, slot_of};
-    use crate::fields::{FieldAt, parse_f64, parse_i32, split_fields};
+    use crate::fields::{FieldAt, parse_f64, parse_i32, split_fields, trim_cr};
 
     /// The reference reader of a row in header order: split, then each column parsed on its own.
     fn reference(line: &[u8]) -> Option<([i32; 11], [f64; 14])> {
@@ -1365,6 +1368,33 @@ mod tests {
         // which cuts the line at its newline and reports the field.
         for end in ["\rx\n", " \n", ",\n", "\r\r\n", "x"] {
             assert!(parse_in_order_from(format!("{row}{end}").as_bytes()).is_none(), "{end:?}");
+        }
+    }
+
+    proptest::proptest! {
+        /// Lines joined by every kind of line end, blank lines and none at the end: wherever the old path
+        /// (cut at the next newline with memchr, then `trim_cr`) starts a line, the one-pass reader either
+        /// hands the line back or reads the same line and steps to the same next line start.
+        #[test]
+        fn one_pass_line_ends_agree_with_memchr_and_trim_cr(parts in proptest::collection::vec((
+            proptest::sample::select(vec![
+                "1,7,362.11,21.68,4.85,2.12,-32.80,0.01,0.02,0.00,0.00,0.00,0.00,0.00,0.00,0.00,0,0,0,0,0,0,0,0,2",
+                "2,7,1.5,2,3,4,5,6,7,8,9,10,11,12,13,14,0,0,0,0,3,0,0,0,-2", "", "x", "1,2",
+            ]),
+            proptest::sample::select(vec!["\n", "\r\n", "\r\r\n", "\r", "\rx\n", " \n", ""]),
+        ), 1..8)) {
+            let buf: String = parts.iter().map(|(row, end)| format!("{row}{end}")).collect();
+            let buf = buf.as_bytes();
+            let mut s = 0;
+            while s < buf.len() {
+                let e = memchr::memchr(b'\n', &buf[s..]).map_or(buf.len(), |i| s + i);
+                if let Some((v, len, next)) = parse_in_order_from(&buf[s..]) {
+                    proptest::prop_assert_eq!(&buf[s..s + len], trim_cr(&buf[s..e]));
+                    proptest::prop_assert_eq!(s + next, (e + 1).min(buf.len()));
+                    proptest::prop_assert_eq!(Some(bits(&v)), reference(&buf[s..s + len]).as_ref().map(bits));
+                }
+                s = e + 1;
+            }
         }
     }
 

@@ -390,6 +390,39 @@ fn lenient_counts_consistency_issues_but_not_parse_errors() {
 }
 
 #[test]
+fn crlf_line_ends_a_blank_line_and_no_final_newline_read_as_plain_lines() {
+    let recs = two_recordings();
+    let r = &recs[0];
+    let lf = r.tracks_csv();
+    // The same rows with CRLF line ends, a blank line after line 10 and none after the last row.
+    let mut lines: Vec<String> = lf.lines().map(str::to_string).collect();
+    lines.insert(10, String::new());
+    let ingest_tracks = |tracks: &str| {
+        let dir = tempfile::tempdir().unwrap();
+        r.write_texts(dir.path(), &r.recording_meta_csv(), &r.tracks_meta_csv(), tracks).unwrap();
+        let result = run(dir.path(), false).map(|_| {
+            let parts =
+                dlc_store::Store::open_read(dir.path().join("store")).unwrap().table_files("tracks").unwrap();
+            let batches: Vec<_> =
+                parts.iter().flat_map(|p| dlc_store::read_parquet_file(p).unwrap()).collect();
+            arrow::compute::concat_batches(&batches[0].schema(), &batches).unwrap()
+        });
+        (dir, result)
+    };
+    let (_d1, plain) = ingest_tracks(&lf);
+    let (_d2, crlf) = ingest_tracks(&lines.join("\r\n"));
+    assert_eq!(plain.unwrap(), crlf.unwrap(), "the same table from LF and CRLF lines");
+    // An error after the blank line names its line in the CRLF file, counting the blank line.
+    let line = 20;
+    let mut fields: Vec<&str> = lines[line - 1].split(',').collect();
+    fields[7] = "bad";
+    lines[line - 1] = fields.join(",");
+    let (_d3, bad) = ingest_tracks(&lines.join("\r\n"));
+    let e = bad.unwrap_err();
+    assert!(e.contains(&format!("01_tracks.csv:{line}:8:")), "{e}");
+}
+
+#[test]
 fn line_numbers_are_exact_when_the_file_is_read_in_parallel_ranges() {
     // One long track (about 9 MB of rows), so the file is cut into several ranges; corrupt a row far into
     // the second half and check the reported line.
