@@ -1,7 +1,8 @@
 //! `dlc ingest`: highD folder → `recordings`, `tracks_meta` and `tracks` stores, one atomic commit per
-//! recording, skipping recordings whose three source files are unchanged (by content hash). A rejected
-//! recording leaves nothing behind: its temporary files are removed, and a store folder this run created is
-//! removed again when nothing was committed to it.
+//! recording (made in the recordings' order, whichever is read first: `OrderedCommits`), skipping recordings
+//! whose three source files are unchanged (by content hash). A rejected recording leaves nothing behind: its
+//! temporary files are removed, and a store folder this run created is removed again when nothing was
+//! committed to it.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -203,11 +204,17 @@ fn ingest_into(
     let store = Mutex::new(Store::open(store_dir)?);
     let abort = AtomicBool::new(false);
     let bytes: u64 = recordings.iter().map(RecordingFiles::total_bytes).sum();
+    let commits = OrderedCommits::new(&store);
     let mut reports = recordings
         .par_iter()
-        .map(|rec| {
-            let r = ingest_one(rec, &store, opts, &abort, on_bytes);
-            if r.is_err() {
+        .enumerate()
+        .map(|(index, rec)| {
+            let (r, pending) = match ingest_one(rec, &store, opts, &abort, on_bytes) {
+                Ok((report, pending)) => (Ok(report), pending),
+                Err(e) => (Err(e), None),
+            };
+            let handed = commits.hand_in(index, pending);
+            if r.is_err() || handed.is_err() {
                 abort.store(true, std::sync::atomic::Ordering::Relaxed);
             }
             r
@@ -218,6 +225,7 @@ fn ingest_into(
     {
         return Err(reports.swap_remove(pos).err().unwrap_or(HighdError::Cancelled));
     }
+    commits.finish()?;
     let mut recordings = reports.into_iter().collect::<Result<Vec<_>>>()?;
     recordings.sort_by_key(|r| r.id);
     Ok(IngestReport { recordings, bytes, seconds: started.elapsed().as_secs_f64() })
@@ -229,7 +237,7 @@ fn ingest_one(
     opts: &IngestOptions,
     abort: &AtomicBool,
     on_bytes: &(dyn Fn(u64) + Sync),
-) -> Result<RecordingReport> {
+) -> Result<(RecordingReport, Option<PendingCommit>)> {
     let started = Instant::now();
     let key = format!("{:02}", rec.id);
     // The three files' content hashes (in this order) and the reader's version and mode.
@@ -261,7 +269,7 @@ fn ingest_one(
         if tables.iter().all(|t| s.partition(t, &key).is_some_and(|p| p.inputs == inputs)) {
             on_bytes(rec.total_bytes());
             let p = s.partition(tables::TRACKS, &key);
-            return Ok(RecordingReport {
+            let report = RecordingReport {
                 id: rec.id,
                 status: RecordingStatus::Unchanged,
                 reason: "source files unchanged (content hashes)".into(),
@@ -270,7 +278,8 @@ fn ingest_one(
                 warnings: BTreeMap::new(),
                 warning_examples: Vec::new(),
                 seconds: started.elapsed().as_secs_f64(),
-            });
+            };
+            return Ok((report, None));
         }
     }
     // The hashes of what is read come from the read itself (the bytes it parsed, and for the tracks file
@@ -307,9 +316,7 @@ fn ingest_one(
         commit(tables::TRACKS_META, vec![read.meta_file.clone()], read.tracks),
         commit(tables::RECORDINGS, vec![read.recordings_file.clone()], 1),
     ];
-    store.lock().map_err(|_| HighdError::Cancelled)?.commit(commits)?;
-    read.tmp.0.clear();
-    Ok(RecordingReport {
+    let report = RecordingReport {
         id: rec.id,
         status: RecordingStatus::Ingested,
         reason,
@@ -318,7 +325,78 @@ fn ingest_one(
         warnings: read.issues.counts.clone(),
         warning_examples: read.issues.examples.iter().map(ToString::to_string).collect(),
         seconds: started.elapsed().as_secs_f64(),
-    })
+    };
+    let tmp = std::mem::replace(&mut read.tmp, TmpFiles(Vec::new()));
+    Ok((report, Some(PendingCommit { commits, tmp })))
+}
+
+/// A recording's tables, read and waiting for their turn to be committed; their temporary files are removed
+/// if they are dropped uncommitted.
+struct PendingCommit {
+    commits: Vec<PartitionCommit>,
+    tmp: TmpFiles,
+}
+
+/// Commits of recordings read side by side, made in the order of the recordings' list whichever finishes
+/// first: each commit takes the store's next generation number, which names its files, so the same inputs
+/// give the same store, names included. A recording hands in its commit (or none: unchanged or failed) when
+/// it is done; whoever hands in the next one due commits it and every later one already waiting. Nothing
+/// waits on anything but the store's lock, so recordings still read side by side. After a failed commit the
+/// rest are dropped (their temporary files removed) and the error is kept for [`OrderedCommits::finish`].
+struct OrderedCommits<'a> {
+    store: &'a Mutex<Store>,
+    queue: Mutex<CommitQueue>,
+}
+
+#[derive(Default)]
+struct CommitQueue {
+    /// Index of the next recording to commit.
+    next: usize,
+    /// Handed in, waiting for the recordings before them.
+    waiting: BTreeMap<usize, Option<PendingCommit>>,
+    /// The first commit that failed.
+    error: Option<HighdError>,
+}
+
+impl<'a> OrderedCommits<'a> {
+    fn new(store: &'a Mutex<Store>) -> OrderedCommits<'a> {
+        OrderedCommits { store, queue: Mutex::new(CommitQueue::default()) }
+    }
+
+    /// Hands in recording `index`'s commit and makes every commit whose turn has come. An error says a
+    /// commit failed (this one or an earlier one's).
+    fn hand_in(&self, index: usize, pending: Option<PendingCommit>) -> Result<()> {
+        let mut q = self.queue.lock().map_err(|_| HighdError::Cancelled)?;
+        q.waiting.insert(index, pending);
+        loop {
+            let next = q.next;
+            let Some(due) = q.waiting.remove(&next) else {
+                break;
+            };
+            q.next += 1;
+            if let Some(mut p) = due
+                && q.error.is_none()
+            {
+                let done = match self.store.lock() {
+                    Ok(mut s) => s.commit(std::mem::take(&mut p.commits)).map_err(HighdError::from),
+                    Err(_) => Err(HighdError::Cancelled),
+                };
+                match done {
+                    Ok(()) => p.tmp.0.clear(),
+                    Err(e) => q.error = Some(e),
+                }
+            }
+        }
+        if q.error.is_some() { Err(HighdError::Cancelled) } else { Ok(()) }
+    }
+
+    /// The first failed commit's error, if any.
+    fn finish(self) -> Result<()> {
+        match self.queue.into_inner() {
+            Ok(q) => q.error.map_or(Ok(()), Err),
+            Err(_) => Err(HighdError::Cancelled),
+        }
+    }
 }
 
 /// One recording read into temporary Parquet files, not yet committed (they are removed when this is

@@ -390,6 +390,29 @@ fn lenient_counts_consistency_issues_but_not_parse_errors() {
 }
 
 #[test]
+fn generations_follow_the_recordings_order_whichever_finishes_first() {
+    // Recording 1 is far longer than the others, so it finishes last; its tables must still take the first
+    // generation, so that the same inputs give the same file names.
+    let dir = tempfile::tempdir().unwrap();
+    for (id, frames) in [(1, 60_000), (2, 50), (3, 50), (4, 50)] {
+        let mut r = FixtureRecording::new(id, 2, false);
+        r.add_car(2, 5, 1, frames, 0.0, 30.0, None);
+        r.write(dir.path()).unwrap();
+    }
+    for round in 0..2 {
+        let _ = std::fs::remove_dir_all(dir.path().join("store"));
+        run(dir.path(), false).unwrap();
+        let store = dlc_store::Store::open_read(dir.path().join("store")).unwrap();
+        for table in ["recordings", "tracks_meta", "tracks"] {
+            for (k, key) in ["01", "02", "03", "04"].iter().enumerate() {
+                let g = store.partition(table, key).map(|p| p.generation);
+                assert_eq!(g, Some(k as u64 + 1), "round {round}: {table}/{key}");
+            }
+        }
+    }
+}
+
+#[test]
 fn crlf_line_ends_a_blank_line_and_no_final_newline_read_as_plain_lines() {
     let recs = two_recordings();
     let r = &recs[0];
