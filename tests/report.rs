@@ -202,6 +202,12 @@ fn same_config_and_seed_give_the_same_stores_and_metrics() {
             ok(&["run", s(&exp), "--threads", threads]);
             let metrics = std::fs::read(d.path().join("report/metrics.json")).unwrap();
             let store = d.path().join("store");
+            // The stores' generations (which name their files) too: partitions are committed in recording
+            // order, whatever the workers' timing.
+            let manifest: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(d.path().join("report/manifest.json")).unwrap()).unwrap();
+            let generations = manifest["store_generations"].to_string();
+            assert!(generations.contains("tracks") && generations.contains("features"), "{generations}");
             let dump = [
                 "SELECT * FROM cases ORDER BY case_id",
                 "SELECT case_id, array_to_string(dop, ' '), array_to_string(factors, ' '), array_to_string(mask, ' ') FROM features ORDER BY case_id",
@@ -212,7 +218,7 @@ fn same_config_and_seed_give_the_same_stores_and_metrics() {
             .map(|q| ok(&["sql", "--store", s(&store), "--format", "csv", q]))
             .collect::<Vec<_>>()
             .join("\n");
-            (d, metrics, dump)
+            (d, metrics, format!("{generations}\n{dump}"))
         })
         .collect();
     assert!(runs[0].2.lines().count() > 100, "the dumps hold the stores");

@@ -15,8 +15,8 @@ use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use dlc_core::tables::cases as case_col;
 use dlc_highd::load::load_recording;
 use dlc_store::{
-    Generations, PartWriter, PartitionCommit, StageInputs, Store, lineage, read_parquet_columns,
-    writer_properties,
+    Generations, OrderedCommits, PartWriter, PartitionCommit, StageInputs, Store, lineage,
+    read_parquet_columns, writer_properties,
 };
 use rayon::prelude::*;
 use serde::Serialize;
@@ -289,23 +289,33 @@ pub fn compute_features(
     // Read again under the write lock, so no other writer commits between the snapshot and our commits.
     let snapshot = Store::open_read(store_dir)?;
     let recordings = case_recordings(&snapshot)?;
-    let out = Output { store: Mutex::new(store), pending: Mutex::new(Vec::new()) };
+    // Each recording's partition is committed in the order of `recordings`, whichever is computed first, so
+    // that generations do not depend on the workers' timing; whatever finished is committed, even when another
+    // recording failed.
+    let store = Mutex::new(store);
+    let commits = OrderedCommits::new(&store);
     let abort = AtomicBool::new(false);
     let mut results: Vec<Result<RecordingFeatures>> = recordings
         .par_iter()
-        .map(|&rec| {
-            if abort.load(Ordering::Relaxed) {
-                return Err(FeaturesError::Cancelled);
-            }
-            let r = compute_one(&snapshot, &out, rec, cfg, force, &abort, on_case_done);
-            if r.is_err() {
+        .enumerate()
+        .map(|(index, &rec)| {
+            let r = if abort.load(Ordering::Relaxed) {
+                Err(FeaturesError::Cancelled)
+            } else {
+                compute_one(&snapshot, rec, cfg, force, &abort, on_case_done)
+            };
+            let (r, partitions) = match r {
+                Ok((report, partitions)) => (Ok(report), partitions),
+                Err(e) => (Err(e), Vec::new()),
+            };
+            let handed = commits.hand_in(index, partitions);
+            if r.is_err() || handed.is_err() {
                 abort.store(true, Ordering::Relaxed);
             }
             r
         })
         .collect();
-    // Whatever finished is published, even when another recording failed.
-    out.publish(true)?;
+    commits.finish()?;
     if let Some(pos) =
         results.iter().position(|r| matches!(r, Err(e) if !matches!(e, FeaturesError::Cancelled)))
     {
@@ -316,49 +326,19 @@ pub fn compute_features(
     Ok(FeaturesReport { recordings, protocol: cfg.protocol, seconds: started.elapsed().as_secs_f64() })
 }
 
-/// Where finished partitions go: committed in groups, so that one manifest write (and fsync) covers every
-/// partition finished while the previous commit was running; the last group is committed at the end.
-struct Output {
-    store: Mutex<Store>,
-    pending: Mutex<Vec<PartitionCommit>>,
-}
-
-impl Output {
-    fn push(&self, commit: PartitionCommit) -> Result<()> {
-        self.pending.lock().map_err(|_| FeaturesError::Cancelled)?.push(commit);
-        self.publish(false)
-    }
-
-    /// Commits the pending partitions; without `wait`, only if no other commit is running.
-    fn publish(&self, wait: bool) -> Result<()> {
-        let mut store = match self.store.try_lock() {
-            Ok(s) => s,
-            Err(std::sync::TryLockError::WouldBlock) if wait => {
-                self.store.lock().map_err(|_| FeaturesError::Cancelled)?
-            }
-            Err(std::sync::TryLockError::WouldBlock) => return Ok(()),
-            Err(std::sync::TryLockError::Poisoned(_)) => return Err(FeaturesError::Cancelled),
-        };
-        let group = std::mem::take(&mut *self.pending.lock().map_err(|_| FeaturesError::Cancelled)?);
-        if !group.is_empty() {
-            store.commit(group)?;
-        }
-        Ok(())
-    }
-}
-
 /// Cases per parallel work item inside one recording.
 const CHUNK: usize = 256;
 
+/// One recording's features, written to a temporary file; its partition is returned for the caller to
+/// commit (none when it is unchanged).
 fn compute_one(
     snapshot: &Store,
-    out: &Output,
     recording: u32,
     cfg: &FeaturesConfig,
     force: bool,
     abort: &AtomicBool,
     on_case_done: &(dyn Fn(u64) + Sync),
-) -> Result<RecordingFeatures> {
+) -> Result<(RecordingFeatures, Vec<PartitionCommit>)> {
     let started = Instant::now();
     let key = format!("{recording:02}");
     let lineage = partition_lineage(snapshot, recording, cfg)?;
@@ -369,7 +349,7 @@ fn compute_one(
         && let Some(p) = snapshot.partition(tables::FEATURES, &key)
     {
         on_case_done(p.rows);
-        return Ok(RecordingFeatures {
+        let report = RecordingFeatures {
             id: recording,
             status: PartitionStatus::Unchanged,
             reason: freshness.explain(),
@@ -378,7 +358,8 @@ fn compute_one(
             seconds: started.elapsed().as_secs_f64(),
             load_seconds: 0.0,
             write_seconds: 0.0,
-        });
+        };
+        return Ok((report, Vec::new()));
     }
     let cases = read_cases(snapshot, recording)?;
     let rec = load_recording(snapshot, recording, cfg.protocol.series_columns())?;
@@ -462,8 +443,7 @@ fn compute_one(
         inputs,
         info,
     };
-    out.push(commit)?;
-    Ok(RecordingFeatures {
+    let report = RecordingFeatures {
         id: recording,
         status: PartitionStatus::Computed,
         reason: if force { "forced".into() } else { freshness.explain() },
@@ -472,7 +452,8 @@ fn compute_one(
         seconds: started.elapsed().as_secs_f64(),
         load_seconds,
         write_seconds: write_started.elapsed().as_secs_f64(),
-    })
+    };
+    Ok((report, vec![commit]))
 }
 
 fn fixed_list(item: DataType, n: usize, values: ArrayRef) -> Result<ArrayRef> {

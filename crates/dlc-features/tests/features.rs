@@ -392,3 +392,39 @@ fn errors_name_what_is_wrong() {
     let e = compute_features(&fx.store, &bad, false, &|_| {}).unwrap_err().to_string();
     assert!(e.contains("features.t_h"), "{e}");
 }
+
+#[test]
+fn features_commits_follow_the_recordings_order_whichever_finishes_first() {
+    // Recording 1 has by far the most cases, so its features are finished last; its partition must still be
+    // committed first and on its own, so that generations (and file names) do not depend on the timing.
+    let dir = tempfile::tempdir().unwrap();
+    let store = dir.path().join("store");
+    let recs: Vec<FixtureRecording> = (1..=4)
+        .map(|id| {
+            let mut r = FixtureRecording::new(id, 3, false);
+            r.add_car(1, 3, 1, 40_000, 0.0, 30.0, None);
+            r
+        })
+        .collect();
+    ingest(&recs, &store, &dir.path().join("data"));
+    for (id, n) in [(1u32, 3000i32), (2, 1), (3, 1), (4, 1)] {
+        let cases: Vec<Case> = (0..n)
+            .map(|k| Case {
+                case_id: i64::from(id) * 100_000 + i64::from(k),
+                track: 1,
+                label: 0,
+                start: 41 + 10 * k,
+                end: 90 + 10 * k,
+                lane: 3,
+                direction: 1,
+            })
+            .collect();
+        write_cases(&store, id, &cases);
+    }
+    compute_features(&store, &FeaturesConfig::default(), false, &|_| {}).unwrap();
+    let s = Store::open_read(&store).unwrap();
+    let g: Vec<Option<u64>> =
+        ["01", "02", "03", "04"].iter().map(|k| s.partition("features", k).map(|p| p.generation)).collect();
+    // Ingest took generations 1–4 and the cases 5–8.
+    assert_eq!(g, [Some(9), Some(10), Some(11), Some(12)]);
+}

@@ -1,8 +1,8 @@
 //! `dlc ingest`: highD folder → `recordings`, `tracks_meta` and `tracks` stores, one atomic commit per
-//! recording (made in the recordings' order, whichever is read first: `OrderedCommits`), skipping recordings
-//! whose three source files are unchanged (by content hash). A rejected recording leaves nothing behind: its
-//! temporary files are removed, and a store folder this run created is removed again when nothing was
-//! committed to it.
+//! recording (made in the recordings' order, whichever is read first: [`OrderedCommits`]), skipping
+//! recordings whose three source files are unchanged (by content hash). A rejected recording leaves nothing
+//! behind: its temporary files are removed, and a store folder this run created is removed again when nothing
+//! was committed to it.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -16,7 +16,7 @@ use arrow::array::{
 };
 use arrow::datatypes::{DataType, Field, Schema, SchemaRef};
 use arrow::record_batch::RecordBatch;
-use dlc_store::{PartitionCommit, Store, write_parquet_file};
+use dlc_store::{OrderedCommits, PartitionCommit, Store, write_parquet_file};
 use rayon::prelude::*;
 use serde::Serialize;
 
@@ -211,7 +211,7 @@ fn ingest_into(
         .map(|(index, rec)| {
             let (r, pending) = match ingest_one(rec, &store, opts, &abort, on_bytes) {
                 Ok((report, pending)) => (Ok(report), pending),
-                Err(e) => (Err(e), None),
+                Err(e) => (Err(e), Vec::new()),
             };
             let handed = commits.hand_in(index, pending);
             if r.is_err() || handed.is_err() {
@@ -237,7 +237,7 @@ fn ingest_one(
     opts: &IngestOptions,
     abort: &AtomicBool,
     on_bytes: &(dyn Fn(u64) + Sync),
-) -> Result<(RecordingReport, Option<PendingCommit>)> {
+) -> Result<(RecordingReport, Vec<PartitionCommit>)> {
     let started = Instant::now();
     let key = format!("{:02}", rec.id);
     // The three files' content hashes (in this order) and the reader's version and mode.
@@ -279,7 +279,7 @@ fn ingest_one(
                 warning_examples: Vec::new(),
                 seconds: started.elapsed().as_secs_f64(),
             };
-            return Ok((report, None));
+            return Ok((report, Vec::new()));
         }
     }
     // The hashes of what is read come from the read itself (the bytes it parsed, and for the tracks file
@@ -326,77 +326,9 @@ fn ingest_one(
         warning_examples: read.issues.examples.iter().map(ToString::to_string).collect(),
         seconds: started.elapsed().as_secs_f64(),
     };
-    let tmp = std::mem::replace(&mut read.tmp, TmpFiles(Vec::new()));
-    Ok((report, Some(PendingCommit { commits, tmp })))
-}
-
-/// A recording's tables, read and waiting for their turn to be committed; their temporary files are removed
-/// if they are dropped uncommitted.
-struct PendingCommit {
-    commits: Vec<PartitionCommit>,
-    tmp: TmpFiles,
-}
-
-/// Commits of recordings read side by side, made in the order of the recordings' list whichever finishes
-/// first: each commit takes the store's next generation number, which names its files, so the same inputs
-/// give the same store, names included. A recording hands in its commit (or none: unchanged or failed) when
-/// it is done; whoever hands in the next one due commits it and every later one already waiting. Nothing
-/// waits on anything but the store's lock, so recordings still read side by side. After a failed commit the
-/// rest are dropped (their temporary files removed) and the error is kept for [`OrderedCommits::finish`].
-struct OrderedCommits<'a> {
-    store: &'a Mutex<Store>,
-    queue: Mutex<CommitQueue>,
-}
-
-#[derive(Default)]
-struct CommitQueue {
-    /// Index of the next recording to commit.
-    next: usize,
-    /// Handed in, waiting for the recordings before them.
-    waiting: BTreeMap<usize, Option<PendingCommit>>,
-    /// The first commit that failed.
-    error: Option<HighdError>,
-}
-
-impl<'a> OrderedCommits<'a> {
-    fn new(store: &'a Mutex<Store>) -> OrderedCommits<'a> {
-        OrderedCommits { store, queue: Mutex::new(CommitQueue::default()) }
-    }
-
-    /// Hands in recording `index`'s commit and makes every commit whose turn has come. An error says a
-    /// commit failed (this one or an earlier one's).
-    fn hand_in(&self, index: usize, pending: Option<PendingCommit>) -> Result<()> {
-        let mut q = self.queue.lock().map_err(|_| HighdError::Cancelled)?;
-        q.waiting.insert(index, pending);
-        loop {
-            let next = q.next;
-            let Some(due) = q.waiting.remove(&next) else {
-                break;
-            };
-            q.next += 1;
-            if let Some(mut p) = due
-                && q.error.is_none()
-            {
-                let done = match self.store.lock() {
-                    Ok(mut s) => s.commit(std::mem::take(&mut p.commits)).map_err(HighdError::from),
-                    Err(_) => Err(HighdError::Cancelled),
-                };
-                match done {
-                    Ok(()) => p.tmp.0.clear(),
-                    Err(e) => q.error = Some(e),
-                }
-            }
-        }
-        if q.error.is_some() { Err(HighdError::Cancelled) } else { Ok(()) }
-    }
-
-    /// The first failed commit's error, if any.
-    fn finish(self) -> Result<()> {
-        match self.queue.into_inner() {
-            Ok(q) => q.error.map_or(Ok(()), Err),
-            Err(_) => Err(HighdError::Cancelled),
-        }
-    }
+    // From here the commits' temporary files are the ordered commits' to remove if they are not made.
+    read.tmp.0.clear();
+    Ok((report, commits))
 }
 
 /// One recording read into temporary Parquet files, not yet committed (they are removed when this is

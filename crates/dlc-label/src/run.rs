@@ -7,7 +7,9 @@ use std::sync::Mutex;
 use std::time::Instant;
 
 use dlc_highd::load::{SeriesColumn, load_recording, stored_recording_ids};
-use dlc_store::{Generations, PartitionCommit, StageInputs, Store, lineage, write_parquet_file};
+use dlc_store::{
+    Generations, OrderedCommits, PartitionCommit, StageInputs, Store, lineage, write_parquet_file,
+};
 use rayon::prelude::*;
 
 use crate::cases::{
@@ -197,67 +199,79 @@ pub fn label_store(
     if let Some(dir) = truth_dir {
         crate::truth::check_truth_dir(dir, &ids)?;
     }
+    // Each recording's partitions are committed in the order of `ids`, whichever is labelled first, so that
+    // their generations do not depend on the workers' timing.
+    let commits = OrderedCommits::new(&store);
+    type Labelled = (u32, String, RecordingLabels, Vec<PartitionCommit>);
+    let label_one = |id: u32| -> Result<Labelled> {
+        let key = format!("{id:02}");
+        let (inputs, why) = {
+            let s = store.lock().map_err(|_| poisoned())?;
+            let lineage = partition_lineage(&s, id, cfg);
+            let freshness = lineage::partition_freshness(s.partition(EVENTS, &key), &lineage);
+            let cases_current = lineage::partition_freshness(s.partition(CASES, &key), &lineage).is_current();
+            if !force
+                && freshness.is_current()
+                && cases_current
+                && let Some(ev) = s.partition(EVENTS, &key)
+                && let Ok(counts) = serde_json::from_value::<RecordingCounts>(ev.info.clone())
+            {
+                // Events are needed again only for the ground-truth comparison: read them from the store.
+                let events = match truth_dir {
+                    Some(_) => {
+                        crate::schema::read_events(&s.partition_files(EVENTS, &key).unwrap_or_default())?
+                    }
+                    None => Vec::new(),
+                };
+                let why = format!("skipped: {}", freshness.explain());
+                return Ok((id, why, RecordingLabels { events, cases: Vec::new(), counts }, Vec::new()));
+            }
+            let why = if force { "forced".to_string() } else { freshness.explain() };
+            (lineage.to_partition_inputs(), format!("labelled: {why}"))
+        };
+        let rec = {
+            let s = store.lock().map_err(|_| poisoned())?;
+            let root = s.root().to_path_buf();
+            drop(s);
+            load_recording(&Store::open_read(&root)?, id, &[SeriesColumn::VLat])?
+        };
+        let labels = label_recording(&rec, cfg)?;
+        let (tmp_e, tmp_c) = {
+            let s = store.lock().map_err(|_| poisoned())?;
+            (s.tmp_path(EVENTS), s.tmp_path(CASES))
+        };
+        let (pe, ne) = write_parquet_file(tmp_e, events_schema(), &[events_batch(&labels.events)?], 3)?;
+        let (pc, nc) = write_parquet_file(tmp_c, cases_schema(), &[cases_batch(&labels.cases)?], 3)?;
+        // Only the counts go into the manifest (it is rewritten on every commit); events live in the store.
+        let info = serde_json::to_value(&labels.counts).unwrap_or(serde_json::Value::Null);
+        let commit = |table: &str, file, rows| PartitionCommit {
+            table: table.to_string(),
+            key: key.clone(),
+            tmp_files: vec![file],
+            rows,
+            inputs: inputs.clone(),
+            info: if table == EVENTS { info.clone() } else { serde_json::Value::Null },
+        };
+        Ok((id, why, labels, vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)]))
+    };
     let results = ids
         .par_iter()
-        .map(|&id| -> Result<(u32, String, RecordingLabels)> {
-            let key = format!("{id:02}");
-            let (inputs, why) = {
-                let s = store.lock().map_err(|_| poisoned())?;
-                let lineage = partition_lineage(&s, id, cfg);
-                let freshness = lineage::partition_freshness(s.partition(EVENTS, &key), &lineage);
-                let cases_current =
-                    lineage::partition_freshness(s.partition(CASES, &key), &lineage).is_current();
-                if !force
-                    && freshness.is_current()
-                    && cases_current
-                    && let Some(ev) = s.partition(EVENTS, &key)
-                    && let Ok(counts) = serde_json::from_value::<RecordingCounts>(ev.info.clone())
-                {
-                    // Events are needed again only for the ground-truth comparison: read them from the store.
-                    let events = match truth_dir {
-                        Some(_) => {
-                            crate::schema::read_events(&s.partition_files(EVENTS, &key).unwrap_or_default())?
-                        }
-                        None => Vec::new(),
-                    };
-                    on_recording_done(id);
-                    let why = format!("skipped: {}", freshness.explain());
-                    return Ok((id, why, RecordingLabels { events, cases: Vec::new(), counts }));
-                }
-                let why = if force { "forced".to_string() } else { freshness.explain() };
-                (lineage.to_partition_inputs(), format!("labelled: {why}"))
+        .enumerate()
+        .map(|(index, &id)| -> Result<(u32, String, RecordingLabels)> {
+            let (done, partitions) = match label_one(id) {
+                Ok((id, why, labels, partitions)) => (Ok((id, why, labels)), partitions),
+                Err(e) => (Err(e), Vec::new()),
             };
-            let rec = {
-                let s = store.lock().map_err(|_| poisoned())?;
-                let root = s.root().to_path_buf();
-                drop(s);
-                load_recording(&Store::open_read(&root)?, id, &[SeriesColumn::VLat])?
-            };
-            let labels = label_recording(&rec, cfg)?;
-            let (tmp_e, tmp_c) = {
-                let s = store.lock().map_err(|_| poisoned())?;
-                (s.tmp_path(EVENTS), s.tmp_path(CASES))
-            };
-            let (pe, ne) = write_parquet_file(tmp_e, events_schema(), &[events_batch(&labels.events)?], 3)?;
-            let (pc, nc) = write_parquet_file(tmp_c, cases_schema(), &[cases_batch(&labels.cases)?], 3)?;
-            // Only the counts go into the manifest (it is rewritten on every commit); events live in the store.
-            let info = serde_json::to_value(&labels.counts).unwrap_or(serde_json::Value::Null);
-            let commit = |table: &str, file, rows| PartitionCommit {
-                table: table.to_string(),
-                key: key.clone(),
-                tmp_files: vec![file],
-                rows,
-                inputs: inputs.clone(),
-                info: if table == EVENTS { info.clone() } else { serde_json::Value::Null },
-            };
-            store
-                .lock()
-                .map_err(|_| poisoned())?
-                .commit(vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)])?;
-            on_recording_done(id);
-            Ok((id, why, labels))
+            commits.hand_in(index, partitions)?;
+            if done.is_ok() {
+                on_recording_done(id);
+            }
+            done
         })
-        .collect::<Result<Vec<_>>>()?;
+        .collect::<Vec<_>>();
+    // A failed commit's own error before the errors it caused.
+    commits.finish()?;
+    let results = results.into_iter().collect::<Result<Vec<_>>>()?;
 
     let mut totals = RecordingCounts::default();
     let mut relabelled = Vec::new();

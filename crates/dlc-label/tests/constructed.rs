@@ -224,3 +224,26 @@ fn label_store_records_horizon_facts_and_subsamples_keeps() {
     let alias = LabelConfig::from_toml_str("t_react = 1").unwrap();
     assert!(label_store(&store_dir, &alias, None, false, &|_| {}).unwrap().relabelled.is_empty());
 }
+
+#[test]
+fn label_commits_follow_the_recordings_order_whichever_finishes_first() {
+    // Recording 1 has by far the most rows, so it is labelled last; its partitions must still be committed
+    // first, so that their generations (and file names) do not depend on the workers' timing.
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    for (id, frames) in [(1, 60_000), (2, 300), (3, 300), (4, 300)] {
+        let mut r = FixtureRecording::new(id, 3, false);
+        r.add_car(1, 2, 1, frames, 0.0, 30.0, Some((200, 3, 100)));
+        r.write(&data).unwrap();
+    }
+    let store = dir.path().join("store");
+    let files = dlc_highd::discover(&data, None).unwrap();
+    dlc_highd::ingest(&files, &store, &Default::default(), &|_| {}).unwrap();
+    label_store(&store, &LabelConfig::default(), None, false, &|_| {}).unwrap();
+    let s = Store::open_read(&store).unwrap();
+    for table in ["events", "cases"] {
+        let g: Vec<Option<u64>> =
+            ["01", "02", "03", "04"].iter().map(|k| s.partition(table, k).map(|p| p.generation)).collect();
+        assert_eq!(g, [Some(5), Some(6), Some(7), Some(8)], "{table}: one commit each after ingest's four");
+    }
+}

@@ -55,6 +55,10 @@ pub enum StoreError {
         /// The tables that exist.
         present: String,
     },
+    /// A commit of the same run failed before this one's turn came ([`crate::OrderedCommits`]); that
+    /// commit's own error is reported by [`crate::OrderedCommits::finish`].
+    #[error("an earlier commit of this run failed")]
+    EarlierCommitFailed,
 }
 
 impl StoreError {

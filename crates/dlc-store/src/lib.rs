@@ -20,6 +20,7 @@ pub mod error;
 pub mod lineage;
 pub mod lock;
 pub mod manifest;
+pub mod ordered;
 pub mod parquet_io;
 
 pub use error::{Result, StoreError};
@@ -28,6 +29,7 @@ pub use lock::{OnBusy, StoreLock};
 pub use manifest::{
     Manifest, Partition, PartitionCommit, RetiredFile, Store, TableManifest, tmp_file, write_atomic,
 };
+pub use ordered::OrderedCommits;
 pub use parquet_io::{
     ColumnValues, ColumnWriter, PartWriter, parquet_schema, read_parquet_columns, read_parquet_file,
     without_float_statistics, write_parquet_file, writer_properties,
