@@ -531,10 +531,11 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn commit_file(store: &Store, table: &str, key: &str, content: &[u8]) -> PartitionCommit {
+    /// A partition of `table` under `key` with one temporary file holding `content`.
+    pub(crate) fn commit_file(store: &Store, table: &str, key: &str, content: &[u8]) -> PartitionCommit {
         let tmp = store.tmp_path(key);
         fs::write(&tmp, content).unwrap();
         PartitionCommit {

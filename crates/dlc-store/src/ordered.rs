@@ -88,16 +88,7 @@ mod tests {
     use super::*;
 
     fn partition(store: &Store, key: &str) -> PartitionCommit {
-        let tmp = store.tmp_path("t");
-        std::fs::write(&tmp, key).unwrap();
-        PartitionCommit {
-            table: "t".into(),
-            key: key.into(),
-            tmp_files: vec![tmp],
-            rows: 1,
-            inputs: BTreeMap::new(),
-            info: serde_json::Value::Null,
-        }
+        crate::manifest::tests::commit_file(store, "t", key, key.as_bytes())
     }
 
     #[test]
