@@ -421,7 +421,9 @@ fn features_commits_follow_the_recordings_order_whichever_finishes_first() {
             .collect();
         write_cases(&store, id, &cases);
     }
-    compute_features(&store, &FeaturesConfig::default(), false, &|_| {}).unwrap();
+    // Four workers, so the recordings finish out of order whatever the machine's core count.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+    pool.install(|| compute_features(&store, &FeaturesConfig::default(), false, &|_| {})).unwrap();
     let s = Store::open_read(&store).unwrap();
     let g: Vec<Option<u64>> =
         ["01", "02", "03", "04"].iter().map(|k| s.partition("features", k).map(|p| p.generation)).collect();

@@ -220,12 +220,12 @@ fn ingest_into(
             r
         })
         .collect::<Vec<_>>();
-    // Report a real error in preference to the cancellations it caused.
+    // A failed commit's own error first, then a real error in preference to the cancellations it caused.
+    commits.finish()?;
     if let Some(pos) = reports.iter().position(|r| matches!(r, Err(e) if !matches!(e, HighdError::Cancelled)))
     {
         return Err(reports.swap_remove(pos).err().unwrap_or(HighdError::Cancelled));
     }
-    commits.finish()?;
     let mut recordings = reports.into_iter().collect::<Result<Vec<_>>>()?;
     recordings.sort_by_key(|r| r.id);
     Ok(IngestReport { recordings, bytes, seconds: started.elapsed().as_secs_f64() })

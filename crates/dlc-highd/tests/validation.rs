@@ -401,7 +401,9 @@ fn generations_follow_the_recordings_order_whichever_finishes_first() {
     }
     for round in 0..2 {
         let _ = std::fs::remove_dir_all(dir.path().join("store"));
-        run(dir.path(), false).unwrap();
+        // Four workers, so the recordings finish out of order whatever the machine's core count.
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+        pool.install(|| run(dir.path(), false)).unwrap();
         let store = dlc_store::Store::open_read(dir.path().join("store")).unwrap();
         for table in ["recordings", "tracks_meta", "tracks"] {
             for (k, key) in ["01", "02", "03", "04"].iter().enumerate() {

@@ -258,6 +258,11 @@ pub fn label_store(
         .par_iter()
         .enumerate()
         .map(|(index, &id)| -> Result<(u32, String, RecordingLabels)> {
+            // After a failed commit nothing more would be committed: skip the work.
+            if commits.has_failed() {
+                commits.hand_in(index, Vec::new())?;
+                return Err(dlc_store::StoreError::EarlierCommitFailed.into());
+            }
             let (done, partitions) = match label_one(id) {
                 Ok((id, why, labels, partitions)) => (Ok((id, why, labels)), partitions),
                 Err(e) => (Err(e), Vec::new()),

@@ -1,7 +1,7 @@
 //! Constructed tracks with known frames, through ingest → load → label: clean left changes in both
 //! directions, a change too early for a full history, a double change, a merge from an acceleration lane and a
 //! lateral wobble that is not a change; a 30 Hz recording (the simulator writes 25 Hz) for the frame-rate
-//! derived row counts; horizon facts and keep subsampling through `label_store`.
+//! derived row counts; horizon facts and keep subsampling through `label_store`; commits in recording order.
 
 #![allow(clippy::unwrap_used)]
 
@@ -239,7 +239,9 @@ fn label_commits_follow_the_recordings_order_whichever_finishes_first() {
     let store = dir.path().join("store");
     let files = dlc_highd::discover(&data, None).unwrap();
     dlc_highd::ingest(&files, &store, &Default::default(), &|_| {}).unwrap();
-    label_store(&store, &LabelConfig::default(), None, false, &|_| {}).unwrap();
+    // Four workers, so the recordings finish out of order whatever the machine's core count.
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(4).build().unwrap();
+    pool.install(|| label_store(&store, &LabelConfig::default(), None, false, &|_| {})).unwrap();
     let s = Store::open_read(&store).unwrap();
     for table in ["events", "cases"] {
         let g: Vec<Option<u64>> =

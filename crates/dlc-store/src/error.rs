@@ -55,9 +55,9 @@ pub enum StoreError {
         /// The tables that exist.
         present: String,
     },
-    /// A commit of the same run failed before this one's turn came ([`crate::OrderedCommits`]); that
+    /// A commit of this run has failed, and later ones are not made ([`crate::OrderedCommits`]); that
     /// commit's own error is reported by [`crate::OrderedCommits::finish`].
-    #[error("an earlier commit of this run failed")]
+    #[error("a commit of this run failed; later ones are not made")]
     EarlierCommitFailed,
 }
 

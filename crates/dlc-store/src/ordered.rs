@@ -5,8 +5,10 @@
 //! worker finishes it therefore numbers its partitions by the workers' timing: the same inputs give a store
 //! with the same contents under other names. [`OrderedCommits`] keeps the numbering to the items' order: a
 //! worker hands in its item's partitions (or none) when it is done, and whoever hands in the item that is due
-//! commits it and every later one already waiting, each in a commit of its own. Nothing waits on anything but
-//! the commit itself, so the items are still worked on side by side.
+//! commits it and every later one already waiting, each in a commit of its own. No worker waits for another
+//! item to be finished, only for commits in progress, so the items are still worked on side by side. After a
+//! failed commit none is made any more: the partitions not committed have their temporary files removed (on
+//! [`OrderedCommits::finish`], or when it is dropped without it, e.g. on a panic).
 
 use std::collections::BTreeMap;
 use std::sync::Mutex;
@@ -40,7 +42,11 @@ impl<'a> OrderedCommits<'a> {
     /// per item, and commits every item whose turn has come. Fails with [`StoreError::EarlierCommitFailed`]
     /// once any commit has failed; the commits that will not be made have their temporary files removed.
     pub fn hand_in(&self, index: usize, partitions: Vec<PartitionCommit>) -> Result<()> {
-        let mut q = self.queue.lock().map_err(|_| StoreError::EarlierCommitFailed)?;
+        let Ok(mut q) = self.queue.lock() else {
+            remove_files(&partitions);
+            return Err(StoreError::EarlierCommitFailed);
+        };
+        debug_assert!(index >= q.next && !q.waiting.contains_key(&index), "item {index} handed in twice");
         q.waiting.insert(index, partitions);
         loop {
             let next = q.next;
@@ -55,25 +61,44 @@ impl<'a> OrderedCommits<'a> {
                 remove_files(&due);
                 continue;
             }
+            // A failed commit leaves its temporary files behind (those it renamed are the store's to clean up
+            // on its next open): remove them.
+            let files: Vec<_> = due.iter().flat_map(|p| p.tmp_files.clone()).collect();
             let done = match self.store.lock() {
                 Ok(mut s) => s.commit(due),
-                Err(_) => Err(StoreError::EarlierCommitFailed),
+                Err(_) => Err(StoreError::Manifest {
+                    path: std::path::PathBuf::new(),
+                    message: "the store was left unusable by a panic in another worker".into(),
+                }),
             };
             if let Err(e) = done {
+                for f in files {
+                    let _ = std::fs::remove_file(f);
+                }
                 q.failed = Some(e);
             }
         }
         if q.failed.is_some() { Err(StoreError::EarlierCommitFailed) } else { Ok(()) }
     }
 
+    /// Whether a commit has failed (work not yet started may be skipped: it would not be committed).
+    pub fn has_failed(&self) -> bool {
+        self.queue.lock().map_or(true, |q| q.failed.is_some())
+    }
+
     /// Ends the run: the first failed commit's error, if any. Items still waiting (an earlier item was never
-    /// handed in) are not committed and their temporary files are removed.
+    /// handed in) are not committed; their temporary files are removed when the queue is dropped.
     pub fn finish(self) -> Result<()> {
-        let q = self.queue.into_inner().map_err(|_| StoreError::EarlierCommitFailed)?;
-        for partitions in q.waiting.values() {
+        let mut q = self.queue.into_inner().map_err(|_| StoreError::EarlierCommitFailed)?;
+        q.failed.take().map_or(Ok(()), Err)
+    }
+}
+
+impl Drop for Queue {
+    fn drop(&mut self) {
+        for partitions in self.waiting.values() {
             remove_files(partitions);
         }
-        q.failed.map_or(Ok(()), Err)
     }
 }
 
@@ -128,8 +153,34 @@ mod tests {
         let commits = OrderedCommits::new(&store);
         commits.hand_in(1, vec![later]).unwrap();
         assert!(matches!(commits.hand_in(0, vec![bad]), Err(StoreError::EarlierCommitFailed)));
-        assert!(commits.finish().is_err(), "the failed commit's own error");
+        assert!(commits.has_failed());
+        let e = commits.finish().unwrap_err();
+        assert!(!matches!(e, StoreError::EarlierCommitFailed), "the failed commit's own error: {e}");
         assert!(!later_file.exists(), "the later item's file is removed");
         assert!(store.lock().unwrap().partition("t", "b").is_none());
+    }
+
+    #[test]
+    fn a_failed_commit_removes_its_own_files_and_items_left_waiting_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Mutex::new(Store::open(dir.path()).unwrap());
+        let (mut bad, waiting) = {
+            let s = store.lock().unwrap();
+            (partition(&s, "a"), partition(&s, "c"))
+        };
+        // A missing file, then one present: the commit fails at the first and must remove the second.
+        let present = bad.tmp_files[0].clone();
+        bad.tmp_files.insert(0, dir.path().join("no such file"));
+        let waiting_file = waiting.tmp_files[0].clone();
+        let commits = OrderedCommits::new(&store);
+        assert!(commits.hand_in(0, vec![bad]).is_err());
+        assert!(!present.exists(), "the failed commit's own file is removed");
+        // Item 1 is never handed in: item 2 waits, and its file goes when the run ends.
+        let other = OrderedCommits::new(&store);
+        other.hand_in(2, vec![waiting]).unwrap();
+        assert!(waiting_file.exists());
+        other.finish().unwrap();
+        assert!(!waiting_file.exists(), "an item left waiting is removed at the end");
+        assert!(commits.finish().is_err());
     }
 }
