@@ -299,16 +299,12 @@ pub fn compute_features(
         .par_iter()
         .enumerate()
         .map(|(index, &rec)| {
-            let r = if abort.load(Ordering::Relaxed) {
+            let outcome = if abort.load(Ordering::Relaxed) {
                 Err(FeaturesError::Cancelled)
             } else {
                 compute_one(&snapshot, rec, cfg, force, &abort, on_case_done)
             };
-            let (r, partitions) = match r {
-                Ok((report, partitions)) => (Ok(report), partitions),
-                Err(e) => (Err(e), Vec::new()),
-            };
-            let handed = commits.hand_in(index, partitions);
+            let (r, handed) = commits.hand_in_outcome(index, outcome);
             if r.is_err() || handed.is_err() {
                 abort.store(true, Ordering::Relaxed);
             }

@@ -209,11 +209,7 @@ fn ingest_into(
         .par_iter()
         .enumerate()
         .map(|(index, rec)| {
-            let (r, pending) = match ingest_one(rec, &store, opts, &abort, on_bytes) {
-                Ok((report, pending)) => (Ok(report), pending),
-                Err(e) => (Err(e), Vec::new()),
-            };
-            let handed = commits.hand_in(index, pending);
+            let (r, handed) = commits.hand_in_outcome(index, ingest_one(rec, &store, opts, &abort, on_bytes));
             if r.is_err() || handed.is_err() {
                 abort.store(true, std::sync::atomic::Ordering::Relaxed);
             }

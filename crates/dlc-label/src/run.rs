@@ -202,7 +202,7 @@ pub fn label_store(
     // Each recording's partitions are committed in the order of `ids`, whichever is labelled first, so that
     // their generations do not depend on the workers' timing.
     let commits = OrderedCommits::new(&store);
-    type Labelled = (u32, String, RecordingLabels, Vec<PartitionCommit>);
+    type Labelled = ((u32, String, RecordingLabels), Vec<PartitionCommit>);
     let label_one = |id: u32| -> Result<Labelled> {
         let key = format!("{id:02}");
         let (inputs, why) = {
@@ -224,7 +224,7 @@ pub fn label_store(
                     None => Vec::new(),
                 };
                 let why = format!("skipped: {}", freshness.explain());
-                return Ok((id, why, RecordingLabels { events, cases: Vec::new(), counts }, Vec::new()));
+                return Ok(((id, why, RecordingLabels { events, cases: Vec::new(), counts }), Vec::new()));
             }
             let why = if force { "forced".to_string() } else { freshness.explain() };
             (lineage.to_partition_inputs(), format!("labelled: {why}"))
@@ -252,22 +252,20 @@ pub fn label_store(
             inputs: inputs.clone(),
             info: if table == EVENTS { info.clone() } else { serde_json::Value::Null },
         };
-        Ok((id, why, labels, vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)]))
+        Ok(((id, why, labels), vec![commit(EVENTS, pe, ne), commit(CASES, pc, nc)]))
     };
     let results = ids
         .par_iter()
         .enumerate()
         .map(|(index, &id)| -> Result<(u32, String, RecordingLabels)> {
             // After a failed commit nothing more would be committed: skip the work.
-            if commits.has_failed() {
-                commits.hand_in(index, Vec::new())?;
-                return Err(dlc_store::StoreError::EarlierCommitFailed.into());
-            }
-            let (done, partitions) = match label_one(id) {
-                Ok((id, why, labels, partitions)) => (Ok((id, why, labels)), partitions),
-                Err(e) => (Err(e), Vec::new()),
+            let outcome = if commits.has_failed() {
+                Err(dlc_store::StoreError::EarlierCommitFailed.into())
+            } else {
+                label_one(id)
             };
-            commits.hand_in(index, partitions)?;
+            let (done, handed) = commits.hand_in_outcome(index, outcome);
+            handed?;
             if done.is_ok() {
                 on_recording_done(id);
             }

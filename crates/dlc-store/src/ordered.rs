@@ -72,13 +72,24 @@ impl<'a> OrderedCommits<'a> {
                 }),
             };
             if let Err(e) = done {
-                for f in files {
-                    let _ = std::fs::remove_file(f);
-                }
+                remove_paths(&files);
                 q.failed = Some(e);
             }
         }
         if q.failed.is_some() { Err(StoreError::EarlierCommitFailed) } else { Ok(()) }
+    }
+
+    /// [`OrderedCommits::hand_in`] for an item's outcome: its partitions when it succeeded, none when it
+    /// failed. Gives back the outcome without its partitions, and the hand-in's own result.
+    pub fn hand_in_outcome<T, E>(
+        &self,
+        index: usize,
+        outcome: std::result::Result<(T, Vec<PartitionCommit>), E>,
+    ) -> (std::result::Result<T, E>, Result<()>) {
+        match outcome {
+            Ok((value, partitions)) => (Ok(value), self.hand_in(index, partitions)),
+            Err(e) => (Err(e), self.hand_in(index, Vec::new())),
+        }
     }
 
     /// Whether a commit has failed (work not yet started may be skipped: it would not be committed).
@@ -103,7 +114,11 @@ impl Drop for Queue {
 }
 
 fn remove_files(partitions: &[PartitionCommit]) {
-    for f in partitions.iter().flat_map(|p| &p.tmp_files) {
+    remove_paths(partitions.iter().flat_map(|p| &p.tmp_files));
+}
+
+fn remove_paths<'p>(paths: impl IntoIterator<Item = &'p std::path::PathBuf>) {
+    for f in paths {
         let _ = std::fs::remove_file(f);
     }
 }
@@ -127,10 +142,11 @@ mod tests {
         let mut parts = parts.into_iter();
         let (a, b, c, d) = (parts.next(), parts.next(), parts.next(), parts.next());
         let commits = OrderedCommits::new(&store);
-        // Item 1 has nothing to commit; 3 and 2 finish before 0.
+        // Item 1 failed, so it has nothing to commit; 3 and 2 finish before 0.
         commits.hand_in(3, d.into_iter().collect()).unwrap();
         commits.hand_in(2, c.into_iter().collect()).unwrap();
-        commits.hand_in(1, Vec::new()).unwrap();
+        let (failed, handed) = commits.hand_in_outcome::<(), _>(1, Err("item 1 failed"));
+        assert_eq!((failed, handed.is_ok()), (Err("item 1 failed"), true));
         assert!(store.lock().unwrap().partition("t", "c").is_none(), "nothing before item 0 is committed");
         commits.hand_in(0, a.into_iter().chain(b).collect()).unwrap();
         commits.finish().unwrap();
