@@ -59,6 +59,9 @@ pub enum StoreError {
     /// commit's own error is reported by [`crate::OrderedCommits::finish`].
     #[error("a commit of this run failed; later ones are not made")]
     EarlierCommitFailed,
+    /// Another worker panicked while it held the store, so its state is unknown and nothing more is committed.
+    #[error("the store was left unusable by a panic in another worker; nothing more is committed")]
+    Poisoned,
 }
 
 impl StoreError {

@@ -66,10 +66,7 @@ impl<'a> OrderedCommits<'a> {
             let files: Vec<_> = due.iter().flat_map(|p| p.tmp_files.clone()).collect();
             let done = match self.store.lock() {
                 Ok(mut s) => s.commit(due),
-                Err(_) => Err(StoreError::Manifest {
-                    path: std::path::PathBuf::new(),
-                    message: "the store was left unusable by a panic in another worker".into(),
-                }),
+                Err(_) => Err(StoreError::Poisoned),
             };
             if let Err(e) = done {
                 remove_paths(&files);
@@ -198,5 +195,22 @@ mod tests {
         other.finish().unwrap();
         assert!(!waiting_file.exists(), "an item left waiting is removed at the end");
         assert!(commits.finish().is_err());
+    }
+
+    #[test]
+    fn a_store_poisoned_by_a_panic_commits_nothing_and_removes_the_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Mutex::new(Store::open(dir.path()).unwrap());
+        let p = partition(&store.lock().unwrap(), "a");
+        let file = p.tmp_files[0].clone();
+        let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            let _held = store.lock().unwrap();
+            panic!("a worker panics while it holds the store");
+        }));
+        assert!(store.is_poisoned());
+        let commits = OrderedCommits::new(&store);
+        assert!(matches!(commits.hand_in(0, vec![p]), Err(StoreError::EarlierCommitFailed)));
+        assert!(matches!(commits.finish(), Err(StoreError::Poisoned)));
+        assert!(!file.exists(), "the partition's temporary file is removed");
     }
 }
