@@ -124,7 +124,7 @@ pub fn is_dsa(model: &str) -> bool {
     model.starts_with("dsa_dlc")
 }
 
-fn valid_name(name: &str) -> bool {
+pub(crate) fn valid_name(name: &str) -> bool {
     !name.is_empty()
         && name.len() <= 64
         && !name.starts_with('.')
@@ -145,7 +145,10 @@ fn merge(base: &mut toml::Table, over: &toml::Table) {
 
 /// `section` with `overrides` applied (one or more layers), read back as its type; the message of a
 /// failure names the bad key as serde reports it.
-fn overlay<T: Serialize + DeserializeOwned>(section: &T, overrides: &[&toml::Table]) -> Result<T, String> {
+pub(crate) fn overlay<T: Serialize + DeserializeOwned>(
+    section: &T,
+    overrides: &[&toml::Table],
+) -> Result<T, String> {
     let mut table =
         toml::Table::try_from(section).map_err(|e| format!("cannot serialise the section: {e}"))?;
     for o in overrides {

@@ -9,6 +9,7 @@ use dlc_core::{Check, ConfigIssue, Issues};
 use serde::{Deserialize, Serialize};
 
 use crate::arms::{self, Arm, ArmSpec, SweepSpec};
+use crate::worlds::{self, World, WorldSpec};
 use dlc_train::TrainConfig;
 
 /// Where the recordings come from.
@@ -170,6 +171,12 @@ pub struct Experiment {
     /// `[sweep]`: a prediction-horizon sweep, one arm per horizon.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sweep: Option<SweepSpec>,
+    /// `[[world]]`: simulated data sets the arms run on, one after another (none: the one data set).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub world: Vec<WorldSpec>,
+    /// `[findings]`: the findings table that opens the comparison, read in each world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub findings: Option<dlc_report::FindingsSpec>,
 }
 
 impl Check for Experiment {
@@ -212,6 +219,34 @@ impl Check for Experiment {
                 }
             }
         }
+        if let Err(world_issues) = worlds::resolve(self) {
+            for issue in world_issues {
+                i.push(&issue.key, issue.message);
+            }
+        }
+        if let Some(f) = &self.findings {
+            for (key, message) in f.issues() {
+                i.push(&format!("findings.{key}"), message);
+            }
+            let names: Vec<&str> = self.arm.iter().map(|a| a.name.as_str()).collect();
+            for (key, arm) in [("leak_arm", &f.leak_arm), ("paired_arm", &f.paired_arm)] {
+                i.require(
+                    names.contains(&arm.as_str()),
+                    &format!("findings.{key}"),
+                    format!("no [[arm]] is named \"{arm}\" (arms: {})", names.join(", ")),
+                );
+            }
+            for model in std::iter::once(&f.model).chain(&f.ablation_and_oracle()) {
+                i.require(
+                    dlc_train::entry(model).is_some(),
+                    "findings",
+                    format!(
+                        "unknown model \"{model}\" (known: {})",
+                        dlc_train::model_names().collect::<Vec<_>>().join(", ")
+                    ),
+                );
+            }
+        }
         if !self.train.models.is_empty() && !self.train.models.contains(&self.report.reference) {
             i.push(
                 "report.reference",
@@ -242,6 +277,11 @@ impl Experiment {
         arms::resolve(self).map_err(dlc_core::ConfigIssues)
     }
 
+    /// The resolved worlds (empty without `[[world]]`); every bad override as a config issue.
+    pub fn worlds(&self) -> Result<Vec<World>, dlc_core::ConfigIssues> {
+        worlds::resolve(self).map_err(dlc_core::ConfigIssues)
+    }
+
     /// The `[train]` section with the experiment seed applied.
     pub fn train_config(&self) -> TrainConfig {
         self.train.clone().seeded(self.seed)
@@ -270,6 +310,24 @@ impl Experiment {
     pub fn arm_store(&self, arm: Option<&str>) -> crate::Result<PathBuf> {
         let unknown =
             |message: String| crate::ExperimentError::UnknownArm { experiment: self.name.clone(), message };
+        let worlds = self.worlds()?;
+        if !worlds.is_empty() {
+            let names: Vec<&str> = worlds.iter().map(|w| w.name.as_str()).collect();
+            let Some((world, rest)) = arm.and_then(|a| a.split_once('/')) else {
+                return Err(unknown(format!(
+                    "it runs in worlds ({}): name an arm as <world>/<arm>, e.g. --arm {}/…",
+                    names.join(", "),
+                    names[0]
+                )));
+            };
+            let Some(w) = worlds.iter().find(|w| w.name == world) else {
+                return Err(unknown(format!(
+                    "no world is named \"{world}\"; its worlds: {}",
+                    names.join(", ")
+                )));
+            };
+            return w.exp.arm_store(Some(rest));
+        }
         let arms = self.arms()?;
         match (arm, arms.is_empty()) {
             (None, true) => Ok(self.ingest.store.clone()),

@@ -3,6 +3,7 @@
 //! - [`Experiment`] (`experiment`): a whole experiment file, checked whole before any work;
 //! - [`Arm`] (`arms`): its `[[arm]]` variants ([`ArmSpec`]), DSA seed [`Replica`]s and `[sweep]` of horizons
 //!   ([`SweepSpec`]), resolved into one store and config each;
+//! - [`World`] (`worlds`): its `[[world]]`s, simulated data sets the arms run on one after another;
 //! - [`plan`] and [`run`] (`runner`): every stage in order, skipping what its lineage shows is current, each
 //!   arm's report and the comparison of the arms; an experiment without arms runs as its one arm;
 //! - [`stages`]: each stage on its own, counting its work (the single-stage commands run them too);
@@ -22,6 +23,7 @@ mod runner;
 mod simulation;
 pub mod stages;
 mod store_report;
+mod worlds;
 
 pub use arms::{Arm, ArmKind, ArmSpec, Replica, SweepSpec};
 pub use error::{ExperimentError, Result};
@@ -32,3 +34,4 @@ pub use observer::{Counter, NoObserver, Observer, Units};
 pub use runner::{RunOptions, RunOutcome, WrittenReport, plan, run};
 pub use simulation::{SimulationFreshness, simulation_freshness};
 pub use store_report::{StoreReport, features_protocol, report_store};
+pub use worlds::{WORLDS_DIR, World, WorldSpec};

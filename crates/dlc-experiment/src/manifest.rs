@@ -9,7 +9,7 @@ use std::path::Path;
 
 use serde::Serialize;
 
-use crate::{Arm, Experiment, ExperimentError, Result};
+use crate::{Arm, Experiment, ExperimentError, Result, World};
 
 /// Crates whose versions the manifest records.
 pub const RECORDED_CRATES: [&str; 10] = [
@@ -121,6 +121,9 @@ pub struct Manifest {
     /// The resolved arms (experiments with arms, in the comparison's manifest only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub arms: Option<Vec<Arm>>,
+    /// For an experiment run in worlds: the resolved worlds (their data folders and stores).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub worlds: Option<Vec<World>>,
     /// The experiment as run (seeds applied).
     pub config: Experiment,
     /// The experiment file as given.
@@ -150,6 +153,23 @@ pub struct Manifest {
 }
 
 impl Manifest {
+    /// The top manifest of a run in worlds: `base` (the file's config and build) with every world's input
+    /// hashes and store generations, keyed `<world>: …`, and the resolved worlds.
+    pub fn of_worlds(mut base: Manifest, worlds: &[(&str, Manifest)], resolved: &[World]) -> Manifest {
+        base.inputs.clear();
+        base.store_generations.clear();
+        for (name, m) in worlds {
+            for (k, v) in &m.inputs {
+                base.inputs.insert(format!("{name}: {k}"), v.clone());
+            }
+            for (k, v) in &m.store_generations {
+                base.store_generations.insert(format!("{name}: {k}"), v.clone());
+            }
+        }
+        base.worlds = Some(resolved.to_vec());
+        base
+    }
+
     /// The manifest of the report over `store_dir`, for `exp` run from `config_path` by `build`.
     pub fn new(
         config_path: &Path,
@@ -175,6 +195,7 @@ impl Manifest {
         }
         Ok(Manifest {
             arms: None,
+            worlds: None,
             config: exp.effective(),
             config_file: config_path.display().to_string(),
             config_hash: dlc_core::hash_bytes(&config_bytes),

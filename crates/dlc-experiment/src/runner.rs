@@ -14,7 +14,7 @@ use crate::lock::{LockPolicy, lock_store, remove_created_store};
 use crate::manifest::{BuildInfo, Manifest, StageTiming};
 use crate::observer::Observer;
 use crate::simulation::simulation_freshness;
-use crate::{Arm, ArmKind, Experiment, ExperimentError, Result, Source, arms, stages};
+use crate::{Arm, ArmKind, Experiment, ExperimentError, Result, Source, World, arms, stages};
 
 /// What only the caller knows: the build, and what to do when a store is locked by another process.
 #[derive(Debug, Clone, Default)]
@@ -76,6 +76,22 @@ pub struct RunOutcome {
 
 /// The numbered plan of `exp`: one line per stage, in the order [`run`] runs them.
 pub fn plan(exp: &Experiment) -> Vec<String> {
+    match exp.worlds() {
+        Ok(worlds) if !worlds.is_empty() => {
+            let mut plan = Vec::new();
+            for w in &worlds {
+                plan.push(format!("world {} ({}):", w.name, w.description));
+                plan.extend(plan_of(&w.exp).into_iter().map(|l| format!("  {l}")));
+            }
+            plan.push(format!("findings across the worlds → {}", exp.report_dir().display()));
+            plan
+        }
+        _ => plan_of(exp),
+    }
+}
+
+/// The plan of one data set.
+fn plan_of(exp: &Experiment) -> Vec<String> {
     let train_line = |labelling: &dlc_label::LabelConfig,
                       features: &dlc_features::FeaturesConfig,
                       train: &dlc_train::TrainConfig| {
@@ -125,9 +141,21 @@ pub fn run(
     observer: &dyn Observer,
 ) -> Result<RunOutcome> {
     let store_dir = &exp.ingest.store;
+    let worlds = exp.worlds()?;
     let created = !store_dir.exists();
     let lock = lock_store(store_dir, opts.lock, true, &|m| observer.waiting(m))?;
-    let result = Run { config_path, exp, opts, obs: observer, timings: Vec::new(), current: None }.stages();
+    let run = Run {
+        config_path,
+        top: exp,
+        exp,
+        worlds: &worlds,
+        world: None,
+        opts,
+        obs: observer,
+        timings: Vec::new(),
+        current: None,
+    };
+    let result = run.stages();
     if result.is_err() && created {
         remove_created_store(store_dir, lock);
     }
@@ -137,7 +165,13 @@ pub fn run(
 /// One run's state: what it reports to and the stage timings so far.
 struct Run<'a> {
     config_path: &'a Path,
+    /// The experiment file.
+    top: &'a Experiment,
+    /// The experiment of the world under way (the file's own without worlds).
     exp: &'a Experiment,
+    worlds: &'a [World],
+    /// The world under way.
+    world: Option<String>,
     opts: &'a RunOptions,
     obs: &'a dyn Observer,
     timings: Vec<StageTiming>,
@@ -145,12 +179,12 @@ struct Run<'a> {
     current: Option<(String, Instant)>,
 }
 
-/// `stage`, or `stage [arm]` inside an arm.
-fn stage_name(stage: &str, arm: Option<&str>) -> String {
-    match arm {
-        None => stage.to_string(),
-        Some(a) => format!("{stage} [{a}]"),
-    }
+/// What one world's (or the one data set's) stages produced, before anything is written.
+struct WorldOutput {
+    arms: Vec<Arm>,
+    /// Each arm's report and its seed replicas'.
+    built: Vec<(dlc_report::BuiltReport, Vec<ReportData>)>,
+    comparison: Option<dlc_report::Comparison>,
 }
 
 impl Run<'_> {
@@ -166,9 +200,54 @@ impl Run<'_> {
         Ok(lock_store(store, self.opts.lock, true, &|m| self.obs.waiting(m))?)
     }
 
+    /// `arm` qualified by the world under way: `default/paper-recording`.
+    fn qualified(&self, arm: &str) -> String {
+        match &self.world {
+            None => arm.to_string(),
+            Some(w) => format!("{w}/{arm}"),
+        }
+    }
+
+    /// `stage`, `stage [arm]` inside an arm, `stage [world]` or `stage [world/arm]` inside a world.
+    fn stage_name(&self, stage: &str, arm: Option<&str>) -> String {
+        match (arm, &self.world) {
+            (None, None) => stage.to_string(),
+            (Some(a), _) => format!("{stage} [{}]", self.qualified(a)),
+            (None, Some(w)) => format!("{stage} [{w}]"),
+        }
+    }
+
     fn stages(mut self) -> Result<RunOutcome> {
-        let exp = self.exp;
         let t_all = Instant::now();
+        if self.worlds.is_empty() {
+            let out = self.world_stages()?;
+            self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+            let reports = self.write_one(&out)?;
+            self.finish_stage();
+            self.obs.finished();
+            return Ok(RunOutcome { report_dir: self.exp.report_dir(), reports });
+        }
+        let worlds = self.worlds;
+        let mut outs = Vec::with_capacity(worlds.len());
+        for w in worlds {
+            self.exp = &w.exp;
+            self.world = Some(w.name.clone());
+            let _lock = self.lock(&w.store)?;
+            outs.push(self.world_stages()?);
+        }
+        self.exp = self.top;
+        self.world = None;
+        self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+        let reports = self.write_worlds(&outs)?;
+        self.finish_stage();
+        self.obs.finished();
+        Ok(RunOutcome { report_dir: self.top.report_dir(), reports })
+    }
+
+    /// The stages of the world under way (or of the one data set): simulate, ingest, each arm, and the
+    /// report data (each arm's, and the comparison of the arms when there are arms).
+    fn world_stages(&mut self) -> Result<WorldOutput> {
+        let exp = self.exp;
         self.simulate()?;
         self.ingest()?;
         // Without arms the experiment is its own arm, in the base store.
@@ -191,8 +270,9 @@ impl Run<'_> {
             self.arm(arm, arm_name(arm).as_deref())?;
         }
 
-        self.start("report");
-        self.obs.explain("report", "always rebuilt from the stores (metrics, tables, figures)");
+        let report_stage = self.stage_name("report", None);
+        self.start(&report_stage);
+        self.obs.explain(&report_stage, "always rebuilt from the stores (metrics, tables, figures)");
         let t_report = Instant::now();
         let mut built = Vec::with_capacity(arms.len());
         for arm in &arms {
@@ -201,68 +281,148 @@ impl Run<'_> {
         let comparison = if has_arms {
             let inputs: Vec<dlc_report::ArmInput> =
                 arms.iter().zip(&built).map(|(arm, (b, replicas))| arm_input(arm, b, replicas)).collect();
+            let top = self.top;
             let opts = dlc_report::ComparisonOptions {
                 resamples: exp.report.bootstrap_resamples,
                 reference_arm: exp.report.reference_arm.clone(),
+                reference_model: Some(
+                    top.findings.as_ref().map_or_else(|| exp.report.reference.clone(), |f| f.model.clone()),
+                ),
             };
-            Some(dlc_report::build_comparison(&exp.name, &data_source(exp), exp.seed, &inputs, &opts)?)
+            let mut c = dlc_report::build_comparison(&exp.name, &data_source(exp), exp.seed, &inputs, &opts)?;
+            if let (Some(spec), true) = (&top.findings, self.worlds.is_empty()) {
+                c.findings = Some(dlc_report::findings(spec, &[("this data", &c)]));
+            }
+            Some(c)
         } else {
             None
         };
         self.timings.push(StageTiming {
-            stage: "report (metrics)".into(),
+            stage: self.stage_name("report (metrics)", None),
             seconds: t_report.elapsed().as_secs_f64(),
         });
-        self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+        Ok(WorldOutput { arms, built, comparison })
+    }
 
-        let out = exp.report_dir();
-        let mut manifest = self.manifest(&exp.ingest.store)?;
-        let reports = match comparison {
-            None => {
-                let b = &built[0].0;
-                let manifest = manifest.to_json()?;
-                dlc_report::write_report(
-                    &out,
-                    &exp.ingest.store,
-                    b,
-                    exp.report.figures,
-                    &[("manifest.json", manifest)],
-                )?;
-                vec![WrittenReport { arm: None, dir: out.clone(), data: b.data.clone() }]
-            }
-            Some(comparison) => {
-                let mut arm_reports = Vec::with_capacity(arms.len());
-                for (arm, (b, _)) in arms.iter().zip(&built) {
-                    arm_reports.push(dlc_report::ArmReport {
-                        name: &arm.name,
-                        store: &arm.store,
-                        built: b,
-                        extra: vec![("manifest.json", self.manifest(&arm.store)?.to_json()?)],
-                    });
-                }
-                manifest.arms = Some(arms.clone());
-                dlc_report::write_comparison(
-                    &out,
-                    &comparison,
-                    &arm_reports,
-                    exp.report.figures,
-                    exp.data.source == Source::Simulate,
-                    &[("manifest.json", manifest.to_json()?)],
-                )?;
-                let arms_dir = out.join(dlc_report::ARMS_DIR);
-                arms.iter()
-                    .zip(&built)
-                    .map(|(arm, (b, _))| WrittenReport {
-                        arm: Some(arm.name.clone()),
-                        dir: arms_dir.join(&arm.name),
-                        data: b.data.clone(),
-                    })
-                    .collect()
-            }
+    /// Writes the report of an experiment without worlds: one report, or the arms' and their comparison.
+    fn write_one(&self, out: &WorldOutput) -> Result<Vec<WrittenReport>> {
+        let exp = self.exp;
+        let dir = exp.report_dir();
+        let mut manifest = self.manifest(exp, &exp.ingest.store)?;
+        let Some(comparison) = &out.comparison else {
+            let b = &out.built[0].0;
+            let manifest = manifest.to_json()?;
+            dlc_report::write_report(
+                &dir,
+                &exp.ingest.store,
+                b,
+                exp.report.figures,
+                &[("manifest.json", manifest)],
+            )?;
+            return Ok(vec![WrittenReport { arm: None, dir, data: b.data.clone() }]);
         };
-        self.finish_stage();
-        self.obs.finished();
-        Ok(RunOutcome { report_dir: out, reports })
+        let arm_reports = self.arm_reports(exp, out)?;
+        manifest.arms = Some(out.arms.clone());
+        dlc_report::write_comparison(
+            &dir,
+            comparison,
+            &arm_reports,
+            exp.report.figures,
+            exp.data.source == Source::Simulate,
+            &[("manifest.json", manifest.to_json()?)],
+        )?;
+        Ok(written(&dir.join(dlc_report::ARMS_DIR), None, out))
+    }
+
+    /// Each arm's report with its manifest, for the comparison writers.
+    fn arm_reports<'o>(
+        &self,
+        exp: &Experiment,
+        out: &'o WorldOutput,
+    ) -> Result<Vec<dlc_report::ArmReport<'o>>> {
+        let mut arm_reports = Vec::with_capacity(out.arms.len());
+        for (arm, (b, _)) in out.arms.iter().zip(&out.built) {
+            arm_reports.push(dlc_report::ArmReport {
+                name: &arm.name,
+                store: &arm.store,
+                built: b,
+                extra: vec![("manifest.json", self.manifest(exp, &arm.store)?.to_json()?)],
+            });
+        }
+        Ok(arm_reports)
+    }
+
+    /// Writes the report of an experiment with worlds: each world's comparison under `worlds/<name>/`, and
+    /// the findings, the horizon figure across worlds and the manifest above them.
+    fn write_worlds(&self, outs: &[WorldOutput]) -> Result<Vec<WrittenReport>> {
+        let top = self.top;
+        let dir = top.report_dir();
+        let mut comparisons = Vec::with_capacity(outs.len());
+        for (w, out) in self.worlds.iter().zip(outs) {
+            let c = out.comparison.as_ref().ok_or_else(|| ExperimentError::UnknownArm {
+                experiment: top.name.clone(),
+                message: format!("world {} ran no arm", w.name),
+            })?;
+            comparisons.push((w.name.as_str(), c));
+        }
+        let findings = top.findings.as_ref().map_or_else(
+            || dlc_report::Findings {
+                worlds: self.worlds.iter().map(|w| w.name.clone()).collect(),
+                rows: vec![],
+            },
+            |spec| dlc_report::findings(spec, &comparisons),
+        );
+        let summary = dlc_report::WorldsSummary {
+            experiment: top.name.clone(),
+            data_source: data_source(top),
+            seed: top.seed,
+            worlds: self
+                .worlds
+                .iter()
+                .map(|w| dlc_report::WorldSummary {
+                    name: w.name.clone(),
+                    description: w.description.clone(),
+                    link: format!("{}/{}/report.md", dlc_report::WORLDS_DIR, w.name),
+                })
+                .collect(),
+            findings,
+            model: top.findings.as_ref().map_or_else(|| top.report.reference.clone(), |f| f.model.clone()),
+        };
+        let mut world_reports = Vec::with_capacity(outs.len());
+        let mut manifests = Vec::with_capacity(outs.len());
+        for ((w, out), (_, c)) in self.worlds.iter().zip(outs).zip(&comparisons) {
+            let mut m = self.manifest(&w.exp, &w.store)?;
+            m.arms = Some(out.arms.clone());
+            world_reports.push(dlc_report::WorldReport {
+                name: &w.name,
+                comparison: c,
+                arms: self.arm_reports(&w.exp, out)?,
+                extra: vec![("manifest.json", m.to_json()?)],
+            });
+            manifests.push((w.name.as_str(), m));
+        }
+        let manifest = Manifest::of_worlds(self.top_manifest_base()?, &manifests, self.worlds);
+        dlc_report::write_worlds(
+            &dir,
+            &summary,
+            &world_reports,
+            top.report.figures,
+            true,
+            &[("manifest.json", manifest.to_json()?)],
+        )?;
+        let mut reports = Vec::new();
+        for (w, out) in self.worlds.iter().zip(outs) {
+            let arms_dir = dir.join(dlc_report::WORLDS_DIR).join(&w.name).join(dlc_report::ARMS_DIR);
+            reports.extend(written(&arms_dir, Some(&w.name), out));
+        }
+        Ok(reports)
+    }
+
+    /// The top manifest of a run in worlds, before the worlds' inputs are added: the first world's, with the
+    /// file's own config.
+    fn top_manifest_base(&self) -> Result<Manifest> {
+        let first = self.worlds.first().map_or(&self.top.ingest.store, |w| &w.store);
+        self.manifest(self.top, first)
     }
 
     /// Moves on to the stage `stage` of the plan (the previous one is finished).
@@ -278,8 +438,8 @@ impl Run<'_> {
         }
     }
 
-    fn manifest(&self, store: &Path) -> Result<Manifest> {
-        Manifest::new(self.config_path, self.exp, store, &self.opts.build, &self.timings)
+    fn manifest(&self, exp: &Experiment, store: &Path) -> Result<Manifest> {
+        Manifest::new(self.config_path, exp, store, &self.opts.build, &self.timings)
     }
 
     /// The simulate stage (or, for highD data, where the recordings are read from).
@@ -287,19 +447,20 @@ impl Run<'_> {
         let exp = self.exp;
         let dir = &exp.data.dir;
         let Some(cfg) = exp.sim_config() else {
-            self.start("data");
+            self.start(&self.stage_name("data", None));
             self.obs.explain("data", &format!("highD recordings are read from {}", dir.display()));
             return Ok(());
         };
-        self.start("simulate");
+        let stage = self.stage_name("simulate", None);
+        self.start(&stage);
         let freshness = simulation_freshness(dir, &cfg);
         if freshness.is_current() {
-            self.obs.explain("simulate", &format!("skipped: {}", freshness.explain(dir)));
-            self.obs.message(&format!("simulate: unchanged ({} has this config's output)", dir.display()));
+            self.obs.explain(&stage, &format!("skipped: {}", freshness.explain(dir)));
+            self.obs.message(&format!("{stage}: unchanged ({} has this config's output)", dir.display()));
             return Ok(());
         }
-        self.obs.explain("simulate", &format!("runs: {}", freshness.explain(dir)));
-        self.time("simulate", |r| {
+        self.obs.explain(&stage, &format!("runs: {}", freshness.explain(dir)));
+        self.time(&stage, |r| {
             let summary = stages::simulate(&cfg, dir, r.obs)?;
             r.obs.message(&format!(
                 "simulated {} recordings: {} vehicles, {} lane changes",
@@ -313,12 +474,13 @@ impl Run<'_> {
 
     fn ingest(&mut self) -> Result<()> {
         let exp = self.exp;
-        self.start("ingest");
+        let stage = self.stage_name("ingest", None);
+        self.start(&stage);
         let (data, selection, store) = (&exp.data.dir, exp.data.recordings.as_deref(), &exp.ingest.store);
         let report =
-            self.time("ingest", |r| stages::ingest(data, selection, store, &exp.ingest.options(), r.obs))?;
+            self.time(&stage, |r| stages::ingest(data, selection, store, &exp.ingest.options(), r.obs))?;
         for line in report.explain() {
-            self.obs.explain("ingest", &line);
+            self.obs.explain(&stage, &line);
         }
         self.obs.message(report.to_string().trim_end());
         Ok(())
@@ -329,11 +491,11 @@ impl Run<'_> {
     fn arm(&mut self, arm: &Arm, name: Option<&str>) -> Result<()> {
         let _lock = match name {
             None => {
-                self.start("label → features → train");
+                self.start(&self.stage_name("label → features → train", None));
                 None
             }
             Some(name) => {
-                let stage = format!("arm {name}");
+                let stage = format!("arm {}", self.qualified(name));
                 self.start(&stage);
                 let lock = self.lock(&arm.store)?;
                 let base = dlc_store::Store::open_read(&self.exp.ingest.store)?;
@@ -366,7 +528,7 @@ impl Run<'_> {
 
     fn label_features(&mut self, arm: &Arm, name: Option<&str>) -> Result<()> {
         let truth = (self.exp.data.source == Source::Simulate).then_some(self.exp.data.dir.as_path());
-        let label_stage = stage_name("label", name);
+        let label_stage = self.stage_name("label", name);
         let labels = self.time(&label_stage, |r| {
             stages::label(&arm.store, &arm.labelling, truth, false, &label_stage, r.obs)
         })?;
@@ -375,7 +537,7 @@ impl Run<'_> {
         }
         self.obs.message(labels.to_string().trim_end());
 
-        let features_stage = stage_name("features", name);
+        let features_stage = self.stage_name("features", name);
         let features = self.time(&features_stage, |r| {
             stages::features(&arm.store, &arm.features, truth, false, &features_stage, r.obs)
         })?;
@@ -388,7 +550,7 @@ impl Run<'_> {
 
     /// The train stage on `store`, skipped when its record shows this config on the current features.
     fn train(&mut self, store: &Path, cfg: &dlc_train::TrainConfig, label: Option<String>) -> Result<()> {
-        let name = stage_name("train", label.as_deref());
+        let name = self.stage_name("train", label.as_deref());
         let freshness = dlc_train::train_freshness(store, cfg)?;
         if freshness.is_current() {
             self.obs.explain(&name, &format!("skipped: {}", freshness.explain()));
@@ -436,6 +598,22 @@ impl Run<'_> {
         }
         Ok((built, replicas))
     }
+}
+
+/// The written reports of one world's arms (`world`: its name, which qualifies the arms' names).
+fn written(arms_dir: &Path, world: Option<&str>, out: &WorldOutput) -> Vec<WrittenReport> {
+    out.arms
+        .iter()
+        .zip(&out.built)
+        .map(|(arm, (b, _))| WrittenReport {
+            arm: Some(match world {
+                None => arm.name.clone(),
+                Some(w) => format!("{w}/{}", arm.name),
+            }),
+            dir: arms_dir.join(&arm.name),
+            data: b.data.clone(),
+        })
+        .collect()
 }
 
 /// An arm as the comparison reads it.

@@ -7,7 +7,7 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use dlc_experiment::{
-    BuildInfo, Experiment, LockPolicy, NoObserver, Observer, RunOptions, SimulationFreshness,
+    BuildInfo, Experiment, LockPolicy, NoObserver, Observer, RunOptions, SimulationFreshness, Source,
 };
 
 /// Two arms over one short simulated recording: the paper's protocol with a second DSA seed, the authors'.
@@ -184,4 +184,146 @@ fn simd_features_agree_with_proc_cpuinfo() {
             }
         }
     }
+}
+
+/// Two worlds over one short recording each: lane-keeping wander on (the default) and off.
+fn two_worlds(dir: &Path) -> std::path::PathBuf {
+    let p = |name: &str| dir.join(name).display().to_string();
+    let text = format!(
+        "name = \"worlds\"\nseed = 5\n[data]\nsource = \"simulate\"\ndir = \"{}\"\n\
+         [simulate]\nrecordings = 1\nduration_s = 240\nwarmup_s = 60\n[ingest]\nstore = \"{}\"\n\
+         [train]\nmodels = [\"dsa_dlc_no_ds\", \"gap_acceptance\"]\nsplit = \"random\"\n[train.dsa]\nepochs = 1\n\
+         [report]\ndir = \"{}\"\nbootstrap_resamples = 20\nfigures = false\nreference = \"dsa_dlc_no_ds\"\n\
+         [[arm]]\nname = \"paper\"\nseeds = [5, 6]\n\
+         [findings]\nleak_arm = \"paper\"\npaired_arm = \"paper\"\nmodel = \"dsa_dlc_no_ds\"\nablation = \"gap_acceptance\"\n\
+         [[world]]\nname = \"wander\"\n\
+         [[world]]\nname = \"still\"\nsimulate = {{ wander = {{ enabled = false }} }}\n",
+        p("sim"),
+        p("store"),
+        p("report")
+    );
+    let path = dir.join("worlds.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn an_experiment_in_two_worlds_runs_each_on_its_own_data_and_reports_the_findings_across_them() {
+    let d = tempfile::tempdir().unwrap();
+    let config = two_worlds(d.path());
+    let exp = Experiment::load(&config).unwrap();
+    let plan = dlc_experiment::plan(&exp);
+    assert!(plan[0].starts_with("world wander (the simulator's defaults)"), "{plan:?}");
+    assert!(plan.iter().any(|l| l.starts_with("world still (simulate.wander.enabled = false)")), "{plan:?}");
+    let opts = RunOptions { build: BuildInfo::default(), lock: LockPolicy::Fail };
+    let rec = Recorder::default();
+    let outcome = dlc_experiment::run(&config, &exp, &opts, &rec).unwrap();
+    assert_eq!(
+        *rec.stages.lock().unwrap(),
+        [
+            "simulate [wander]",
+            "ingest [wander]",
+            "arm wander/paper",
+            "report [wander]",
+            "simulate [still]",
+            "ingest [still]",
+            "arm still/paper",
+            "report [still]",
+        ]
+    );
+    let arms: Vec<&str> = outcome.reports.iter().filter_map(|r| r.arm.as_deref()).collect();
+    assert_eq!(arms, ["wander/paper", "still/paper"]);
+    // Each world simulated its own recordings: the wander changes the tracks, so their hashes differ.
+    let report = d.path().join("report");
+    let manifest = json(&report.join("manifest.json"));
+    let tracks =
+        |w: &str| manifest["inputs"][format!("{w}: recording 01")]["tracks"].as_str().unwrap().to_string();
+    assert_ne!(tracks("wander"), tracks("still"));
+    assert_eq!(manifest["worlds"][1]["store"], d.path().join("store/worlds/still").display().to_string());
+    for w in ["wander", "still"] {
+        let dir = report.join("worlds").join(w);
+        assert!(dir.join("report.md").is_file() && dir.join("arms/paper/report.md").is_file(), "{w}");
+        assert!(d.path().join("sim").join(w).join("01_tracks.csv").is_file(), "{w}");
+    }
+    // The findings table: one column per world, every row with a cell per world.
+    let cmp = json(&report.join("comparison.json"));
+    assert_eq!(cmp["findings"]["worlds"], serde_json::json!(["wander", "still"]));
+    for row in cmp["findings"]["rows"].as_array().unwrap() {
+        assert_eq!(row["cells"].as_array().unwrap().len(), 2, "{row}");
+    }
+    // The ablation has no seeds: its row says so instead of a number.
+    assert_eq!(cmp["findings"]["rows"][2]["cells"][0]["text"], "no seeds");
+    let md = std::fs::read_to_string(report.join("report.md")).unwrap();
+    assert!(md.contains("## Findings\n\n| finding | wander | still |"), "{md}");
+    // A second run finds every stage of both worlds current.
+    let again = Recorder::default();
+    dlc_experiment::run(&config, &exp, &opts, &again).unwrap();
+    assert!(again.trained.lock().unwrap().is_empty(), "nothing retrained");
+    assert_eq!(cmp, json(&report.join("comparison.json")), "the rerun's findings are the same");
+}
+
+// The worlds' resolution: overrides, folders, arms and points, and the refusals with their keys.
+
+const BASE: &str = "name = \"w\"\nseed = 3\n[data]\nsource = \"simulate\"\ndir = \"sim\"\n\
+    [simulate]\nrecordings = 1\n[ingest]\nstore = \"st\"\n\
+    [[arm]]\nname = \"a\"\n[[arm]]\nname = \"b\"\n\
+    [sweep]\nhorizons = [{ anchor = \"start\", offset_s = -1.0 }, { anchor = \"start\", offset_s = 0.0 }]\n";
+
+fn exp(extra: &str) -> Experiment {
+    toml::from_str(&format!("{BASE}{extra}")).unwrap()
+}
+
+fn messages(e: &Experiment) -> String {
+    e.worlds().err().unwrap().to_string()
+}
+
+/// The worlds of an experiment file with two arms and a two-point sweep.
+#[test]
+fn a_world_is_the_experiment_with_its_own_simulator_folders_arms_and_points() {
+    let e = exp("[[world]]\nname = \"calm\"\nsimulate = { wander = { enabled = false }, recordings = 2 }\n\
+         arms = [\"b\"]\nhorizons = [{ anchor = \"start\", offset_s = 0.0 }]\n\
+         [[world]]\nname = \"plain\"\n");
+    let w = e.worlds().unwrap();
+    assert_eq!(w.len(), 2);
+    let (calm, plain) = (&w[0], &w[1]);
+    let sim = calm.exp.simulate.as_ref().unwrap();
+    assert!(!sim.wander.enabled && sim.recordings == 2, "the overrides apply");
+    // Keys the world does not name keep the file's values, and the other world keeps the defaults.
+    assert_eq!(sim.duration_s, e.simulate.as_ref().unwrap().duration_s);
+    assert!(plain.exp.simulate.as_ref().unwrap().wander.enabled);
+    assert_eq!(calm.data_dir, Path::new("sim/calm"));
+    assert_eq!(calm.store, Path::new("st/worlds/calm"));
+    assert_eq!(calm.exp.report_dir(), Path::new("reports/w/worlds/calm"));
+    assert_eq!(calm.exp.arm.iter().map(|a| a.name.as_str()).collect::<Vec<_>>(), ["b"]);
+    assert_eq!(calm.exp.sweep.as_ref().unwrap().horizons.len(), 1);
+    assert_eq!(plain.exp.arm.len(), 2);
+    assert!(calm.exp.world.is_empty(), "a world has no worlds of its own");
+    assert_eq!(calm.description, "simulate.recordings = 2; simulate.wander.enabled = false");
+    assert_eq!(plain.description, "the simulator's defaults");
+    // Its arms' stores are under its own store.
+    assert!(calm.exp.arms().unwrap()[0].store.starts_with("st/worlds/calm/arms"));
+    assert_eq!(e.arm_store(Some("calm/b")).unwrap(), Path::new("st/worlds/calm/arms/b"));
+    assert!(e.arm_store(Some("b")).unwrap_err().to_string().contains("<world>/<arm>"));
+    assert!(e.arm_store(Some("stormy/b")).unwrap_err().to_string().contains("calm, plain"));
+}
+
+#[test]
+fn bad_worlds_are_refused_with_their_key() {
+    let m = messages(&exp("[[world]]\nname = \"x\"\narms = [\"c\"]\n"));
+    assert!(m.contains("world.x.arms: no [[arm]] is named \"c\" (arms: a, b)"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"x\"\nhorizons = [{ anchor = \"cross\", offset_s = -2.0 }]\n"));
+    assert!(m.contains("world.x.horizons: t_cross −2 s is not a point of [sweep]"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"x\"\nsimulate = { wander = { lateral_sd_m = 9.0 } }\n"));
+    assert!(m.contains("world.x.simulate"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"x\"\nsimulate = { nope = 1 }\n"));
+    assert!(m.contains("world.x.simulate") && m.contains("nope"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"x\"\n[[world]]\nname = \"x\"\n"));
+    assert!(m.contains("world.x.name: two worlds have this name"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"a/b\"\n"));
+    assert!(m.contains("world[0].name"), "{m}");
+    let m = messages(&exp("[[world]]\nname = \"x\"\narms = []\nhorizons = []\n"));
+    assert!(m.contains("world.x: runs no arm and no sweep point"), "{m}");
+    let mut highd = exp("[[world]]\nname = \"x\"\n");
+    highd.data.source = Source::Highd;
+    assert!(messages(&highd).contains("need data.source = \"simulate\""));
 }

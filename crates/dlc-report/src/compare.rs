@@ -115,6 +115,11 @@ pub struct ArmModel {
     /// (each arm's seeds resampled apart, the test cases together), or why it could not be computed; `None`
     /// without a reference arm, for the reference arm itself and for models without seeds in either arm.
     pub against_reference: Option<std::result::Result<Difference, String>>,
+    /// This model's means over seeds minus the reference model's (`[report] reference`, the same selection)
+    /// in the same arm, with 95 % intervals (each model's seeds resampled apart, the test cases together);
+    /// `None` for the reference model itself and for models without seeds.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub against_reference_model: Option<std::result::Result<Difference, String>>,
 }
 
 /// A difference of means over seeds from the reference arm's, with its intervals; the points are the
@@ -217,6 +222,9 @@ pub struct Comparison {
     /// The arm the other arms' means over seeds are compared with (`[report] reference_arm`): their
     /// differences from it, with intervals.
     pub reference_arm: Option<String>,
+    /// The findings table (`[findings]`), read in this comparison alone (a run in worlds has it above them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub findings: Option<crate::findings::Findings>,
 }
 
 /// The key of a case that survives a change of horizon: an LC case's event, or a keep window's track and
@@ -311,6 +319,7 @@ fn arm_model(m: &ModelResult, replicas: &[ReportData]) -> ArmModel {
         seeds,
         shared: None,
         against_reference: None,
+        against_reference_model: None,
     }
 }
 
@@ -321,6 +330,8 @@ pub struct ComparisonOptions {
     pub resamples: usize,
     /// The arm the others are compared with (its name; an error when no arm has it).
     pub reference_arm: Option<String>,
+    /// The model each arm's other models are compared with over seeds (e.g. `dsa_dlc`), when it has seeds.
+    pub reference_model: Option<String>,
 }
 
 /// One model's test predictions over an arm's seeds, aligned case by case with the first seed's rows.
@@ -388,7 +399,34 @@ impl SeedPredictions {
     }
 }
 
-/// The intervals over seeds of every model with replicas, and each one's difference from the reference arm's.
+/// `this − reference` over seeds on `this`'s cases, with its intervals; why not when the cases differ.
+fn seed_difference(
+    this: &SeedPredictions,
+    reference: &SeedPredictions,
+    reference_name: &str,
+    opts: &ComparisonOptions,
+    seed: u64,
+) -> Result<std::result::Result<Difference, String>> {
+    let Some(ref_preds) = this.reordered(reference) else {
+        return Ok(Err("the test cases differ".to_string()));
+    };
+    let ref_slices: Vec<&[u8]> = ref_preds.iter().map(Vec::as_slice).collect();
+    let ci = bootstrap_difference_over_seeds(&this.truth, &this.slices(), &ref_slices, opts.resamples, seed)
+        .map_err(|x| err("interval over seeds", x))?;
+    let (mine, theirs) = (this.means()?, reference.means()?);
+    let d = |k: usize| mine[k] - theirs[k];
+    Ok(Ok(Difference {
+        reference: reference_name.to_string(),
+        accuracy: d(0),
+        macro_f1: d(1),
+        balanced_accuracy: d(2),
+        lc_recall: d(3),
+        ci,
+    }))
+}
+
+/// The intervals over seeds of every model with replicas, each one's difference from the reference model
+/// in its arm, and from the same model in the reference arm.
 fn seed_intervals(
     arms: &[ArmInput],
     facts: &[StoreFacts],
@@ -417,6 +455,15 @@ fn seed_intervals(
         }
         aligned.push(by_model);
     }
+    if let Some(reference) = &opts.reference_model {
+        for (i, by_model) in aligned.iter().enumerate() {
+            for m in results[i].models.iter_mut().filter(|m| &m.name != reference) {
+                let Some(this) = by_model.get(&(m.name.clone(), m.selection.clone())) else { continue };
+                let Some(theirs) = by_model.get(&(reference.clone(), m.selection.clone())) else { continue };
+                m.against_reference_model = Some(seed_difference(this, theirs, reference, opts, seed)?);
+            }
+        }
+    }
     let Some(name) = &opts.reference_arm else { return Ok(()) };
     let Some(r) = arms.iter().position(|a| &a.name == name) else {
         return Err(err("reference arm", format!("no arm is named \"{name}\"")));
@@ -437,29 +484,9 @@ fn seed_intervals(
             m.against_reference = match (aligned[i].get(&key), aligned[r].get(&key)) {
                 (None, _) => not("this arm's seeds do not share their test cases"),
                 (_, None) => not("the reference arm's seeds do not share their test cases"),
-                (Some(this), Some(refp)) => match this.reordered(refp) {
-                    None => not("the two arms' test cases differ"),
-                    Some(ref_preds) => {
-                        let ref_slices: Vec<&[u8]> = ref_preds.iter().map(Vec::as_slice).collect();
-                        let ci = bootstrap_difference_over_seeds(
-                            &this.truth,
-                            &this.slices(),
-                            &ref_slices,
-                            opts.resamples,
-                            seed,
-                        )
-                        .map_err(e)?;
-                        let (mine, theirs) = (this.means()?, refp.means()?);
-                        let d = |k: usize| mine[k] - theirs[k];
-                        Some(Ok(Difference {
-                            reference: name.clone(),
-                            accuracy: d(0),
-                            macro_f1: d(1),
-                            balanced_accuracy: d(2),
-                            lc_recall: d(3),
-                            ci,
-                        }))
-                    }
+                (Some(this), Some(refp)) => match seed_difference(this, refp, name, opts, seed)? {
+                    Err(_) => not("the two arms' test cases differ"),
+                    Ok(d) => Some(Ok(d)),
                 },
             };
         }
@@ -546,6 +573,7 @@ pub fn build_comparison(
         quoted: paper_rows(),
         shared_cases,
         reference_arm: opts.reference_arm.clone(),
+        findings: None,
     })
 }
 

@@ -12,6 +12,8 @@
 //! - `figures` ([`FigureFiles`]): which figures a report has, drawn as PNG and SVG with plotters and an
 //!   embedded font;
 //! - `compare` ([`build_comparison`], [`write_comparison`]): the comparison of an experiment's arms;
+//! - `findings` ([`findings()`]): the findings table, one column per world;
+//! - `worlds` ([`write_worlds`]): the report of an experiment run in several worlds;
 //! - `case` ([`case_view`]) and [`case_figure`]: one case read from its store and drawn (`dlc show case`,
 //!   the reports' gallery).
 
@@ -21,9 +23,11 @@ mod compare;
 mod data;
 mod error;
 mod figures;
+mod findings;
 mod gallery;
 mod impact;
 mod render;
+mod worlds;
 
 use dlc_core::metrics;
 
@@ -41,5 +45,7 @@ pub use figures::{
     CasePanels, FigureFiles, PixelRect, TrajectoryExample, case_figure, case_figures, case_panels,
     confusion_heatmap, speed_change_histogram, training_curves, trajectory_example,
 };
+pub use findings::{FindingCell, FindingRow, Findings, FindingsSpec, findings};
 pub use impact::{FollowerObs, GroupImpact, ImpactCase, ImpactGroup, ImpactTable, SafetyImpact};
 pub use render::{latex, latex_escape, leak_latex, leak_markdown, leak_sentence, markdown};
+pub use worlds::{WORLDS_DIR, WorldReport, WorldSummary, WorldsSummary, write_worlds};

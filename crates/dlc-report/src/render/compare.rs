@@ -234,7 +234,7 @@ fn notes(c: &Comparison, simulated: bool) -> Vec<String> {
     n
 }
 
-fn md_table(out: &mut String, header: &[String], rows: &[Vec<String>]) {
+pub(super) fn md_table(out: &mut String, header: &[String], rows: &[Vec<String>]) {
     out.push_str(&format!("| {} |\n", header.join(" | ")));
     out.push_str(&format!("|{}|\n", vec!["---"; header.len()].join("|")));
     for r in rows {
@@ -253,6 +253,14 @@ pub fn comparison_markdown(c: &Comparison, figures: &[Figure], simulated: bool) 
     let mut out =
         format!("# Experiment report: {} — {} arms compared\n\n", f.text(&c.experiment), c.arms.len());
     out.push_str(&format!("Data: {}. Seed {}.\n\n", f.text(&c.data_source), c.seed));
+    if let Some(findings) = &c.findings {
+        out.push_str("## Findings\n\n");
+        md_table(
+            &mut out,
+            &["finding".to_string(), "this data".to_string()],
+            &super::worlds::finding_rows(f, findings),
+        );
+    }
     out.push_str("## Comparison (test split)\n\n");
     let selections = selection_notes(f, c);
     md_table(&mut out, &strings(&COMPARISON_HEADER), &comparison_rows(f, c, &selections));
@@ -368,7 +376,13 @@ pub fn comparison_markdown(c: &Comparison, figures: &[Figure], simulated: bool) 
     out
 }
 
-fn tex_table(out: &mut String, header: &[String], rows: &[Vec<String>], caption: &str, label: &str) {
+pub(super) fn tex_table(
+    out: &mut String,
+    header: &[String],
+    rows: &[Vec<String>],
+    caption: &str,
+    label: &str,
+) {
     let cols = "l".repeat(header.len());
     out.push_str(&format!(
         "\\begin{{table*}}[htbp]\n\\centering\n\\resizebox{{\\textwidth}}{{!}}{{%\n\\begin{{tabular}}{{{cols}}}\n\\toprule\n"
@@ -471,6 +485,7 @@ mod tests {
                 }),
                 shared: None,
                 against_reference: None,
+                against_reference_model: None,
             }],
             notes: Vec::new(),
             link: String::new(),
@@ -502,6 +517,7 @@ mod tests {
             quoted: Vec::new(),
             shared_cases: None,
             reference_arm: None,
+            findings: None,
         };
         let md = comparison_markdown(&c, &[], false);
         let table: Vec<&str> = md.lines().filter(|l| l.contains(" | paper | recording | ")).collect();
@@ -548,6 +564,7 @@ mod tests {
             quoted: Vec::new(),
             shared_cases: None,
             reference_arm: Some("b16".into()),
+            findings: None,
         };
         let lines = reference_lines(Format::Markdown, &c);
         assert_eq!(

@@ -29,12 +29,14 @@ mod compare;
 mod latex;
 mod leak;
 mod markdown;
+mod worlds;
 
 pub(crate) use compare::{comparison_latex, comparison_markdown};
 pub use latex::{latex, latex_escape};
 pub(crate) use leak::TOP as LEAK_TOP;
 pub use leak::{leak_latex, leak_markdown, leak_sentence};
 pub use markdown::markdown;
+pub(crate) use worlds::{findings_latex, worlds_markdown};
 
 /// The two output formats.
 #[derive(Clone, Copy, PartialEq, Eq)]
