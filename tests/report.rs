@@ -89,6 +89,10 @@ fn report_numbers_are_the_predictions_recomputed() {
     // The machine: its architecture and the SIMD features the matrix kernels choose between.
     assert_eq!(manifest["machine"]["arch"], std::env::consts::ARCH);
     assert!(manifest["machine"]["simd"].is_array(), "{}", manifest["machine"]);
+    // And the order the network's products sum in (the same on every machine with this kernel).
+    let products = &manifest["machine"]["products"];
+    assert_eq!(products["kernel"], dlc_dsa::product_kernel(), "{products}");
+    assert_eq!(products["depth_block"], dlc_dsa::DEPTH_BLOCK, "{products}");
     // The manifest's commit is the one the binary was built from, as `dlc --version` prints it with the
     // versions of the stack; in a git checkout it is the checkout's HEAD.
     let version = ok(&["--version"]);

@@ -13,8 +13,10 @@
 //! their backward steps (mask, scatter into zeros, scatter-add in index order) — is exact data movement or
 //! one f32 operation per element, done here in loops over the host buffers without the intermediate tensors
 //! and copies. So values and gradients equal the composed form's to the bit: the tests below check it for
-//! both branch shapes, on and off autodiff, and the pooling rule against burn-flex's own. No gradient flows
-//! to the unfolded input: it is data.
+//! both branch shapes, on and off autodiff, and the pooling rule against burn-flex's own. The one exception
+//! is by design: the kernel gradients' products sum in fixed depth blocks ([`crate::order`]), which equal
+//! the composed form's single products wherever gemm's own block is 512 (a 32 KiB 8-way L1d). No gradient
+//! flows to the unfolded input: it is data.
 
 use std::borrow::Cow;
 
@@ -32,6 +34,7 @@ use burn::tensor::{Tensor, TensorData};
 use rayon::prelude::*;
 
 use crate::fast::{self, CONV1_OUT, CONV1_POSITIONS, POOL1_CELLS};
+use crate::order;
 
 /// The branch's tensors: the unfolded input `[b·36, c·16]` and both kernels with their biases.
 #[derive(ExtensionType)]
@@ -341,7 +344,7 @@ impl Saved {
         let gb2 = Flex::float_reshape(unbroadcast(swapped, &[1, 1, out]), Shape::new([out]));
         let gz = tensor(gz, Shape::new([b, 4 * out]));
         let g_map = Flex::float_matmul(gz.clone(), Flex::float_transpose(self.m2));
-        let g_m2 = Flex::float_matmul(Flex::float_transpose(self.map), gz);
+        let g_m2 = order::at_b(self.map, gz);
         // The select's backward: the matrix's gradient added, entry by entry in order, into the kernel's.
         let offsets = fast::conv2_offsets_cached(out);
         let mut gw2 = vec![0.0f32; self.w2_shape.num_elements()];
@@ -364,8 +367,9 @@ impl Saved {
         });
         let g1 = tensor(g1, Shape::new([b * CONV1_POSITIONS, CONV1_OUT]));
         let gb1 = Flex::float_reshape(unbroadcast(g1.clone(), &[1, CONV1_OUT]), Shape::new([CONV1_OUT]));
-        // First product (the input takes no gradient), then back through the transpose and reshape.
-        let g_m1 = Flex::float_swap_dims(Flex::float_matmul(Flex::float_transpose(self.cols), g1), 1, 0);
+        // First product (the input takes no gradient; `b·36` deep, in fixed blocks: [`order`]), then back
+        // through the transpose and reshape.
+        let g_m1 = Flex::float_swap_dims(order::at_b(self.cols, g1), 1, 0);
         let gw1 = Flex::float_reshape(g_m1, self.w1_shape);
         [gw1, gb1, gw2, gb2]
     }
@@ -446,9 +450,20 @@ mod tests {
             let (reference, reference_grads) = run(composed);
             let case = format!("channels {channels}, out {out}, batch {b}, zeros {zeros}");
             assert_eq!(fused, reference, "{case}: features");
+            // The first kernel's gradient of the wide branch beyond one depth block runs in fixed blocks
+            // ([`order`]); the reference's single product sums in those only where gemm's own block is 512.
+            let blocked = channels * 16 > 64 && b * CONV1_POSITIONS > order::DEPTH_BLOCK;
             for (name, (f, r)) in
                 ["w1", "b1", "w2", "b2"].iter().zip(fused_grads.iter().zip(&reference_grads))
             {
+                if *name == "w1" && blocked && !order::gemm_blocks_as_fixed() {
+                    let close = f.iter().zip(r).all(|(&x, &y)| {
+                        let (x, y) = (f32::from_bits(x), f32::from_bits(y));
+                        (x - y).abs() <= 1e-4 * (1.0 + y.abs())
+                    });
+                    assert!(close, "{case}: gradient of {name} beyond rounding");
+                    continue;
+                }
                 assert_eq!(f, r, "{case}: gradient of {name}");
                 assert!(f.iter().any(|&v| v != 0), "{case}: gradient of {name} is all zero");
             }

@@ -4,8 +4,8 @@
 //!
 //! Layout after burn's `examples/guide`: `data` (standardisation and the batcher), `model` (the module and
 //! its seeded initialisation), `fast` (the convolutions as matrix products), `branch_op` (a branch as one
-//! autodiff operation), `training` (the loop, curves, selection), `adam` (the optimiser's update),
-//! `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
+//! autodiff operation), `order` (the products' summation order, the same on every CPU), `training` (the
+//! loop, curves, selection), `adam` (the optimiser's update), `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
 //! [`DsaConfig`], and for benchmarks [`Prepared`], [`DsaNet`], [`train`] and [`EvalSet`].
 //!
 //! A model directory holds `model.json` (kind, config, standardisation statistics, fit report with the
@@ -19,6 +19,7 @@ mod data;
 mod fast;
 mod inference;
 mod model;
+mod order;
 mod training;
 
 use std::path::Path;
@@ -36,6 +37,7 @@ pub use config::{ClassWeight, DsaConfig, Variant};
 pub use data::{Prepared, check_styles, fit_standardizer, std_width};
 pub use inference::{EvalSet, PREBUILT_MAX_CASES};
 pub use model::DsaNet;
+pub use order::{DEPTH_BLOCK, MAX_FIXED_BATCH, ProductOrder, product_kernel, product_order};
 pub use training::{Trained, train};
 
 /// Kind name of the full network (ablations: `dsa_dlc_no_ego_ds`, `dsa_dlc_no_surround_ds`, `dsa_dlc_no_ds`;

@@ -104,6 +104,9 @@ pub struct Machine {
     pub arch: &'static str,
     /// [`simd_features`].
     pub simd: Vec<&'static str>,
+    /// How the network's matrix products sum here: runs whose `products` agree (and whose training
+    /// batches are at most its `max_fixed_batch`) train to the same bits.
+    pub products: dlc_dsa::ProductOrder,
 }
 
 /// The wall time of one stage.
@@ -181,7 +184,11 @@ impl Manifest {
             experiment: exp.name.clone(),
             git_commit: build.git_commit.clone(),
             inputs,
-            machine: Machine { arch: std::env::consts::ARCH, simd: simd_features() },
+            machine: Machine {
+                arch: std::env::consts::ARCH,
+                simd: simd_features(),
+                products: dlc_dsa::product_order(),
+            },
             seed: exp.seed,
             store: store_dir.display().to_string(),
             store_generations,
