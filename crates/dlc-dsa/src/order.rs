@@ -139,8 +139,8 @@ mod tests {
     fn depth_blocks_are_gemms_balanced_split_with_512() {
         let split = |k| depth_blocks(k).collect::<Vec<_>>();
         assert_eq!(split(0), Vec::<Range<usize>>::new());
-        assert_eq!(split(144), [0..144]);
-        assert_eq!(split(512), [0..512]);
+        assert_eq!(split(144), vec![0..144]);
+        assert_eq!(split(512), vec![0..512]);
         assert_eq!(split(576), [0..288, 288..576]);
         assert_eq!(split(2304), [0..461, 461..922, 922..1383, 1383..1844, 1844..2304]);
         for k in [1, 511, 513, 1025, 9216, 10800] {
