@@ -1,7 +1,7 @@
 //! The facts every dlc crate shares, defined once at the bottom of the workspace. This crate depends on no
 //! heavy crate (no arrow, datafusion or burn), so every other crate can use it and start compiling early.
 //!
-//! Items live at the root, except five namespaces whose items are read with their module's name:
+//! Items live at the root, except six namespaces whose items are read with their module's name:
 //!
 //! - [`calibration`]: highD's published statistics (quoted, with their sources) and the calibration table that
 //!   puts a simulated data set's statistics beside them (`calibration::CalibrationTable`).
@@ -11,6 +11,7 @@
 //! - [`nan_null`]: serde helper writing non-finite floats as JSON `null`
 //!   (`#[serde(with = "dlc_core::nan_null")]`).
 //! - [`config_file`]: the one TOML loader (`config_file::load`, `config_file::load_section`).
+//! - [`peak_memory`]: this process's peak resident memory, reset between a run's stages (Linux).
 //!
 //! At the root:
 //!
@@ -32,6 +33,7 @@ pub mod config_file;
 mod hash;
 pub mod metrics;
 pub mod nan_null;
+pub mod peak_memory;
 mod protocol;
 mod rng;
 mod stats;
