@@ -314,7 +314,7 @@ fn burn_run(
         ..dlc_dsa::DsaConfig::default()
     };
     let start = Instant::now();
-    let trained = dlc_dsa::train(&cfg, prepared, None, None, &|_| {}).map_err(model_err)?;
+    let trained = dlc_dsa::train(&cfg, prepared, None, None, &()).map_err(model_err)?;
     let s = start.elapsed().as_secs_f64();
     let loss = trained.report.curves.last().map(|e| e.train_loss).unwrap_or(f64::NAN);
     Ok(((prepared.len() * epochs) as f64 / s.max(1e-9), loss))

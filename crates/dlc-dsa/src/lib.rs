@@ -4,8 +4,8 @@
 //!
 //! Layout after burn's `examples/guide`: `data` (standardisation and the batcher), `model` (the module and
 //! its seeded initialisation), `fast` (the convolutions as matrix products), `branch_op` (a branch as one
-//! autodiff operation), `training` (the loop, curves, selection), `adam` (the optimiser's update),
-//! `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
+//! autodiff operation), `training` (the loop, curves, selection), `work` (a fit's steps and scoring, for its
+//! ETA), `adam` (the optimiser's update), `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
 //! [`DsaConfig`], and for benchmarks [`Prepared`], [`DsaNet`], [`train`] and [`EvalSet`].
 //!
 //! A model directory holds `model.json` (kind, config, standardisation statistics, fit report with the
@@ -20,6 +20,7 @@ mod fast;
 mod inference;
 mod model;
 mod training;
+mod work;
 
 use std::path::Path;
 
@@ -27,8 +28,8 @@ use burn::module::Module;
 use burn::tensor::Device;
 use dlc_core::N_CLASSES;
 use dlc_models::{
-    EpochStats, FitData, FitReport, MODEL_JSON, Model, ModelError, ModelInput, Result, Standardizer,
-    read_f32_file, read_json, write_f32_file, write_json, write_model_dir,
+    EpochStats, FitData, FitProgress, FitReport, MODEL_JSON, Model, ModelError, ModelInput, Result,
+    Standardizer, read_f32_file, read_json, write_f32_file, write_json, write_model_dir,
 };
 use serde::{Deserialize, Serialize};
 
@@ -37,6 +38,7 @@ pub use data::{Prepared, check_styles, fit_standardizer, std_width};
 pub use inference::{EvalSet, PREBUILT_MAX_CASES};
 pub use model::DsaNet;
 pub use training::{Trained, train};
+pub use work::{FitWork, SCORED_PER_TRAINED_CASE};
 
 /// Kind name of the full network (ablations: `dsa_dlc_no_ego_ds`, `dsa_dlc_no_surround_ds`, `dsa_dlc_no_ds`;
 /// with the true styles: `dsa_dlc_oracle`).
@@ -117,6 +119,10 @@ impl Model for DsaModel {
     }
 
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport> {
+        self.fit_observed(data, &dlc_models::EpochsOnly(progress))
+    }
+
+    fn fit_observed(&mut self, data: FitData<'_>, progress: &dyn FitProgress) -> Result<FitReport> {
         dlc_models::config_ok(&self.config, "dsa")?;
         data.train.validate()?;
         for d in [data.valid, data.test].into_iter().flatten() {

@@ -10,12 +10,13 @@ use burn::optim::GradientsParams;
 use burn::tensor::Device;
 use dlc_core::metrics::Metrics;
 use dlc_core::{N_CLASSES, SplitMix64};
-use dlc_models::{EpochStats, FitReport, ModelError, Result, Selection, SelectionMetric};
+use dlc_models::{EpochStats, FitProgress, FitReport, ModelError, Result, Selection, SelectionMetric};
 
 use crate::adam::HostAdam;
 use crate::data::{Prepared, batch};
 use crate::inference::EvalSet;
 use crate::model::DsaNet;
+use crate::work::FitWork;
 use crate::{ClassWeight, DsaConfig};
 
 /// Batches assembled ahead of the step that trains on them.
@@ -90,12 +91,13 @@ pub struct Trained {
 }
 
 /// Trains a fresh network on `train`; `valid` drives `best_validation`, `test` drives `max_test_over_steps`.
+/// `progress` hears of each epoch and of the fit's work ([`FitWork`]): each step and each scoring.
 pub fn train(
     cfg: &DsaConfig,
     train: &Prepared,
     valid: Option<&Prepared>,
     test: Option<&Prepared>,
-    progress: &dyn Fn(EpochStats),
+    progress: &dyn FitProgress,
 ) -> Result<Trained> {
     dlc_models::config_ok(cfg, "dsa")?;
     if train.is_empty() {
@@ -148,6 +150,13 @@ pub fn train(
         (_, t) => t,
     }
     .map(|t| EvalSet::new(&net, t, cfg.predict_batch, &eval_device));
+    let work = FitWork {
+        valid_cases: valid_set.as_ref().map_or(0, |v| v.len() as u64),
+        test_cases: test_set.as_ref().map_or(0, |t| t.len() as u64),
+        eval_every_steps: cfg.eval_every_steps as u64,
+        ..FitWork::new(train.len(), cfg.batch_size, cfg.epochs)
+    };
+    progress.planned(work.total());
     let mut curves = Vec::with_capacity(cfg.epochs);
     let mut best: Option<(f64, DsaNet, usize, Option<usize>)> = None;
     let mut shadow: Option<(f64, DsaNet, usize, Option<usize>)> = None;
@@ -194,10 +203,12 @@ pub fn train(
                 batches += 1;
                 net = opt.step(cfg.learning_rate, net, grads)?;
                 step += 1;
+                progress.advance(1);
                 if let Some(t) = &test_set
                     && step.is_multiple_of(cfg.eval_every_steps)
                 {
                     let acc = timed(&mut scoring, || t.accuracy(&net.valid()))?;
+                    progress.advance(work.scoring_units(t.len() as u64));
                     // Under the authors' selection the test split picks the model; otherwise it only
                     // tracks the companion.
                     let kept = if selection == Selection::MaxTestOverSteps { &mut best } else { &mut shadow };
@@ -209,7 +220,11 @@ pub fn train(
             Ok(net)
         })?;
         let valid_metrics = match &valid_set {
-            Some(v) => Some(timed(&mut scoring, || v.metrics(&net.valid()))?),
+            Some(v) => {
+                let m = timed(&mut scoring, || v.metrics(&net.valid()))?;
+                progress.advance(work.scoring_units(v.len() as u64));
+                Some(m)
+            }
             None => None,
         };
         let valid_accuracy = valid_metrics.as_ref().map(|m| m.accuracy);
@@ -232,7 +247,7 @@ pub fn train(
             scoring_seconds: scoring.as_secs_f64(),
         };
         curves.push(stats.clone());
-        progress(stats);
+        progress.epoch(stats);
     }
     let selected_by = match (selection, best_valid.best()) {
         (Selection::BestValidation, Some(score)) => Some((metric, score)),

@@ -1,6 +1,6 @@
 #![allow(clippy::unwrap_used)]
 //! Integration tests of the DSA-DLC network: learning, shapes, parameter counts, ablations, seeding,
-//! save/load and selection labels.
+//! save/load, selection labels and the work a fit reports for its ETA.
 
 use std::cell::RefCell;
 
@@ -255,4 +255,70 @@ fn the_oracle_reads_the_wider_factor_vector_and_is_refused_without_styles() {
     let mut full = DsaModel::new(cfg(Variant::Full, 1, 3));
     full.fit(FitData::train(&plain), &|_| {}).unwrap();
     assert_eq!(full.predict_proba(&plain).unwrap(), full.predict_proba(&data).unwrap());
+}
+
+/// Records a fit's planned work and what it reports done, in order.
+#[derive(Default)]
+struct Work {
+    planned: RefCell<Vec<u64>>,
+    /// (units advanced so far, epochs finished so far) at every call.
+    events: RefCell<Vec<(u64, usize)>>,
+}
+
+impl FitProgress for Work {
+    fn epoch(&self, _stats: EpochStats) {
+        let mut ev = self.events.borrow_mut();
+        let (done, epochs) = ev.last().copied().unwrap_or((0, 0));
+        ev.push((done, epochs + 1));
+    }
+    fn planned(&self, units: u64) {
+        assert!(self.events.borrow().is_empty(), "planned after work was reported");
+        self.planned.borrow_mut().push(units);
+    }
+    fn advance(&self, units: u64) {
+        let mut ev = self.events.borrow_mut();
+        let (done, epochs) = ev.last().copied().unwrap_or((0, 0));
+        ev.push((done + units, epochs));
+    }
+}
+
+#[test]
+fn a_fit_advances_exactly_the_work_it_planned_steps_and_scoring_included() {
+    let data = lane_change_problem(200, 2, 12);
+    let (train, rest) =
+        (data.select(&(0..150).collect::<Vec<_>>()), data.select(&(150..200).collect::<Vec<_>>()));
+    let c = DsaConfig {
+        batch_size: 16,
+        eval_every_steps: 4,
+        also_max_test_over_steps: true,
+        ..cfg(Variant::NoDs, 3, 4)
+    };
+    let work = Work::default();
+    DsaModel::new(c.clone())
+        .fit_observed(FitData { train: &train, valid: Some(&rest), test: Some(&rest) }, &work)
+        .unwrap();
+    // 150 cases at batch 16: 10 steps an epoch, 30 in all; the test split scored at steps 4, 8, …, 28.
+    let expect = dlc_dsa::FitWork {
+        valid_cases: 50,
+        test_cases: 50,
+        eval_every_steps: 4,
+        ..dlc_dsa::FitWork::new(150, 16, 3)
+    };
+    assert_eq!((expect.steps(), expect.test_scorings()), (30, 7));
+    let units = expect.scoring_units(50);
+    assert!(units > 0, "scoring counts");
+    assert_eq!(expect.total(), 30 + 3 * units + 7 * units);
+    assert_eq!(*work.planned.borrow(), vec![expect.total()]);
+    let events = work.events.borrow();
+    assert_eq!(events.last().copied(), Some((expect.total(), 3)), "everything planned is done, no more");
+    // Each epoch ends once its steps, its test scorings and its validation are counted.
+    let at_epochs: Vec<u64> = events.windows(2).filter(|w| w[1].1 > w[0].1).map(|w| w[1].0).collect();
+    let after = |epoch: u64| 10 * epoch + epoch * units + (10 * epoch / 4) * units;
+    assert_eq!(at_epochs, vec![after(1), after(2), after(3)]);
+    // The per-epoch callback of `fit` still sees every epoch.
+    let seen = RefCell::new(0);
+    DsaModel::new(c)
+        .fit(FitData { train: &train, valid: Some(&rest), test: Some(&rest) }, &|_| *seen.borrow_mut() += 1)
+        .unwrap();
+    assert_eq!(*seen.borrow(), 3);
 }

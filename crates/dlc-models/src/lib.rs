@@ -7,7 +7,8 @@
 //! - Splits: `random` / `recording` / `vehicle` splits ([`split()`], [`split_indices`] for the validation
 //!   split carved from training data) and [`oversample_lc`] (training side only).
 //! - The [`Model`] trait, [`FitData`], [`EpochStats`], [`FitReport`], [`Selection`] (including the
-//!   authors' `max_test_over_steps`, always labelled), the atomic model-directory writer.
+//!   authors' `max_test_over_steps`, always labelled), the atomic model-directory writer; [`FitProgress`],
+//!   what a fit reports as it goes.
 //! - Baselines: [`LogisticModel`] (linfa multinomial logistic regression), [`ForestModel`] (smartcore random
 //!   forest), [`GapModel`] (gap acceptance, Ahmed 1996), [`MobilModel`] (MOBIL with IDM); each reconstructs the
 //!   neighbours' speeds and distances it needs from the factors ([`SceneConfig`]).
@@ -22,6 +23,7 @@
 //! loads every model by name.
 
 mod error;
+mod fit_progress;
 mod forest;
 mod gap;
 mod input;
@@ -36,6 +38,7 @@ mod summary;
 mod synthetic;
 
 pub use error::{ModelError, Result};
+pub use fit_progress::{EpochsOnly, FitProgress};
 pub use forest::{ForestConfig, ForestModel};
 pub use gap::{CriticalGap, GapConfig, GapModel, GapParams};
 pub use input::{DopLayout, FLAT_LEN, ModelInput, Standardizer, accuracy, argmax3, recall_per_class};

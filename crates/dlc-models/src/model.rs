@@ -212,6 +212,12 @@ pub trait Model: Send {
     /// Fits on `data.train`; standardisation statistics come from `data.train` only.
     fn fit(&mut self, data: FitData<'_>, progress: &dyn Fn(EpochStats)) -> Result<FitReport>;
 
+    /// [`Model::fit`], reporting its work as it goes to `progress`: models that know their whole work in
+    /// advance override it to plan and advance it; by default only the epochs are reported.
+    fn fit_observed(&mut self, data: FitData<'_>, progress: &dyn crate::FitProgress) -> Result<FitReport> {
+        self.fit(data, &|e| progress.epoch(e))
+    }
+
     /// Class probabilities `[p_keep, p_left, p_right]` per case.
     fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>>;
 

@@ -36,6 +36,10 @@ pub trait Progress: Sync {
     fn model_started(&self, _name: &str, _epochs: Option<usize>) {}
     /// One epoch of `name` finished.
     fn epoch(&self, _name: &str, _stats: &EpochStats) {}
+    /// The fit of `name` plans `units` of work in all (steps and scoring; DSA-DLC), before any advance.
+    fn planned(&self, _name: &str, _units: u64) {}
+    /// `units` more of the planned work of `name` are done.
+    fn advance(&self, _name: &str, _units: u64) {}
     /// `name` finished fitting (or predicting, when evaluating).
     fn model_finished(&self, _name: &str) {}
 }
@@ -274,6 +278,24 @@ fn fit_times(r: &FitReport) -> (f64, f64) {
     (r.seconds, r.curves.iter().map(|e| e.scoring_seconds).sum())
 }
 
+/// One model's [`dlc_models::FitProgress`] as the run's [`Progress`].
+struct Named<'a> {
+    name: &'a str,
+    progress: &'a dyn Progress,
+}
+
+impl dlc_models::FitProgress for Named<'_> {
+    fn epoch(&self, stats: EpochStats) {
+        self.progress.epoch(self.name, &stats);
+    }
+    fn planned(&self, units: u64) {
+        self.progress.planned(self.name, units);
+    }
+    fn advance(&self, units: u64) {
+        self.progress.advance(self.name, units);
+    }
+}
+
 /// Fits model `name` and predicts the test side with it (and with its `max_test_over_steps` companion, if
 /// it keeps one).
 fn fit_one(name: &str, cfg: &TrainConfig, data: FitData<'_>, progress: &dyn Progress) -> Result<Vec<Fitted>> {
@@ -281,7 +303,7 @@ fn fit_one(name: &str, cfg: &TrainConfig, data: FitData<'_>, progress: &dyn Prog
         .ok_or_else(|| TrainError::Data(format!("unknown model \"{name}\" (train.models)")))?;
     let mut model = (entry.build)(cfg);
     progress.model_started(name, name.starts_with("dsa").then_some(cfg.dsa.epochs));
-    let report = model.fit(data, &|e| progress.epoch(name, &e));
+    let report = model.fit_observed(data, &Named { name, progress });
     progress.model_finished(name);
     let report = report.map_err(|e| TrainError::from(e).in_model(name))?;
     let test = data.test.ok_or_else(|| TrainError::Data("no test side".into()))?;

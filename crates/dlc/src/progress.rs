@@ -40,23 +40,31 @@ impl Drop for StageBar {
     }
 }
 
+/// The bar of one fitting model: by epochs, or by its planned work (steps and scoring) once it plans it.
+struct FitBar {
+    name: String,
+    bar: ProgressBar,
+    epochs: Option<usize>,
+    by_work: bool,
+}
+
 /// One display: for `dlc run`, an overall "stage k/n" bar with each stage's bars beneath it; while models
-/// fit, one epoch bar per iterative model (several at once, as they fit side by side) and the split on
-/// stderr. Messages print above the bars (on stdout when quiet, so output stays the same); `--explain`
+/// fit, one bar per iterative model (several at once, as they fit side by side) over all its steps and
+/// scoring, with the ETA of the whole fit, and the split on stderr. Messages print above the bars (on stdout when quiet, so output stays the same); `--explain`
 /// lines only when asked for.
 pub struct Bars {
     multi: MultiProgress,
     overall: Option<ProgressBar>,
     quiet: bool,
     explain: bool,
-    epochs: std::sync::Mutex<Vec<(String, ProgressBar)>>,
+    fits: std::sync::Mutex<Vec<FitBar>>,
 }
 
 impl Bars {
     /// Bars without a stage bar (the single-stage commands).
     pub fn new(quiet: bool) -> Self {
         let multi = MultiProgress::with_draw_target(target(quiet));
-        Self { multi, overall: None, quiet, explain: false, epochs: Default::default() }
+        Self { multi, overall: None, quiet, explain: false, fits: Default::default() }
     }
 
     /// A run of `stages` stages, printing explain lines when `explain`.
@@ -70,6 +78,15 @@ impl Bars {
         bars.overall = Some(overall);
         bars.explain = explain;
         bars
+    }
+
+    /// Runs `f` on the bar of the fitting model `name`, if it has one.
+    fn with_fit(&self, name: &str, f: impl FnOnce(&mut FitBar)) {
+        if let Ok(mut fits) = self.fits.lock()
+            && let Some(fit) = fits.iter_mut().find(|b| b.name == name)
+        {
+            f(fit);
+        }
     }
 
     fn println(&self, line: &str) {
@@ -137,33 +154,51 @@ impl dlc_train::Progress for Bars {
 
     fn model_started(&self, name: &str, epochs: Option<usize>) {
         // Only iterative models get a visible bar; `MultiProgress::add` would give a hidden bar its own target.
-        let pb = match epochs {
+        let bar = match epochs {
             Some(n) if !self.quiet => self.multi.add(bar(n as u64, Units::Items, false, name)),
             _ => ProgressBar::hidden(),
         };
-        if let Ok(mut bars) = self.epochs.lock() {
-            bars.push((name.to_string(), pb));
+        if let Ok(mut fits) = self.fits.lock() {
+            fits.push(FitBar { name: name.to_string(), bar, epochs, by_work: false });
         }
+    }
+
+    fn planned(&self, name: &str, units: u64) {
+        self.with_fit(name, |f| {
+            f.by_work = true;
+            f.bar.set_style(
+                ProgressStyle::with_template("{msg} [{bar:40}] {percent:>3}% eta {eta}")
+                    .unwrap_or_else(|_| ProgressStyle::default_bar())
+                    .progress_chars("=> "),
+            );
+            f.bar.reset();
+            f.bar.set_length(units);
+            f.bar.set_message(format!("{name} epoch 1/{}", f.epochs.unwrap_or(1)));
+        });
+    }
+
+    fn advance(&self, name: &str, units: u64) {
+        self.with_fit(name, |f| f.bar.inc(units));
     }
 
     fn epoch(&self, name: &str, e: &dlc_models::EpochStats) {
-        if let Ok(bars) = self.epochs.lock()
-            && let Some((_, pb)) = bars.iter().find(|(n, _)| n == name)
-        {
-            pb.set_position(e.epoch as u64);
-            pb.set_message(format!(
-                "{name} loss {:.4} valid acc {:.3}",
-                e.train_loss,
-                e.valid_accuracy.unwrap_or(f64::NAN)
-            ));
-        }
+        self.with_fit(name, |f| {
+            let scores =
+                format!("loss {:.4} valid acc {:.3}", e.train_loss, e.valid_accuracy.unwrap_or(f64::NAN));
+            if f.by_work {
+                f.bar.set_message(format!("{name} epoch {}/{} done: {scores}", e.epoch, e.epochs));
+            } else {
+                f.bar.set_position(e.epoch as u64);
+                f.bar.set_message(format!("{name} {scores}"));
+            }
+        });
     }
 
     fn model_finished(&self, name: &str) {
-        if let Ok(mut bars) = self.epochs.lock()
-            && let Some(i) = bars.iter().position(|(n, _)| n == name)
+        if let Ok(mut fits) = self.fits.lock()
+            && let Some(i) = fits.iter().position(|f| f.name == name)
         {
-            bars.remove(i).1.finish_and_clear();
+            fits.remove(i).bar.finish_and_clear();
         }
     }
 }
