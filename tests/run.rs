@@ -17,13 +17,51 @@ pub fn experiment(dir: &std::path::Path, protocol: &str) -> String {
     )
 }
 
+/// Runs `dlc args…` without `--quiet` (stderr is no terminal, so no bars are drawn), asserting success.
+fn loud(args: &[&str]) -> String {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dlc")).args(args).output().expect("run dlc");
+    assert!(out.status.success(), "dlc {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8(out.stdout).expect("utf8")
+}
+
+/// Asserts that `out` ends with the stage table: a header, then one line per stage of `stages` in order,
+/// each with its wall time, a throughput (`–` for the report and the total) and its peak memory.
+fn stage_lines(out: &str, stages: &[&str]) {
+    let lines: Vec<&str> = out.lines().collect();
+    let table = &lines[lines.len() - stages.len() - 1..];
+    assert!(table[0].starts_with("stage ") && table[0].ends_with("peak memory"), "{out}");
+    for (line, stage) in table[1..].iter().zip(stages) {
+        let rest = line.strip_prefix(stage).unwrap_or_else(|| panic!("{stage}: {line}"));
+        assert!(rest.starts_with(' ') && rest.contains(" s "), "{line}");
+        let counted = !matches!(*stage, "report (metrics)" | "total");
+        assert_eq!(rest.contains("/s "), counted, "{line}");
+        let peak = rest.rsplit("peak ").next().unwrap_or_default();
+        let on_linux = peak.ends_with(" MB") || peak.ends_with(" GB");
+        assert!(if cfg!(target_os = "linux") { on_linux } else { peak == "n/a" }, "{line}");
+    }
+}
+
 #[test]
 fn reruns_skip_unchanged_stages() {
     let d = tempfile::tempdir().unwrap();
     let exp = d.path().join("tiny.toml");
     std::fs::write(&exp, experiment(d.path(), "paper")).unwrap();
-    let first = ok(&["run", s(&exp)]);
+    let first = loud(&["run", s(&exp)]);
     assert!(first.contains("simulated 1 recordings") && first.contains("1 ingested"), "{first}");
+    stage_lines(&first, &["simulate", "ingest", "label", "features", "train", "report (metrics)", "total"]);
+    // The manifest records the same figures beside each stage's wall time.
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(d.path().join("report/manifest.json")).unwrap()).unwrap();
+    let timings = manifest["timings_s"].as_array().unwrap();
+    let of = |stage: &str| timings.iter().find(|t| t["stage"] == stage).unwrap();
+    assert_eq!(of("ingest")["work"]["unit"], "rows");
+    assert_eq!(of("features")["work"]["unit"], "cases");
+    assert!(of("train")["per_second"].as_f64().unwrap() > 0.0, "{}", of("train"));
+    if cfg!(target_os = "linux") {
+        let peak = |t: &serde_json::Value| t["peak_rss_bytes"].as_u64().unwrap();
+        let highest = timings.iter().filter(|t| t["stage"] != "total").map(peak).max().unwrap();
+        assert_eq!(peak(of("total")), highest, "{timings:?}");
+    }
     // Every case has its features: same count, 448 DOP values each.
     let store = d.path().join("store");
     let q = "SELECT (SELECT COUNT(*) FROM cases) AS cases, COUNT(*) AS features, MIN(array_length(dop)) AS dop_min, \
@@ -34,8 +72,10 @@ fn reruns_skip_unchanged_stages() {
     // Train three quick models on those features; predictions are probabilities for every test case.
     let tcfg = d.path().join("train.toml");
     std::fs::write(&tcfg, "[train]\nmodels = [\"dsa_dlc_no_ds\", \"gap_acceptance\", \"mobil\"]\nsplit = \"random\"\n[train.dsa]\nepochs = 1\n").unwrap();
-    let out = ok(&["train", "--store", s(&store), "--config", s(&tcfg)]);
+    let out = loud(&["train", "--store", s(&store), "--config", s(&tcfg)]);
     assert!(out.contains("dsa_dlc_no_ds") && out.contains("best validation macro-F1"), "{out}");
+    let last = out.lines().last().unwrap_or_default();
+    assert!(last.starts_with("train ") && last.contains(" cases/s ") && last.contains("peak "), "{out}");
     let q = "SELECT model, COUNT(*) AS n, MAX(ABS(p_keep + p_left + p_right - 1.0)) AS err FROM predictions GROUP BY model ORDER BY model";
     let rows = crate::util::csv_rows(&ok(&["sql", "--store", s(&store), "--format", "csv", q]));
     assert_eq!(rows.len(), 3, "{rows:?}");
@@ -50,6 +90,7 @@ fn reruns_skip_unchanged_stages() {
     );
     let again = ok(&["run", s(&exp)]);
     assert!(again.contains("train: unchanged"), "{again}");
+    assert!(!again.contains("peak memory"), "--quiet leaves the stage lines out: {again}");
     // A changed [train] section retrains without relabelling.
     std::fs::write(&exp, experiment(d.path(), "paper").replace("epochs = 1", "epochs = 2")).unwrap();
     let retrain = ok(&["run", s(&exp)]);

@@ -6,6 +6,8 @@
 //! - [`plan`] and [`run`] (`runner`): every stage in order, skipping what its lineage shows is current, each
 //!   arm's report and the comparison of the arms; an experiment without arms runs as its one arm;
 //! - [`stages`]: each stage on its own, counting its work (the single-stage commands run them too);
+//! - [`StageMeter`] (`stage_stats`): each stage's wall time, rows or cases per second and peak memory, and
+//!   the [`StageTable`] a run ends with;
 //! - [`Observer`] (`observer`): progress, messages and `--explain` lines ([`NoObserver`] reports nothing);
 //! - [`Manifest`] (`manifest`): the report's `manifest.json`, with the [`BuildInfo`] the caller passes in;
 //! - [`simulation_freshness`] (`simulation`): whether a folder holds the simulation a config asks for;
@@ -20,6 +22,7 @@ mod manifest;
 mod observer;
 mod runner;
 mod simulation;
+mod stage_stats;
 pub mod stages;
 mod store_report;
 
@@ -31,4 +34,5 @@ pub use manifest::{BuildInfo, Machine, Manifest, RECORDED_CRATES, StageTiming, s
 pub use observer::{Counter, NoObserver, Observer, Units};
 pub use runner::{RunOptions, RunOutcome, WrittenReport, plan, run};
 pub use simulation::{SimulationFreshness, simulation_freshness};
+pub use stage_stats::{StageMeter, StageTable, StageWork, Work, WorkUnit};
 pub use store_report::{StoreReport, features_protocol, report_store};

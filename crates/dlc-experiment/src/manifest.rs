@@ -1,7 +1,7 @@
 //! The report's `manifest.json`: what produced it — the experiment config (as run, seeds applied, and the
 //! file's hash), the seed, the content hashes of every input recording, the store generations, the versions
 //! of dlc and of the crates that compute, the git commit of the build, the machine's architecture and SIMD
-//! features, the threads and the wall time of each stage; for an experiment with arms, the resolved arms.
+//! features, the threads and the wall time, throughput and peak memory of each stage; for an experiment with arms, the resolved arms.
 //! What only the binary knows (its commit, the Cargo.lock it was built with) comes in as [`BuildInfo`].
 
 use std::collections::BTreeMap;
@@ -106,13 +106,20 @@ pub struct Machine {
     pub simd: Vec<&'static str>,
 }
 
-/// The wall time of one stage.
+/// The wall time of one stage, with its throughput and peak memory ([`crate::StageMeter`]).
 #[derive(Debug, Clone, Serialize)]
 pub struct StageTiming {
     /// Stage name (`label [paper]`, `report (metrics)`, `total`, ...).
     pub stage: String,
     /// Wall seconds.
     pub seconds: f64,
+    /// The rows or cases it processed (null when it has no such count or left its inputs as they were).
+    pub work: Option<crate::Work>,
+    /// Those per wall second.
+    pub per_second: Option<f64>,
+    /// Its peak resident memory in bytes (Linux's `VmHWM`, reset at the stage's start; null where the
+    /// kernel gives or allows neither; for `total` the highest stage's).
+    pub peak_rss_bytes: Option<u64>,
 }
 
 /// `manifest.json`.

@@ -14,6 +14,7 @@ use crate::lock::{LockPolicy, lock_store, remove_created_store};
 use crate::manifest::{BuildInfo, Manifest, StageTiming};
 use crate::observer::Observer;
 use crate::simulation::simulation_freshness;
+use crate::stage_stats::{StageMeter, StageWork};
 use crate::{Arm, ArmKind, Experiment, ExperimentError, Result, Source, arms, stages};
 
 /// What only the caller knows: the build, and what to do when a store is locked by another process.
@@ -72,6 +73,8 @@ pub struct RunOutcome {
     pub report_dir: PathBuf,
     /// Every report written, in the plan's order.
     pub reports: Vec<WrittenReport>,
+    /// Each stage run: wall time, throughput and peak memory (as in the manifest).
+    pub stages: Vec<StageTiming>,
 }
 
 /// The numbered plan of `exp`: one line per stage, in the order [`run`] runs them.
@@ -154,11 +157,11 @@ fn stage_name(stage: &str, arm: Option<&str>) -> String {
 }
 
 impl Run<'_> {
-    /// Runs `f` as the step `stage`, recording its wall time.
-    fn time<T>(&mut self, stage: &str, f: impl FnOnce(&Self) -> Result<T>) -> Result<T> {
-        let t0 = Instant::now();
+    /// Runs `f` as the step `stage`, recording its wall time, throughput and peak memory.
+    fn time<T: StageWork>(&mut self, stage: &str, f: impl FnOnce(&Self) -> Result<T>) -> Result<T> {
+        let meter = StageMeter::start();
         let out = f(self)?;
-        self.timings.push(StageTiming { stage: stage.to_string(), seconds: t0.elapsed().as_secs_f64() });
+        self.timings.push(meter.finish(stage, out.work()));
         Ok(out)
     }
 
@@ -193,7 +196,7 @@ impl Run<'_> {
 
         self.start("report");
         self.obs.explain("report", "always rebuilt from the stores (metrics, tables, figures)");
-        let t_report = Instant::now();
+        let t_report = StageMeter::start();
         let mut built = Vec::with_capacity(arms.len());
         for arm in &arms {
             built.push(self.build_reports(arm, arm_name(arm).as_deref())?);
@@ -209,11 +212,8 @@ impl Run<'_> {
         } else {
             None
         };
-        self.timings.push(StageTiming {
-            stage: "report (metrics)".into(),
-            seconds: t_report.elapsed().as_secs_f64(),
-        });
-        self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+        self.timings.push(t_report.finish("report (metrics)", None));
+        self.timings.push(StageTiming::total(&self.timings, t_all.elapsed().as_secs_f64()));
 
         let out = exp.report_dir();
         let mut manifest = self.manifest(&exp.ingest.store)?;
@@ -262,7 +262,7 @@ impl Run<'_> {
         };
         self.finish_stage();
         self.obs.finished();
-        Ok(RunOutcome { report_dir: out, reports })
+        Ok(RunOutcome { report_dir: out, reports, stages: self.timings })
     }
 
     /// Moves on to the stage `stage` of the plan (the previous one is finished).
@@ -307,8 +307,9 @@ impl Run<'_> {
                 summary.total.vehicles,
                 summary.total.lane_changes
             ));
-            Ok(())
+            Ok(summary)
         })
+        .map(drop)
     }
 
     fn ingest(&mut self) -> Result<()> {

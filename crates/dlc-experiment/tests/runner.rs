@@ -1,5 +1,5 @@
 //! The experiment runner as a library: a two-arm experiment planned, run, reported and rerun without the
-//! binary; the manifest's build facts; the simulation stamp's decisions.
+//! binary; the manifest's build facts; the simulation stamp's decisions; the stage lines and records.
 
 #![allow(clippy::unwrap_used)]
 
@@ -7,7 +7,8 @@ use std::path::Path;
 use std::sync::Mutex;
 
 use dlc_experiment::{
-    BuildInfo, Experiment, LockPolicy, NoObserver, Observer, RunOptions, SimulationFreshness,
+    BuildInfo, Experiment, LockPolicy, NoObserver, Observer, RunOptions, SimulationFreshness, StageMeter,
+    StageTiming, Work, WorkUnit,
 };
 
 /// Two arms over one short simulated recording: the paper's protocol with a second DSA seed, the authors'.
@@ -184,4 +185,55 @@ fn simd_features_agree_with_proc_cpuinfo() {
             }
         }
     }
+}
+
+/// A stage record as the meter makes it, with a chosen peak.
+fn timing(stage: &str, seconds: f64, work: Option<Work>, peak: Option<u64>) -> StageTiming {
+    StageTiming {
+        stage: stage.into(),
+        seconds,
+        per_second: work.map(|w| w.count as f64 / seconds),
+        work,
+        peak_rss_bytes: peak,
+    }
+}
+
+#[test]
+fn a_line_names_the_wall_the_rate_and_the_peak_or_says_it_lacks_them() {
+    let rows = Some(Work { count: 43_200_000, unit: WorkUnit::Rows });
+    let line = timing("ingest", 25.6, rows, Some(1300 << 20)).to_string();
+    assert!(line.starts_with("ingest "), "{line}");
+    assert!(line.contains(" 25.6 s "), "{line}");
+    assert!(line.contains("1.69 M rows/s"), "{line}");
+    assert!(line.ends_with("peak 1.27 GB"), "{line}");
+    let cases = Some(Work { count: 706_086, unit: WorkUnit::Cases });
+    assert!(timing("features", 14.2, cases, Some(412 << 20)).to_string().contains("49.7 k cases/s"));
+    let bare = timing("report (metrics)", 2.0, None, None).to_string();
+    assert!(bare.contains(" – ") && bare.ends_with("peak n/a"), "{bare}");
+}
+
+#[test]
+fn the_total_peaks_at_the_highest_stage_and_a_meter_measures_its_stage() {
+    let stages =
+        [timing("a", 1.0, None, Some(5)), timing("b", 1.0, None, None), timing("c", 1.0, None, Some(9))];
+    let t = StageTiming::total(&stages, 3.0);
+    assert_eq!((t.stage.as_str(), t.peak_rss_bytes, t.work), ("total", Some(9), None));
+    assert_eq!(StageTiming::total(&stages[1..2], 1.0).peak_rss_bytes, None);
+    let meter = StageMeter::start();
+    let s = meter.finish("x", Some(Work { count: 10, unit: WorkUnit::Cases }));
+    assert!(s.seconds >= 0.0 && s.per_second.is_some_and(|r| r > 0.0));
+    #[cfg(target_os = "linux")]
+    assert!(s.peak_rss_bytes.is_some_and(|b| b > 0), "Linux gives the peak");
+}
+
+#[test]
+fn the_manifest_record_holds_the_count_the_rate_and_the_peak() {
+    let rec = timing("train", 2.0, Some(Work { count: 100, unit: WorkUnit::Cases }), Some(1 << 20));
+    let json = serde_json::to_value(&rec).unwrap_or_default();
+    assert_eq!(json["work"]["count"], 100);
+    assert_eq!(json["work"]["unit"], "cases");
+    assert_eq!(json["per_second"], 50.0);
+    assert_eq!(json["peak_rss_bytes"], 1 << 20);
+    let bare = serde_json::to_value(timing("total", 2.0, None, None)).unwrap_or_default();
+    assert!(bare["peak_rss_bytes"].is_null() && bare["work"].is_null(), "{bare}");
 }

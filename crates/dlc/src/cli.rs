@@ -8,7 +8,7 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 #[derive(Debug, Parser)]
 #[command(name = "dlc", version = crate::commands::version_text(), about, long_about = LONG_ABOUT)]
 pub struct Cli {
-    /// No progress bars.
+    /// No progress bars, and no closing line per stage (wall time, throughput, peak memory).
     #[arg(long, global = true)]
     pub quiet: bool,
     /// Worker threads (default: all cores).

@@ -16,8 +16,10 @@ pub fn run(a: FeaturesArgs, quiet: bool) -> Result<()> {
     if let Some(p) = a.protocol {
         cfg.protocol = p;
     }
+    let measured = super::Measured::start("features", quiet);
     let report =
         stages::features(&a.store, &cfg, a.truth.as_deref(), a.force, "features", &Bars::new(quiet))?;
     print!("{report}");
+    measured.done(&report);
     Ok(())
 }

@@ -24,6 +24,7 @@ pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     let created = !a.store.exists();
     let lock = super::lock_store(&a.store, a.wait, true)?;
     let bars = Bars::new(quiet);
+    let measured = super::Measured::start("ingest", quiet);
     let result = stages::ingest_found(&recs, &a.store, &opts, &bars);
     if result.is_err() && created {
         dlc_experiment::remove_created_store(&a.store, lock);
@@ -31,5 +32,6 @@ pub fn run(a: IngestArgs, quiet: bool) -> Result<()> {
     let report =
         result.with_context(|| format!("ingest {} into {}", a.data_dir.display(), a.store.display()))?;
     print!("{report}");
+    measured.done(&report);
     Ok(())
 }

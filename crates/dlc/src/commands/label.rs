@@ -17,8 +17,10 @@ pub fn run(a: LabelArgs, quiet: bool) -> Result<()> {
         cfg.protocol = p;
     }
     let bars = Bars::new(quiet);
+    let measured = super::Measured::start("label", quiet);
     let report = stages::label(&a.store, &cfg, a.truth.as_deref(), a.force, "label", &bars)?;
     print!("{report}");
     println!("report saved to {}", a.store.join("labelling.json").display());
+    measured.done(&report);
     Ok(())
 }

@@ -71,6 +71,26 @@ pub fn version_text() -> &'static str {
     TEXT.get_or_init(|| build_info().version_text())
 }
 
+/// One command's stage, measured from [`Measured::start`] to [`Measured::done`].
+struct Measured {
+    stage: &'static str,
+    meter: dlc_experiment::StageMeter,
+    quiet: bool,
+}
+
+impl Measured {
+    fn start(stage: &'static str, quiet: bool) -> Self {
+        Measured { stage, meter: dlc_experiment::StageMeter::start(), quiet }
+    }
+
+    /// Unless quiet, prints the stage's line (wall time, rows or cases per second, peak memory) for `out`.
+    fn done(self, out: &impl dlc_experiment::StageWork) {
+        if !self.quiet {
+            println!("{}", self.meter.finish(self.stage, out.work()));
+        }
+    }
+}
+
 /// `--wait` as a lock policy.
 fn lock_policy(wait: bool) -> LockPolicy {
     if wait { LockPolicy::Wait } else { LockPolicy::Fail }

@@ -1,7 +1,7 @@
 //! `dlc run <experiment.toml>`: one config drives every stage (`dlc_experiment::run`): simulate (or a highD
 //! folder) → ingest → label → features → train → report (`reports/<name>/`). The whole file is checked before
 //! any work; each stage skips work whose lineage is unchanged; `--explain` prints, per stage, why it ran or
-//! was skipped.
+//! was skipped. It ends (unless `--quiet`) with one line per stage run: wall time, throughput, peak memory.
 
 use std::path::Path;
 
@@ -29,6 +29,9 @@ pub fn run(path: &Path, dry_run: bool, explain: bool, wait: bool, quiet: bool) -
     }
     if exp.has_arms() {
         println!("comparison written to {}", outcome.report_dir.display());
+    }
+    if !quiet {
+        print!("{}", dlc_experiment::StageTable(&outcome.stages));
     }
     Ok(())
 }

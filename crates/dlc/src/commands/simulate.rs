@@ -26,11 +26,13 @@ pub fn run(a: SimulateArgs, quiet: bool) -> Result<()> {
         cfg.duration_s = d;
     }
     cfg.validate()?;
+    let measured = super::Measured::start("simulate", quiet);
     let summary = stages::simulate(&cfg, &a.out, &Bars::new(quiet))?;
     if a.summary {
         print!("{summary}");
     } else {
         println!("wrote {} recordings to {}", cfg.recordings, a.out.display());
     }
+    measured.done(&summary);
     Ok(())
 }

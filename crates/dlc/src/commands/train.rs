@@ -12,11 +12,13 @@ use crate::progress::Bars;
 pub fn run(store: &Path, config: Option<&Path>, wait: bool, quiet: bool) -> Result<()> {
     let cfg = config.map(dlc_experiment::load_train_config).transpose()?.unwrap_or_default();
     let _lock = super::lock_store(store, wait, false)?;
+    let measured = super::Measured::start("train", quiet);
     let run = dlc_train::train(store, &cfg, &Bars::new(quiet), &super::build_info().git_commit)?;
     print!("{}", ModelTable(&run.summary.models));
     if let Some(note) = run.dropped_imports_note() {
         println!("{note}");
     }
+    measured.done(&run);
     Ok(())
 }
 
