@@ -14,6 +14,7 @@ use crate::lock::{LockPolicy, lock_store, remove_created_store};
 use crate::manifest::{BuildInfo, Manifest, StageTiming};
 use crate::observer::Observer;
 use crate::simulation::simulation_freshness;
+use crate::stage_stats::{StageMeter, StageWork};
 use crate::{Arm, ArmKind, Experiment, ExperimentError, Result, Source, World, arms, stages};
 
 /// What only the caller knows: the build, and what to do when a store is locked by another process.
@@ -72,6 +73,8 @@ pub struct RunOutcome {
     pub report_dir: PathBuf,
     /// Every report written, in the plan's order.
     pub reports: Vec<WrittenReport>,
+    /// Each stage run: wall time, throughput and peak memory (as in the manifest).
+    pub stages: Vec<StageTiming>,
 }
 
 /// The numbered plan of `exp`: one line per stage, in the order [`run`] runs them.
@@ -188,11 +191,11 @@ struct WorldOutput {
 }
 
 impl Run<'_> {
-    /// Runs `f` as the step `stage`, recording its wall time.
-    fn time<T>(&mut self, stage: &str, f: impl FnOnce(&Self) -> Result<T>) -> Result<T> {
-        let t0 = Instant::now();
+    /// Runs `f` as the step `stage`, recording its wall time, throughput and peak memory.
+    fn time<T: StageWork>(&mut self, stage: &str, f: impl FnOnce(&Self) -> Result<T>) -> Result<T> {
+        let meter = StageMeter::start();
         let out = f(self)?;
-        self.timings.push(StageTiming { stage: stage.to_string(), seconds: t0.elapsed().as_secs_f64() });
+        self.timings.push(meter.finish(stage, out.work()));
         Ok(out)
     }
 
@@ -221,11 +224,11 @@ impl Run<'_> {
         let t_all = Instant::now();
         if self.worlds.is_empty() {
             let out = self.world_stages()?;
-            self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+            self.timings.push(StageTiming::total(&self.timings, t_all.elapsed().as_secs_f64()));
             let reports = self.write_one(&out)?;
             self.finish_stage();
             self.obs.finished();
-            return Ok(RunOutcome { report_dir: self.exp.report_dir(), reports });
+            return Ok(RunOutcome { report_dir: self.exp.report_dir(), reports, stages: self.timings });
         }
         let worlds = self.worlds;
         let mut outs = Vec::with_capacity(worlds.len());
@@ -237,11 +240,11 @@ impl Run<'_> {
         }
         self.exp = self.top;
         self.world = None;
-        self.timings.push(StageTiming { stage: "total".into(), seconds: t_all.elapsed().as_secs_f64() });
+        self.timings.push(StageTiming::total(&self.timings, t_all.elapsed().as_secs_f64()));
         let reports = self.write_worlds(&outs)?;
         self.finish_stage();
         self.obs.finished();
-        Ok(RunOutcome { report_dir: self.top.report_dir(), reports })
+        Ok(RunOutcome { report_dir: self.top.report_dir(), reports, stages: self.timings })
     }
 
     /// The stages of the world under way (or of the one data set): simulate, ingest, each arm, and the
@@ -273,7 +276,7 @@ impl Run<'_> {
         let report_stage = self.stage_name("report", None);
         self.start(&report_stage);
         self.obs.explain(&report_stage, "always rebuilt from the stores (metrics, tables, figures)");
-        let t_report = Instant::now();
+        let t_report = StageMeter::start();
         let mut built = Vec::with_capacity(arms.len());
         for arm in &arms {
             built.push(self.build_reports(arm, arm_name(arm).as_deref())?);
@@ -297,10 +300,7 @@ impl Run<'_> {
         } else {
             None
         };
-        self.timings.push(StageTiming {
-            stage: self.stage_name("report (metrics)", None),
-            seconds: t_report.elapsed().as_secs_f64(),
-        });
+        self.timings.push(t_report.finish(&self.stage_name("report (metrics)", None), None));
         Ok(WorldOutput { arms, built, comparison })
     }
 
@@ -468,8 +468,9 @@ impl Run<'_> {
                 summary.total.vehicles,
                 summary.total.lane_changes
             ));
-            Ok(())
+            Ok(summary)
         })
+        .map(drop)
     }
 
     fn ingest(&mut self) -> Result<()> {
