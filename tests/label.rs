@@ -24,10 +24,11 @@ fn labels_match_the_simulators_ground_truth() {
     assert!(t["truth"].as_u64().unwrap() > 20, "enough changes to judge: {t}");
     assert!(f("recall") >= 0.995 && f("precision") >= 0.995, "{t}");
     assert!(f("kind_agreement") >= 0.99 && f("direction_agreement") == 1.0, "{t}");
-    // The default world has lane-keeping wander: the profile rule's |t_start error| there (measured on 4 × 10
-    // min: median 0.32 s, 95th percentile 0.89 s) is bounded loosely; without wander it must find the onsets.
-    assert!(t["start_error_s"]["median"].as_f64().unwrap() <= 0.45, "{t}");
-    assert!(t["start_error_s"]["p95"].as_f64().unwrap() <= 1.2, "{t}");
+    // The default world has lane-keeping wander: the profile rule's |t_start error| there is bounded a little
+    // above what it reaches on this small set (docs/pipeline.md has the figures on 4 × 10 min); without wander
+    // it must find the onsets.
+    assert!(t["start_error_s"]["median"].as_f64().unwrap() <= 0.3, "{t}");
+    assert!(t["start_error_s"]["p95"].as_f64().unwrap() <= 0.8, "{t}");
     let calm = d.path().join("calm.toml");
     std::fs::write(&calm, std::fs::read_to_string(&cfg).unwrap() + "[wander]\nenabled = false\n").unwrap();
     let (calm_data, calm_store) = (d.path().join("calm-sim"), d.path().join("calm-store"));
@@ -38,7 +39,7 @@ fn labels_match_the_simulators_ground_truth() {
         serde_json::from_str(&std::fs::read_to_string(calm_store.join("labelling.json")).unwrap()).unwrap();
     let ct = &calm_report["truth"]["start_error_s"];
     assert!(
-        ct["median"].as_f64().unwrap() <= 0.1 && ct["p95"].as_f64().unwrap() <= 0.4,
+        ct["median"].as_f64().unwrap() <= 0.1 && ct["p95"].as_f64().unwrap() <= 0.3,
         "without wander: {ct}"
     );
     // The stores agree with the report, and MLC events come only from the merge recording's lane 2.

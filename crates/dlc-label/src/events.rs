@@ -153,6 +153,9 @@ const PROFILE_MID_S: f64 = 1.0;
 /// Step of the profile fit's coarse grid over onset and end, s (the fit then refines to single rows).
 const PROFILE_COARSE_S: f64 = 0.2;
 
+/// Lane keeping after the fitted end that the choice of shape looks at, s: the vehicle settling in the new lane.
+const PROFILE_SETTLE_S: f64 = 1.0;
+
 /// The manoeuvre the profile rule fitted around one crossing: its onset (t_start) and end (t_end).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProfileFit {
@@ -177,7 +180,10 @@ pub struct ProfileFit {
 /// midpoint within [`PROFILE_MID_S`] of the crossing; first on a grid of [`PROFILE_COARSE_S`], then row by row
 /// around the best. Lane-keeping wander is a residual around the two levels, and the whole manoeuvre on both
 /// sides of the crossing decides t0, so a sway in the lane does not move t_start the way a speed threshold
-/// does. A bound is `clamped` when it lies on an end of its range (for the start: also the track's first row or
+/// does. The shape is chosen apart from the timing: each w gets its own best (t0, te) over the whole window,
+/// and the w whose fit (levels refitted) best explains the rows from the crossing to [`PROFILE_SETTLE_S`] after
+/// its te wins. Before the crossing, wander in the lane trades off against the shape (a slower onset mimics a
+/// sway), while from the crossing on the manoeuvre dominates the lateral motion. A bound is `clamped` when it lies on an end of its range (for the start: also the track's first row or
 /// the previous crossing); without any candidate (a crossing too close to the track's ends, or a series that
 /// does not move toward the target) the result is `None`. Rows enter only through ratios, so the
 /// fit does not depend on the frame rate.
@@ -206,6 +212,7 @@ pub fn fit_profile(p: &[f64], cross: usize, floor: usize, ceil: usize, t: &Timin
         e_hi,
         mid: rows_of(PROFILE_MID_S),
         step: rows_of(PROFILE_COARSE_S).max(1),
+        settle: rows_of(PROFILE_SETTLE_S),
     };
     let (s, e) = grid.search(&p[first..=last])?;
     Some(ProfileFit {
@@ -219,7 +226,8 @@ pub fn fit_profile(p: &[f64], cross: usize, floor: usize, ceil: usize, t: &Timin
 }
 
 /// The candidates of [`fit_profile`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`, midpoints within `mid` rows of
-/// the crossing, searched on a grid of `step` rows and then row by row around the best.
+/// the crossing, searched on a grid of `step` rows and then row by row around the best; `settle` rows after the
+/// end enter the choice of shape.
 struct Grid {
     first: usize,
     cross: usize,
@@ -229,11 +237,14 @@ struct Grid {
     e_hi: usize,
     mid: usize,
     step: usize,
+    settle: usize,
 }
 
 impl Grid {
-    /// The best candidate's onset and end over `window` (the rows from `first`): the least squared residual of
-    /// `y ≈ b + a·S_w`, with `a > 0`.
+    /// The best candidate's onset and end over `window` (the rows from `first`). For each shape, the onset and
+    /// end with the least squared residual of `y ≈ b + a·S_w` (`a > 0`) over the whole window; of those, the
+    /// shape whose levels refitted over the rows from the crossing to [`PROFILE_SETTLE_S`] after its end leave
+    /// the least mean squared residual there ([`Grid::settled_residual`]).
     fn search(&self, window: &[f64]) -> Option<(usize, usize)> {
         let first = self.first;
         let last = first + window.len() - 1;
@@ -242,15 +253,37 @@ impl Grid {
         for (i, &y) in window.iter().enumerate() {
             prefix[i + 1] = prefix[i] + y;
         }
+        let mut by_shape: Option<(f64, usize, usize)> = None;
+        let mut by_sse: Option<(f64, usize, usize)> = None;
+        for &w in &PROFILE_BLENDS {
+            let Some((sse, s, e)) = self.search_shape(window, &prefix, w) else { continue };
+            if by_sse.is_none_or(|c| sse < c.0) {
+                by_sse = Some((sse, s, e));
+            }
+            let lo = self.cross;
+            let hi = (e + self.settle).min(last);
+            if let Some(v) = settled_residual(&window[lo - first..=hi - first], lo - s, e - s, w)
+                && by_shape.is_none_or(|c| v < c.0)
+            {
+                by_shape = Some((v, s, e));
+            }
+        }
+        by_shape.or(by_sse).map(|(_, s, e)| (s, e))
+    }
+
+    /// The onset and end with the least squared residual of `y ≈ b + a·S_w` (`a > 0`) over `window` for one
+    /// shape `w`, with that residual; `prefix` holds the window's prefix sums.
+    fn search_shape(&self, window: &[f64], prefix: &[f64], w: f64) -> Option<(f64, usize, usize)> {
+        let first = self.first;
+        let last = first + window.len() - 1;
         let n = window.len() as f64;
         let sy = prefix[window.len()];
         let syy: f64 = window.iter().map(|y| y * y).sum();
-        let sse = |s: usize, e: usize, w: f64| -> Option<f64> {
+        let sse = |s: usize, e: usize| -> Option<f64> {
             let (mut sx, mut sxx, mut sxy) = (0.0, 0.0, 0.0);
             let len = (e - s) as f64;
             for r in (s + 1).max(first)..e.min(last + 1) {
-                let u = (r - s) as f64 / len;
-                let x = (1.0 - w) * cosine_step(u) + w * minimum_jerk_step(u);
+                let x = blended_step((r - s) as f64 / len, w);
                 let y = window[r - first];
                 (sx, sxx, sxy) = (sx + x, sxx + x * x, sxy + x * y);
             }
@@ -270,14 +303,14 @@ impl Grid {
             Some(syy - b * sy - a * sxy)
         };
         type Best = Option<(f64, usize, usize)>;
-        let consider = |s: usize, e: usize, k: usize, best: &mut Best| {
+        let consider = |s: usize, e: usize, best: &mut Best| {
             if s < self.s_lo || s > self.s_hi || e < self.e_lo || e > self.e_hi {
                 return;
             }
             if (s + e).abs_diff(2 * self.cross) > 2 * self.mid {
                 return;
             }
-            if let Some(v) = sse(s, e, PROFILE_BLENDS[k])
+            if let Some(v) = sse(s, e)
                 && best.is_none_or(|c| v < c.0)
             {
                 *best = Some((v, s, e));
@@ -286,21 +319,43 @@ impl Grid {
         let mut best: Best = None;
         for s in (self.s_lo..=self.s_hi).step_by(self.step) {
             for e in (self.e_lo..=self.e_hi).step_by(self.step) {
-                for k in 0..PROFILE_BLENDS.len() {
-                    consider(s, e, k, &mut best);
-                }
+                consider(s, e, &mut best);
             }
         }
         let (_, s0, e0) = best?;
         for s in s0.saturating_sub(self.step)..=s0 + self.step {
             for e in e0.saturating_sub(self.step)..=e0 + self.step {
-                for k in 0..PROFILE_BLENDS.len() {
-                    consider(s, e, k, &mut best);
-                }
+                consider(s, e, &mut best);
             }
         }
-        best.map(|(_, s, e)| (s, e))
+        best
     }
+}
+
+/// The mean squared residual of `y ≈ b + a·S_w` over `ys` with the levels fitted there, `ys[0]` lying
+/// `after_onset` rows into a manoeuvre of `duration` rows; `None` when the rows do not fix both levels.
+fn settled_residual(ys: &[f64], after_onset: usize, duration: usize, w: f64) -> Option<f64> {
+    let (mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let len = duration as f64;
+    for (i, &y) in ys.iter().enumerate() {
+        let x = blended_step((after_onset + i) as f64 / len, w);
+        (sx, sy, sxx, sxy, syy) = (sx + x, sy + y, sxx + x * x, sxy + x * y, syy + y * y);
+    }
+    let n = ys.len() as f64;
+    let det = n * sxx - sx * sx;
+    if ys.len() < 3 || det <= 1e-9 * n * n {
+        return None;
+    }
+    let a = (n * sxy - sx * sy) / det;
+    let b = (sy - a * sx) / n;
+    Some((syy - b * sy - a * sxy) / n)
+}
+
+/// The profile fit's step: the blend of the cosine and minimum-jerk steps with weight `w` on the latter, `u`
+/// clamped to `[0, 1]`.
+fn blended_step(u: f64, w: f64) -> f64 {
+    let u = u.clamp(0.0, 1.0);
+    (1.0 - w) * cosine_step(u) + w * minimum_jerk_step(u)
 }
 
 /// The cosine lane-change profile from 0 to 1 over `u ∈ [0, 1]`.
