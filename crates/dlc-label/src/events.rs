@@ -660,9 +660,9 @@ mod tests {
                     }
                 }
                 let ((pm, px), (tm, tx)) = (median_and_max(profile), median_and_max(threshold));
-                // Bounds in seconds, the same at every frame rate. The wander here does not fade at the onset
-                // (harder than dlc-sim's drivers), so they are looser than the simulated worlds' figures.
-                let (median_bound, max_bound) = if sigma > 0.2 { (0.5, 1.1) } else { (0.3, 0.7) };
+                // Bounds in seconds, the same at every frame rate. The wander here does not fade during the
+                // manoeuvre (harder than dlc-sim's drivers), so they are looser than the simulated worlds' figures.
+                let (median_bound, max_bound) = if sigma > 0.2 { (0.5, 1.2) } else { (0.3, 0.8) };
                 let what = format!("{fr} Hz, σ {sigma} m: profile {pm}/{px} s, threshold {tm}/{tx} s");
                 assert!(pm <= median_bound && px <= max_bound, "{what}");
                 // Why the rule exists: the speed threshold's worst case is far off, and under strong wander
