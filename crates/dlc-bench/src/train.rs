@@ -320,14 +320,12 @@ fn burn_run(
     Ok(((prepared.len() * epochs) as f64 / s.max(1e-9), loss))
 }
 
-/// Median cases/s over `pairs` accuracy passes of `variant` over `prepared` as training scores a split of
-/// the paper's size (larger than [`dlc_dsa::PREBUILT_MAX_CASES`]: each batch of `predict_batch`
-/// built when scored), on the plain device; untrained weights (the cost does not depend on them).
+/// Median cases/s over `pairs` accuracy passes of `variant` over `prepared` as training scores a split;
+/// untrained weights (the cost does not depend on them).
 fn score_run(prepared: &dlc_dsa::Prepared, variant: Variant, pairs: usize) -> Result<f64> {
-    let device = burn::tensor::Device::flex();
     let cfg = dlc_dsa::DsaConfig::default();
-    let net = dlc_dsa::DsaNet::new(variant, cfg.seed, &device);
-    let set = dlc_dsa::EvalSet::with_limit(&net, prepared, cfg.predict_batch, &device, 0);
+    let net = dlc_dsa::DsaNet::new(variant, cfg.seed, &burn::tensor::Device::flex());
+    let set = dlc_dsa::EvalSet::new(prepared, cfg.predict_batch);
     let mut cps = Vec::new();
     for _ in 0..pairs {
         let start = Instant::now();

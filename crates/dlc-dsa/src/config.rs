@@ -124,7 +124,7 @@ pub struct DsaConfig {
     /// (test accuracy every `eval_every_steps` steps), so reports can print both selections side by side.
     /// The honest selection still decides the model's own weights. Default false.
     pub also_max_test_over_steps: bool,
-    /// Batch size for inference, default 1024.
+    /// Cases per parallel job of inference, default 1024.
     pub predict_batch: usize,
 }
 

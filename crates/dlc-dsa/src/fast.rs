@@ -90,7 +90,7 @@ pub fn unfolded_len(channels: usize) -> usize {
 }
 
 /// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
-fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
+pub(crate) fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     static CELLS: [OnceLock<Vec<usize>>; 2] = [OnceLock::new(), OnceLock::new()];
     let offsets = once(channels, [7, 1], &CELLS, unfold_offsets);
     out.extend(offsets.iter().map(|&o| case.get(o).copied().unwrap_or(0.0)));

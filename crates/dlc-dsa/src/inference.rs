@@ -1,6 +1,7 @@
-//! Inference: class probabilities in batches on the plain (non-autodiff) device, and [`EvalSet`], a split
-//! assembled into tensors once (up to a size) for the repeated scoring during training (validation every
-//! epoch, the test split every `eval_every_steps` steps under `max_test_over_steps`).
+//! Inference: class probabilities through the plain-f32 forward pass ([`crate::host`]), for every score
+//! (predictions, validation, the test split tracked during training), and [`EvalSet`], a split scored
+//! repeatedly during training. The burn forward on the plain (non-autodiff) device,
+//! [`predict_proba_burn`], stays as the reference the host path is tested and benchmarked against.
 
 use burn::tensor::Device;
 use burn::tensor::activation::softmax;
@@ -9,45 +10,21 @@ use dlc_core::metrics::Metrics;
 use dlc_models::{ModelError, Result, argmax3};
 
 use crate::data::{Batch, Prepared, batch};
+use crate::host::HostNet;
 use crate::model::DsaNet;
 
-/// Cases up to which an [`EvalSet`] keeps its batches built (the unfolded inputs take ≈ 18 KB per case for
-/// the full network, so 20 k cases ≈ 0.36 GB, and `dlc train` may score a validation and a test split for
-/// each of the models it fits side by side); a larger split builds each batch when it is scored.
-pub const PREBUILT_MAX_CASES: usize = 20_000;
-
-/// A split for the repeated scoring during training: as inference batches of `chunk` cases built once on
-/// one device (up to [`PREBUILT_MAX_CASES`] cases), or, for a larger split, each batch built when it is
-/// scored ([`predict_proba`]).
+/// A split for the repeated scoring during training, `chunk` cases per parallel job; each batch is
+/// unfolded when it is scored (into buffers reused per thread), so nothing is kept between scorings.
 #[derive(Debug, Clone)]
 pub struct EvalSet<'a> {
     p: &'a Prepared,
     chunk: usize,
-    device: Device,
-    built: Option<Vec<Batch>>,
 }
 
 impl<'a> EvalSet<'a> {
-    /// The cases of `p` in order, `chunk` at a time, with only the branches `net` reads.
-    pub fn new(net: &DsaNet, p: &'a Prepared, chunk: usize, device: &Device) -> EvalSet<'a> {
-        Self::with_limit(net, p, chunk, device, PREBUILT_MAX_CASES)
-    }
-
-    /// [`EvalSet::new`] with the batches built once only up to `max_prebuilt` cases.
-    pub fn with_limit(
-        net: &DsaNet,
-        p: &'a Prepared,
-        chunk: usize,
-        device: &Device,
-        max_prebuilt: usize,
-    ) -> EvalSet<'a> {
-        let chunk = chunk.max(1);
-        let built = (p.len() <= max_prebuilt).then(|| {
-            let (s, e) = (net.has_surround(), net.has_ego());
-            let all: Vec<usize> = (0..p.len()).collect();
-            all.chunks(chunk).map(|idx| batch(p, idx, s, e, device)).collect()
-        });
-        EvalSet { p, chunk, device: device.clone(), built }
+    /// The cases of `p` in order, `chunk` at a time.
+    pub fn new(p: &'a Prepared, chunk: usize) -> EvalSet<'a> {
+        EvalSet { p, chunk: chunk.max(1) }
     }
 
     /// Number of cases.
@@ -62,14 +39,7 @@ impl<'a> EvalSet<'a> {
 
     /// Probabilities `[keep, left, right]` for every case, in order.
     pub fn predict_proba(&self, net: &DsaNet) -> Result<Vec<[f32; N_CLASSES]>> {
-        let Some(batches) = &self.built else {
-            return predict_proba(net, self.p, self.chunk, &self.device);
-        };
-        let mut out = Vec::with_capacity(self.len());
-        for b in batches {
-            push_proba(net, b, &mut out)?;
-        }
-        Ok(out)
+        predict_proba(net, self.p, self.chunk)
     }
 
     /// Confusion-based metrics of `net` (argmax predictions against the labels).
@@ -92,6 +62,12 @@ impl<'a> EvalSet<'a> {
     }
 }
 
+/// Probabilities `[keep, left, right]` for every case of `p`, `chunk` cases per parallel job, through the
+/// host forward pass.
+pub fn predict_proba(net: &DsaNet, p: &Prepared, chunk: usize) -> Result<Vec<[f32; N_CLASSES]>> {
+    HostNet::new(net)?.predict_proba(p, chunk)
+}
+
 /// Appends the probabilities of batch `b` to `out`.
 fn push_proba(net: &DsaNet, b: &Batch, out: &mut Vec<[f32; N_CLASSES]>) -> Result<()> {
     let probs = softmax(net.forward(b), 1);
@@ -103,9 +79,9 @@ fn push_proba(net: &DsaNet, b: &Batch, out: &mut Vec<[f32; N_CLASSES]>) -> Resul
     Ok(())
 }
 
-/// Probabilities `[keep, left, right]` for every case of `p`, `chunk` cases at a time (each batch built just
-/// before it is used, so memory stays at one batch of tensors).
-pub fn predict_proba(
+/// The reference: probabilities through burn's forward on `device`, `chunk` cases at a time (each batch of
+/// tensors built just before it is used).
+pub fn predict_proba_burn(
     net: &DsaNet,
     p: &Prepared,
     chunk: usize,
@@ -120,34 +96,112 @@ pub fn predict_proba(
     Ok(out)
 }
 
+
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::Variant;
+    use burn::module::Module;
+    use crate::data::{EGO_LEN, SURROUND_LEN};
+    use dlc_core::SplitMix64;
+
+    /// The largest absolute difference between two sets of probabilities.
+    fn max_diff(a: &[[f32; N_CLASSES]], b: &[[f32; N_CLASSES]]) -> f32 {
+        assert_eq!(a.len(), b.len());
+        a.iter().zip(b).flat_map(|(x, y)| x.iter().zip(y).map(|(u, v)| (u - v).abs())).fold(0.0, f32::max)
+    }
+
+    /// `n` cases of uniform values in ±2 laid out for `variant`, labels cycling through the classes.
+    fn random_cases(variant: Variant, n: usize, seed: u64) -> Prepared {
+        let mut rng = SplitMix64::new(seed);
+        let mut draw = |len: usize| (0..len).map(|_| (rng.next_f64() * 4.0 - 2.0) as f32).collect::<Vec<f32>>();
+        let fw = variant.factor_width();
+        Prepared {
+            factor_width: fw,
+            factors: draw(n * fw),
+            surround: draw(n * SURROUND_LEN),
+            ego: draw(n * EGO_LEN),
+            labels: (0..n).map(|i| (i % 3) as u8).collect(),
+        }
+    }
 
     #[test]
-    fn eval_set_scores_every_case_like_the_lazy_predictions() {
-        let data = dlc_models::lane_change_problem(103, 2, 5);
-        let st = crate::fit_standardizer(&data, crate::Variant::Full).unwrap();
-        let p = Prepared::new(&data, &st, crate::Variant::Full).unwrap();
+    fn the_host_forward_gives_burns_probabilities_for_every_variant() {
         let device = Device::flex();
-        let net = DsaNet::new(Variant::Full, 3, &device);
-        // 103 cases in chunks of 10: the last, short chunk must be scored too.
-        let set = EvalSet::new(&net, &p, 10, &device);
+        // 203 cases in jobs of 100: whole tiles, a short tile and a short last job.
+        let n = 203;
+        for (k, variant) in Variant::ALL.into_iter().chain([Variant::Oracle]).enumerate() {
+            let p = random_cases(variant, n, 40 + k as u64);
+            // Weights three times the initial bounds: logits far enough apart that the probabilities
+            // spread, so a wrong layout cannot hide behind outputs near 1/3.
+            let net = DsaNet::new(variant, 7 + k as u64, &device);
+            let w: Vec<f32> = net.weights().unwrap().iter().map(|v| v * 3.0).collect();
+            let net = net.with_weights(&w, &device).unwrap();
+            let want = predict_proba_burn(&net, &p, 100, &device).unwrap();
+            let got = predict_proba(&net, &p, 100).unwrap();
+            let d = max_diff(&got, &want);
+            assert!(d <= 1e-6, "{variant:?}: host differs from burn by {d}");
+            let spread = got.iter().flatten().fold(0.0f32, |m, &v| m.max(v));
+            assert!(spread > 0.6, "{variant:?}: probabilities too flat to test the layout ({spread})");
+            for q in &got {
+                assert!((q.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{variant:?}: {q:?}");
+            }
+            // A case's probabilities do not depend on the job or tile it is scored in.
+            for chunk in [1, 64, 1024] {
+                assert_eq!(predict_proba(&net, &p, chunk).unwrap(), got, "{variant:?} in jobs of {chunk}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_trained_net_scores_the_same_on_the_host_as_in_burn() {
+        let data = dlc_models::lane_change_problem(240, 2, 9);
+        let st = crate::fit_standardizer(&data, Variant::Full).unwrap();
+        let p = Prepared::new(&data, &st, Variant::Full).unwrap();
+        let cfg = crate::DsaConfig {
+            epochs: 3,
+            batch_size: 16,
+            selection: dlc_models::Selection::LastEpoch,
+            ..crate::DsaConfig::default()
+        };
+        let trained = crate::train(&cfg, &p, None, None, &|_| {}).unwrap();
+        let net = trained.net.valid();
+        let device = Device::flex();
+        let want = predict_proba_burn(&net, &p, 1024, &device).unwrap();
+        let got = predict_proba(&net, &p, 1024).unwrap();
+        let d = max_diff(&got, &want);
+        assert!(d <= 1e-6, "trained net: host differs from burn by {d}");
+        // Training moved the weights away from the initial ones: the comparison is not of a fresh net.
+        let fresh = predict_proba(&DsaNet::new(Variant::Full, cfg.seed, &device), &p, 1024).unwrap();
+        assert!(max_diff(&got, &fresh) > 1e-3);
+    }
+
+    #[test]
+    fn eval_set_scores_every_case_like_the_predictions() {
+        let data = dlc_models::lane_change_problem(103, 2, 5);
+        let st = crate::fit_standardizer(&data, Variant::Full).unwrap();
+        let p = Prepared::new(&data, &st, Variant::Full).unwrap();
+        let net = DsaNet::new(Variant::Full, 3, &Device::flex());
+        let set = EvalSet::new(&p, 10);
         assert_eq!(set.len(), 103);
-        assert!(set.built.is_some());
-        // Same chunks, same tensors: bit-identical probabilities, prebuilt or built when scored.
-        let lazy = predict_proba(&net, &p, 10, &device).unwrap();
-        assert_eq!(lazy.len(), 103);
-        assert_eq!(set.predict_proba(&net).unwrap(), lazy);
-        let large = EvalSet::with_limit(&net, &p, 10, &device, 102);
-        assert!(large.built.is_none());
-        assert_eq!(large.predict_proba(&net).unwrap(), lazy);
-        let pred: Vec<u8> = lazy.iter().map(argmax3).collect();
+        let probs = predict_proba(&net, &p, 10).unwrap();
+        assert_eq!(probs.len(), 103);
+        assert_eq!(set.predict_proba(&net).unwrap(), probs);
+        let pred: Vec<u8> = probs.iter().map(argmax3).collect();
         let want = Metrics::from_labels(&p.labels, &pred).unwrap();
         let got = set.metrics(&net).unwrap();
         assert_eq!(got.confusion, want.confusion);
         assert_eq!(set.accuracy(&net).unwrap(), want.accuracy);
+    }
+
+    #[test]
+    fn cases_of_another_width_are_refused() {
+        let net = DsaNet::new(Variant::Full, 1, &Device::flex());
+        let mut p = random_cases(Variant::Oracle, 5, 1);
+        assert!(matches!(predict_proba(&net, &p, 8), Err(ModelError::Input(_))));
+        p = random_cases(Variant::Full, 5, 1);
+        p.surround.truncate(4 * SURROUND_LEN);
+        assert!(matches!(predict_proba(&net, &p, 8), Err(ModelError::Input(_))));
     }
 }

@@ -5,8 +5,9 @@
 //! Layout after burn's `examples/guide`: `data` (standardisation and the batcher), `model` (the module and
 //! its seeded initialisation), `fast` (the convolutions as matrix products), `branch_op` (a branch as one
 //! autodiff operation), `training` (the loop, curves, selection), `adam` (the optimiser's update),
-//! `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
-//! [`DsaConfig`], and for benchmarks [`Prepared`], [`DsaNet`], [`train`] and [`EvalSet`].
+//! `host` (the forward pass in plain f32 that scores), `inference` (probabilities). The public surface: [`DsaModel`] (the [`dlc_models::Model`]), its
+//! [`DsaConfig`], and for benchmarks [`Prepared`], [`DsaNet`], [`train`], [`EvalSet`], [`HostNet`] and
+//! [`predict_proba_burn`].
 //!
 //! A model directory holds `model.json` (kind, config, standardisation statistics, fit report with the
 //! curves, parameter shapes) and `weights.f32` (every parameter, little-endian f32, in the order of
@@ -17,6 +18,7 @@ mod branch_op;
 mod config;
 mod data;
 mod fast;
+mod host;
 mod inference;
 mod model;
 mod training;
@@ -34,7 +36,8 @@ use serde::{Deserialize, Serialize};
 
 pub use config::{ClassWeight, DsaConfig, Variant};
 pub use data::{Prepared, check_styles, fit_standardizer, std_width};
-pub use inference::{EvalSet, PREBUILT_MAX_CASES};
+pub use host::HostNet;
+pub use inference::{EvalSet, predict_proba_burn};
 pub use model::DsaNet;
 pub use training::{Trained, train};
 
@@ -145,7 +148,7 @@ impl Model for DsaModel {
         };
         input.validate()?;
         let p = Prepared::new(input, st, self.config.variant)?;
-        inference::predict_proba(net, &p, self.config.predict_batch, &Device::flex())
+        inference::predict_proba(net, &p, self.config.predict_batch)
     }
 
     fn save(&self, dir: &Path) -> Result<()> {

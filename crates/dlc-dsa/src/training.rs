@@ -103,7 +103,6 @@ pub fn train(
     }
     let start = Instant::now();
     let device = Device::flex().autodiff();
-    let eval_device = device.clone().without_autodiff();
     let mut net = DsaNet::new(cfg.variant, cfg.seed, &device);
     let (s, e) = (net.has_surround(), net.has_ego());
     let mut opt = HostAdam::new(cfg.adam_epsilon);
@@ -142,12 +141,12 @@ pub fn train(
         _ => None,
     };
     // The splits scored during training, assembled into inference tensors once (not at every evaluation).
-    let valid_set = valid.map(|v| EvalSet::new(&net, v, cfg.predict_batch, &eval_device));
+    let valid_set = valid.map(|v| EvalSet::new(v, cfg.predict_batch));
     let test_set = match (selection, shadow_test) {
         (Selection::MaxTestOverSteps, _) => test,
         (_, t) => t,
     }
-    .map(|t| EvalSet::new(&net, t, cfg.predict_batch, &eval_device));
+    .map(|t| EvalSet::new(t, cfg.predict_batch));
     let mut curves = Vec::with_capacity(cfg.epochs);
     let mut best: Option<(f64, DsaNet, usize, Option<usize>)> = None;
     let mut shadow: Option<(f64, DsaNet, usize, Option<usize>)> = None;
