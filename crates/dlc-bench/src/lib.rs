@@ -3,6 +3,7 @@
 
 pub mod features;
 pub mod forest;
+pub mod infer;
 pub mod ingest;
 pub mod label;
 pub mod measure;

@@ -237,23 +237,16 @@ impl fmt::Display for TrainBenchResult {
     }
 }
 
-/// The PyTorch side: `python bench.py DIR EPOCHS BATCH THREADS SEED`; prints `seconds final_loss version`.
-pub const TORCH_TRAIN: &str = r#"
-import sys, time, os
+/// The PyTorch peers' shared part (put before their scripts): `load(name, shape)`, a float32 file of the
+/// folder `d` the script sets, and `DSA`, the full network in PyTorch.
+pub const TORCH_DSA: &str = r#"
+import os
 import torch
 from torch import nn
-d, epochs, bs, threads, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
-torch.set_num_threads(threads)
-torch.manual_seed(seed)
 def load(name, shape):
     with open(os.path.join(d, name), "rb") as f:
         b = bytearray(f.read())
     return torch.frombuffer(b, dtype=torch.float32).reshape(shape)
-n = int(open(os.path.join(d, "n.txt")).read())
-factors = load("factors.f32", (n, 10))
-surround = load("surround.f32", (n, 7, 7, 8))
-ego = load("ego.f32", (n, 1, 7, 8))
-labels = load("labels.f32", (n,)).long()
 class DSA(nn.Module):
     def __init__(self):
         super().__init__()
@@ -265,6 +258,20 @@ class DSA(nn.Module):
                                 nn.Linear(32, 16), nn.ReLU(), nn.Linear(16, 3))
     def forward(self, f, s, e):
         return self.fc(torch.cat([f, self.cnn1(s), self.cnn2(e)], 1))
+"#;
+
+/// The PyTorch side (after [`TORCH_DSA`]): `python bench.py DIR EPOCHS BATCH THREADS SEED`; prints
+/// `seconds final_loss version`.
+pub const TORCH_TRAIN: &str = r#"
+import sys, time
+d, epochs, bs, threads, seed = sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4]), int(sys.argv[5])
+torch.set_num_threads(threads)
+torch.manual_seed(seed)
+n = int(open(os.path.join(d, "n.txt")).read())
+factors = load("factors.f32", (n, 10))
+surround = load("surround.f32", (n, 7, 7, 8))
+ego = load("ego.f32", (n, 1, 7, 8))
+labels = load("labels.f32", (n,)).long()
 model = DSA()
 opt = torch.optim.Adam(model.parameters(), lr=1e-3)
 loss_fn = nn.CrossEntropyLoss()
@@ -287,7 +294,8 @@ dt = time.perf_counter() - t
 print(dt, last, torch.__version__)
 "#;
 
-fn write_f32(path: &Path, v: &[f32]) -> Result<()> {
+/// Writes `v` as little-endian f32 (the PyTorch peers' input files).
+pub(crate) fn write_f32(path: &Path, v: &[f32]) -> Result<()> {
     let mut b = Vec::with_capacity(v.len() * 4);
     for x in v {
         b.extend_from_slice(&x.to_le_bytes());
@@ -358,7 +366,7 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
         let labels: Vec<f32> = prepared.labels.iter().map(|&l| l as f32).collect();
         write_f32(&dir.join("labels.f32"), &labels)?;
         std::fs::write(dir.join("n.txt"), samples.to_string()).map_err(io("write n.txt"))?;
-        std::fs::write(&script, TORCH_TRAIN).map_err(io("write torch_train.py"))?;
+        std::fs::write(&script, format!("{TORCH_DSA}{TORCH_TRAIN}")).map_err(io("write torch_train.py"))?;
         Some(crate::peers::python_with(work, &["torch"])?)
     };
 

@@ -66,7 +66,7 @@ pub fn unfold_offsets(channels: usize) -> Vec<usize> {
 }
 
 /// The first convolution's output positions pooling reads: window `(pr, pc)` row-major, then `(dr, dc)`.
-fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
+pub(crate) fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
     (0..3).flat_map(|pr| (0..3).flat_map(move |pc| (0..4).map(move |k| (2 * pr + k / 2, 2 * pc + k % 2))))
 }
 
@@ -90,7 +90,7 @@ pub fn unfolded_len(channels: usize) -> usize {
 }
 
 /// Appends the 36 unfolded rows ([`unfold_offsets`]) of one case `[channels][7][8]` to `out`.
-pub(crate) fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
+fn unfold_case(case: &[f32], channels: usize, out: &mut Vec<f32>) {
     static CELLS: [OnceLock<Vec<usize>>; 2] = [OnceLock::new(), OnceLock::new()];
     let offsets = once(channels, [7, 1], &CELLS, unfold_offsets);
     out.extend(offsets.iter().map(|&o| case.get(o).copied().unwrap_or(0.0)));

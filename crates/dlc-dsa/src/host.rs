@@ -2,8 +2,8 @@
 //! taken out of the burn module once ([`HostNet::new`]), each tile of cases is unfolded straight from the
 //! [`Prepared`] cases into buffers reused from tile to tile, and each layer is one gemm product over the
 //! tile, laid out as in [`crate::fast`] (the first convolution over all 36 positions of every case, pooling
-//! as a maximum over 4 rows, the second convolution and each dense layer one product). Tiles run in
-//! parallel on rayon's pool; a case's probabilities do not depend on its tile or thread. No burn tensors,
+//! as a maximum over 4 rows, the second convolution and each dense layer one product). Batches of tiles run
+//! in parallel on rayon's pool; a case's probabilities do not depend on its batch, tile or thread. No burn tensors,
 //! no autodiff graph, no per-operation dispatch: the burn forward ([`crate::inference::predict_proba_burn`])
 //! remains as the reference it is tested against.
 
@@ -55,6 +55,7 @@ pub struct HostNet {
 /// Buffers of one thread, reused from tile to tile.
 #[derive(Debug, Default)]
 struct Scratch {
+    padded: Vec<f32>,
     cols: Vec<f32>,
     y: Vec<f32>,
     map: Vec<f32>,
@@ -95,7 +96,9 @@ impl HostNet {
             }
             let m2 = fast::conv2_offsets_cached(out)
                 .iter()
-                .map(|&o| w2.get(o as usize).copied().ok_or_else(|| shape_err(format!("{prefix}.conv2 too small"))))
+                .map(|&o| {
+                    w2.get(o as usize).copied().ok_or_else(|| shape_err(format!("{prefix}.conv2 too small")))
+                })
                 .collect::<Result<Vec<f32>>>()?;
             Ok(Some(Branch {
                 channels,
@@ -110,10 +113,16 @@ impl HostNet {
         let mut dense = Vec::new();
         for name in ["fc1", "fc2", "fc3", "fc4"] {
             let (s, w) = get(&format!("{name}.weight"))?;
-            dense.push(Dense { inputs: s[0], outputs: s[1], w: w.to_vec(), b: bias(&format!("{name}.bias"), s[1]) });
+            dense.push(Dense {
+                inputs: s[0],
+                outputs: s[1],
+                w: w.to_vec(),
+                b: bias(&format!("{name}.bias"), s[1]),
+            });
         }
         let branches: usize = [&surround, &ego].iter().filter_map(|b| b.as_ref()).map(|b| b.out).sum();
-        let factor_width = dense[0].inputs.checked_sub(branches).ok_or_else(|| shape_err("fc1 too narrow".into()))?;
+        let factor_width =
+            dense[0].inputs.checked_sub(branches).ok_or_else(|| shape_err("fc1 too narrow".into()))?;
         Ok(HostNet { factor_width, surround, ego, dense })
     }
 
@@ -128,7 +137,8 @@ impl HostNet {
         }
         let n = p.len();
         let short = |what: &str, have: usize, want: usize| {
-            (have < want).then(|| ModelError::Input(format!("{what}: {have} values for {n} cases, {want} needed")))
+            (have < want)
+                .then(|| ModelError::Input(format!("{what}: {have} values for {n} cases, {want} needed")))
         };
         let checks = [
             short("factors", p.factors.len(), n * p.factor_width),
@@ -182,11 +192,7 @@ impl Branch {
     /// `col..col + out` of `s.x` (rows of `stride`).
     fn features(&self, cases: &[f32], b: usize, col: usize, stride: usize, s: &mut Scratch) {
         let (k1, out) = (self.channels * K1 * K1, self.out);
-        let case_len = self.channels * fast::H * fast::W;
-        s.cols.clear();
-        for case in cases.chunks_exact(case_len) {
-            fast::unfold_case(case, self.channels, &mut s.cols);
-        }
+        unfold(cases, self.channels, &mut s.padded, &mut s.cols);
         let rows = b * CONV1_POSITIONS;
         s.y.resize(rows * CONV1_OUT, 0.0);
         matmul(rows, CONV1_OUT, k1, &s.cols, &self.m1, &mut s.y);
@@ -220,24 +226,65 @@ impl Dense {
     }
 }
 
+/// Rows and columns of a channel padded by one zero on every side (the first convolution's padding).
+const PAD_H: usize = fast::H + 2;
+const PAD_W: usize = fast::W + 2;
+
+/// The cases `[channels][7][8]` unfolded into `cols` as [`fast::unfold_cases`] lays them out (`[n·36,
+/// channels·16]`). Each case is first copied into a zero-bordered `[channels][9][10]` map (`padded`), so
+/// every unfolded row is `channels × 4` runs of 4 contiguous values and no padding is decided per value.
+fn unfold(cases: &[f32], channels: usize, padded: &mut Vec<f32>, cols: &mut Vec<f32>) {
+    let case_len = channels * fast::H * fast::W;
+    let n = cases.len() / case_len;
+    padded.clear();
+    padded.resize(channels * PAD_H * PAD_W, 0.0);
+    cols.clear();
+    cols.resize(n * fast::unfolded_len(channels), 0.0);
+    // Where each run of 4 starts in `padded`: position (r, c) reads rows r..r+4 and columns c..c+4 of every
+    // channel.
+    let runs: Vec<usize> = fast::conv1_positions()
+        .flat_map(|(r, c)| (0..channels * K1).map(move |run| ((run / K1) * PAD_H + r + run % K1) * PAD_W + c))
+        .collect();
+    let mut rows = cols.chunks_exact_mut(channels * K1 * K1);
+    for case in cases.chunks_exact(case_len) {
+        // Only the interior is written: the border stays zero from case to case.
+        for (ch, src) in case.chunks_exact(fast::H * fast::W).enumerate() {
+            for (r, line) in src.chunks_exact(fast::W).enumerate() {
+                let at = (ch * PAD_H + r + 1) * PAD_W + 1;
+                padded[at..at + fast::W].copy_from_slice(line);
+            }
+        }
+        // The positions drive the loop (`zip` takes from its first iterator first): 36 rows per case.
+        for (starts, row) in runs.chunks_exact(channels * K1).zip(&mut rows) {
+            for (dst, &at) in row.chunks_exact_mut(K1).zip(starts) {
+                dst.copy_from_slice(&padded[at..at + K1]);
+            }
+        }
+    }
+}
+
 /// burn-flex's ReLU of one value (NaN passes, `-0.0` becomes `0.0`).
 fn relu1(x: f32) -> f32 {
     if x.is_nan() || x > 0.0 { x } else { 0.0 }
 }
 
 /// `out[lane] = ReLU(max over the 4 rows k of rows[k·lanes + lane] + bias[lane])`, the bias added before the
-/// maximum as in the burn path; a NaN wins the maximum.
+/// maximum as in the burn path, and burn-flex's rule for a NaN (the first NaN wins). Written as selects over
+/// whole rows, without a branch per value.
 fn pool_relu(rows: &[f32], bias: &[f32], out: &mut [f32]) {
     let lanes = out.len();
-    for (lane, (o, &b)) in out.iter_mut().zip(bias).enumerate() {
-        let mut m = rows[lane] + b;
-        for k in 1..4 {
-            let v = rows[k * lanes + lane] + b;
-            if !m.is_nan() && (v.is_nan() || v > m) {
-                m = v;
-            }
+    for ((m, &v), &b) in out.iter_mut().zip(&rows[..lanes]).zip(bias) {
+        *m = v + b;
+    }
+    for row in rows[lanes..4 * lanes].chunks_exact(lanes) {
+        for ((m, &v), &b) in out.iter_mut().zip(row).zip(bias) {
+            let v = v + b;
+            let take = !m.is_nan() & (v.is_nan() | (v > *m));
+            *m = if take { v } else { *m };
         }
-        *o = relu1(m);
+    }
+    for m in out.iter_mut() {
+        *m = relu1(*m);
     }
 }
 
@@ -286,5 +333,44 @@ fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
             false,
             gemm::Parallelism::None,
         );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unfolding_through_the_padded_map_lays_cases_out_as_the_batcher_does() {
+        for channels in [7, 1] {
+            let len = channels * fast::H * fast::W;
+            // Three cases, so that a case's rows cannot borrow from its neighbour's border.
+            let cases: Vec<f32> = (0..3 * len).map(|v| v as f32 + 1.0).collect();
+            let (mut padded, mut cols) = (Vec::new(), vec![9.0; 5]);
+            unfold(&cases, channels, &mut padded, &mut cols);
+            assert_eq!(cols, fast::unfold_cases(cases.chunks_exact(len), channels), "{channels} channels");
+            // The buffers are reused: a second, shorter call leaves nothing of the first.
+            unfold(&cases[..len], channels, &mut padded, &mut cols);
+            assert_eq!(cols, fast::unfold_cases(cases[..len].chunks_exact(len), channels));
+        }
+    }
+
+    #[test]
+    fn pooling_adds_the_bias_keeps_the_first_nan_and_clips_at_zero() {
+        let rows = [1.0, -5.0, 2.0, -6.0, f32::NAN, -7.0, 3.0, -4.0];
+        let mut out = [0.0; 2];
+        pool_relu(&rows, &[0.5, 1.0], &mut out);
+        assert!(out[0].is_nan(), "a NaN wins the maximum");
+        assert_eq!(out[1], 0.0, "max(-5, -6, -7, -4) + 1 = -3, clipped");
+        pool_relu(&[1.0, 4.0, 3.0, 2.0], &[-2.0], &mut out[..1]);
+        assert_eq!(out[0], 2.0);
+    }
+
+    #[test]
+    fn softmax_sums_to_one_and_survives_large_logits() {
+        let q = softmax(&[1000.0, 999.0, 0.0]);
+        assert!((q.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert!((q[0] / q[1] - std::f32::consts::E).abs() < 1e-3);
+        assert_eq!(q[2], 0.0);
     }
 }

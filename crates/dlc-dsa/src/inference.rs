@@ -96,14 +96,13 @@ pub fn predict_proba_burn(
     Ok(out)
 }
 
-
 #[cfg(test)]
 mod tests {
     #![allow(clippy::unwrap_used)]
     use super::*;
     use crate::Variant;
-    use burn::module::Module;
     use crate::data::{EGO_LEN, SURROUND_LEN};
+    use burn::module::Module;
     use dlc_core::SplitMix64;
 
     /// The largest absolute difference between two sets of probabilities.
@@ -115,7 +114,8 @@ mod tests {
     /// `n` cases of uniform values in ±2 laid out for `variant`, labels cycling through the classes.
     fn random_cases(variant: Variant, n: usize, seed: u64) -> Prepared {
         let mut rng = SplitMix64::new(seed);
-        let mut draw = |len: usize| (0..len).map(|_| (rng.next_f64() * 4.0 - 2.0) as f32).collect::<Vec<f32>>();
+        let mut draw =
+            |len: usize| (0..len).map(|_| (rng.next_f64() * 4.0 - 2.0) as f32).collect::<Vec<f32>>();
         let fw = variant.factor_width();
         Prepared {
             factor_width: fw,

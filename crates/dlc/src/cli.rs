@@ -405,6 +405,27 @@ pub enum BenchCommand {
         #[arg(long)]
         no_peers: bool,
     },
+    /// DSA-DLC scoring throughput of the full net: dlc's host path, burn's forward and PyTorch's no_grad.
+    Infer {
+        /// Synthetic cases scored per pass.
+        #[arg(long, default_value_t = 50_000)]
+        cases: usize,
+        /// Cases per batch (all three sides).
+        #[arg(long, default_value_t = 1024)]
+        batch: usize,
+        /// Timed passes per side after one warm-up pass; medians are printed.
+        #[arg(long, default_value_t = 5)]
+        pairs: usize,
+        /// Working folder (data files, virtualenv).
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+        /// A Python that imports torch (default: a virtualenv in the working folder).
+        #[arg(long)]
+        python: Option<PathBuf>,
+        /// dlc only: no PyTorch (no virtualenv, no data files written for it).
+        #[arg(long)]
+        no_peers: bool,
+    },
     /// Random forest (fit + predict) vs scikit-learn on the same rows, and the logistic fit time.
     Forest {
         /// A featurised store (default: synthetic cases).

@@ -32,6 +32,10 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
             let r = dlc_bench::train::run(&work, &b)?;
             print!("{r}");
         }
+        BenchCommand::Infer { cases, batch, pairs, work, python, no_peers } => {
+            let b = dlc_bench::infer::InferBench { cases, batch, pairs, peers: !no_peers, python };
+            print!("{}", dlc_bench::infer::run(&work, &b)?);
+        }
         BenchCommand::Forest { store, cases, trees, max_samples, pairs, work, no_peers } => {
             let mut forest = dlc_models::ForestConfig::default();
             if let Some(share) = max_samples {
