@@ -66,7 +66,7 @@ pub fn unfold_offsets(channels: usize) -> Vec<usize> {
 }
 
 /// The first convolution's output positions pooling reads: window `(pr, pc)` row-major, then `(dr, dc)`.
-fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
+pub(crate) fn conv1_positions() -> impl Iterator<Item = (usize, usize)> {
     (0..3).flat_map(|pr| (0..3).flat_map(move |pc| (0..4).map(move |k| (2 * pr + k / 2, 2 * pc + k % 2))))
 }
 
