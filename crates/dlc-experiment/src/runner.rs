@@ -86,7 +86,7 @@ pub fn plan(exp: &Experiment) -> Vec<String> {
                 plan.push(format!("world {} ({}):", w.name, w.description));
                 plan.extend(plan_of(&w.exp).into_iter().map(|l| format!("  {l}")));
             }
-            plan.push(format!("report (findings across the worlds) → {}", exp.report_dir().display()));
+            plan.push(format!("report → {} (the findings across the worlds)", exp.report_dir().display()));
             plan
         }
         _ => plan_of(exp),
