@@ -299,9 +299,10 @@ fn model_err(e: dlc_models::ModelError) -> BenchError {
     BenchError::Command { what: "burn training".into(), detail: e.to_string() }
 }
 
-/// Trains `variant` on `prepared` for `epochs` epochs at `batch_size`; returns (samples/s, final loss).
+/// Trains `variant` on the cases of `data` (standardised with `st`) for `epochs` epochs at `batch_size`;
+/// returns (samples/s, final loss).
 fn burn_run(
-    prepared: &dlc_dsa::Prepared,
+    (data, st): (&dlc_models::ModelInput, &dlc_models::Standardizer),
     variant: Variant,
     epochs: usize,
     batch_size: usize,
@@ -313,11 +314,12 @@ fn burn_run(
         selection: dlc_models::Selection::LastEpoch,
         ..dlc_dsa::DsaConfig::default()
     };
+    let train = dlc_dsa::TrainCases::new(dlc_models::Cases::all(data), st, variant).map_err(model_err)?;
     let start = Instant::now();
-    let trained = dlc_dsa::train(&cfg, prepared, None, None, &|_| {}).map_err(model_err)?;
+    let trained = dlc_dsa::train(&cfg, &train, None, None, &|_| {}).map_err(model_err)?;
     let s = start.elapsed().as_secs_f64();
     let loss = trained.report.curves.last().map(|e| e.train_loss).unwrap_or(f64::NAN);
-    Ok(((prepared.len() * epochs) as f64 / s.max(1e-9), loss))
+    Ok(((train.len() * epochs) as f64 / s.max(1e-9), loss))
 }
 
 /// Median cases/s over `pairs` accuracy passes of `variant` over `prepared` as training scores a split of
@@ -376,7 +378,7 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
             torch_loss: f64::NAN,
         };
         for _ in 0..pairs {
-            let (sps, loss) = burn_run(&prepared, Variant::Full, epochs, batch_size)?;
+            let (sps, loss) = burn_run((&data, &st), Variant::Full, epochs, batch_size)?;
             row.burn_sps.push(sps);
             row.burn_loss = loss;
             let Some(py) = &py else { continue };
@@ -392,7 +394,7 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
         for variant in Variant::ALL {
             let mut sps = Vec::new();
             for _ in 0..pairs {
-                sps.push(burn_run(&prepared, variant, epochs, 16)?.0);
+                sps.push(burn_run((&data, &st), variant, epochs, 16)?.0);
             }
             variants.push(VariantRow {
                 variant,
@@ -406,7 +408,7 @@ pub fn run(work: &Path, b: &TrainBench) -> Result<TrainBenchResult> {
         for _ in 0..pairs {
             let start = Instant::now();
             let runs: Vec<Result<(f64, f64)>> =
-                Variant::ALL.par_iter().map(|&v| burn_run(&prepared, v, epochs, 16)).collect();
+                Variant::ALL.par_iter().map(|&v| burn_run((&data, &st), v, epochs, 16)).collect();
             walls.push(start.elapsed().as_secs_f64());
             for r in runs {
                 r?;

@@ -1,12 +1,13 @@
 //! The batcher: standardises the inputs with training statistics (the factor vector's width follows the
-//! variant: [`crate::Variant::factor_width`]), lays each vehicle's DOP out as
+//! variant: [`crate::Variant::factor_width`]; the training side one batch at a time, straight from the
+//! shared features: [`TrainCases`]), lays each vehicle's DOP out as
 //! `[channels][7 stats][8 features]` (surroundings: 7 channels P…ASR; ego: 1 channel) and, per batch, unfolds
 //! it into the rows the first convolution reads (`[b·36, c·16]`, [`crate::fast`]).
 
 use crate::{Variant, fast};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use dlc_features::{DOP_LEN, N_FEATURES, N_STATS, N_VEHICLES, dop_index};
-use dlc_models::{ModelError, ModelInput, Result, Standardizer};
+use dlc_models::{Cases, ModelError, ModelInput, Result, Standardizer};
 
 /// Values per case of the surroundings' tensor (7 × 7 × 8).
 pub const SURROUND_LEN: usize = (N_VEHICLES - 1) * N_STATS * N_FEATURES;
@@ -21,33 +22,39 @@ pub fn std_width(variant: Variant) -> usize {
 /// Standardisation statistics over `variant`'s factor vector then the DOP ([`std_width`] columns) of the
 /// training split; the oracle's is refused on cases without true styles.
 pub fn fit_standardizer(train: &ModelInput, variant: Variant) -> Result<Standardizer> {
-    Ok(Standardizer::fit(&raw_columns(train, variant)?, std_width(variant)))
+    fit_standardizer_on(Cases::all(train), variant)
+}
+
+/// [`fit_standardizer`] over training cases read row by row from the shared input (no copy).
+pub fn fit_standardizer_on(train: Cases<'_>, variant: Variant) -> Result<Standardizer> {
+    let input = train.input();
+    check_styles(input, variant)?;
+    Ok(Standardizer::fit_rows(std_width(variant), train.len(), |k, row| {
+        raw_row(input, train.row(k), variant, row)
+    }))
 }
 
 /// Refuses a variant that reads true styles on cases that carry none.
 pub fn check_styles(input: &ModelInput, variant: Variant) -> Result<()> {
     if variant.reads_styles() && !input.is_empty() && !input.has_styles() {
         return Err(ModelError::Input(format!(
-            "{} reads the drivers' true styles, but these features carry none: compute them with              `true_styles = true` in [features] on simulated data (real highD has no styles)",
+            "{} reads the drivers' true styles, but these features carry none: compute them with \
+             `true_styles = true` in [features] on simulated data (real highD has no styles)",
             crate::DsaConfig { variant, ..Default::default() }.kind()
         )));
     }
     Ok(())
 }
 
-/// Per case: the factors, for the oracle the presence mask and the true styles (NaN when absent), then the DOP.
-fn raw_columns(input: &ModelInput, variant: Variant) -> Result<Vec<f32>> {
-    check_styles(input, variant)?;
-    let mut v = Vec::with_capacity(input.len() * std_width(variant));
-    for i in 0..input.len() {
-        v.extend_from_slice(input.factors_of(i));
-        if variant.reads_styles() {
-            v.extend_from_slice(input.mask_of(i));
-            v.extend_from_slice(input.styles_of(i).unwrap_or_default());
-        }
-        v.extend_from_slice(input.dop_of(i));
+/// Case `i`'s raw columns appended to `out`: the factors, for the oracle the presence mask and the true
+/// styles (NaN when absent), then the DOP.
+fn raw_row(input: &ModelInput, i: usize, variant: Variant, out: &mut Vec<f32>) {
+    out.extend_from_slice(input.factors_of(i));
+    if variant.reads_styles() {
+        out.extend_from_slice(input.mask_of(i));
+        out.extend_from_slice(input.styles_of(i).unwrap_or_default());
     }
-    Ok(v)
+    out.extend_from_slice(input.dop_of(i));
 }
 
 /// Cases standardised and laid out for the network, in input order.
@@ -69,26 +76,33 @@ impl Prepared {
     /// Standardises `input` with `st` (fitted for `variant`) and transposes each vehicle's
     /// `[feature][stat]` to `[stat][feature]`.
     pub fn new(input: &ModelInput, st: &Standardizer, variant: Variant) -> Result<Prepared> {
-        let n = input.len();
+        check_layout(input, st, variant)?;
+        Ok(Prepared::of_rows(input, 0..input.len(), st, variant))
+    }
+
+    /// [`Prepared::new`] of the cases of `input` at `rows` (checked by [`check_layout`]).
+    fn of_rows(
+        input: &ModelInput,
+        rows: impl ExactSizeIterator<Item = usize>,
+        st: &Standardizer,
+        variant: Variant,
+    ) -> Prepared {
+        let n = rows.len();
         let width = std_width(variant);
-        if st.width() != width {
-            return Err(ModelError::Input(format!(
-                "the standardisation has {} columns, the {} variant reads {width}",
-                st.width(),
-                variant.name()
-            )));
-        }
-        let mut cols = raw_columns(input, variant)?;
-        st.apply(&mut cols);
         let factor_width = variant.factor_width();
         let mut p = Prepared {
             factor_width,
             factors: Vec::with_capacity(n * factor_width),
             surround: Vec::with_capacity(n * SURROUND_LEN),
             ego: Vec::with_capacity(n * EGO_LEN),
-            labels: input.label.clone(),
+            labels: Vec::with_capacity(n),
         };
-        for row in cols.chunks_exact(width) {
+        let mut row = Vec::with_capacity(width);
+        for i in rows {
+            row.clear();
+            raw_row(input, i, variant, &mut row);
+            st.apply(&mut row);
+            p.labels.push(input.label[i]);
             p.factors.extend_from_slice(&row[..factor_width]);
             let dop = &row[factor_width..];
             for v in 0..N_VEHICLES {
@@ -100,7 +114,7 @@ impl Prepared {
                 }
             }
         }
-        Ok(p)
+        p
     }
 
     /// Number of cases.
@@ -111,6 +125,57 @@ impl Prepared {
     /// True when empty.
     pub fn is_empty(&self) -> bool {
         self.labels.is_empty()
+    }
+}
+
+/// Refuses a standardisation fitted for another variant and a variant that reads styles the cases lack.
+fn check_layout(input: &ModelInput, st: &Standardizer, variant: Variant) -> Result<()> {
+    let width = std_width(variant);
+    if st.width() != width {
+        return Err(ModelError::Input(format!(
+            "the standardisation has {} columns, the {} variant reads {width}",
+            st.width(),
+            variant.name()
+        )));
+    }
+    check_styles(input, variant)
+}
+
+/// The training cases as the network reads them: rows of the shared input, standardised and laid out one
+/// batch at a time ([`TrainCases::batch`]), so no standardised copy of the training side is kept.
+#[derive(Debug, Clone)]
+pub struct TrainCases<'a> {
+    cases: Cases<'a>,
+    st: &'a Standardizer,
+    variant: Variant,
+    /// Class of every case, in order.
+    pub labels: Vec<u8>,
+}
+
+impl<'a> TrainCases<'a> {
+    /// `cases` standardised with `st` (fitted for `variant`).
+    pub fn new(cases: Cases<'a>, st: &'a Standardizer, variant: Variant) -> Result<TrainCases<'a>> {
+        check_layout(cases.input(), st, variant)?;
+        Ok(TrainCases { cases, st, variant, labels: cases.labels() })
+    }
+
+    /// Number of cases.
+    pub fn len(&self) -> usize {
+        self.labels.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.labels.is_empty()
+    }
+
+    /// The batch of cases `idx` (positions in these cases), only with the branches the network has: the
+    /// same values [`batch`] builds from a [`Prepared`] of all the cases.
+    pub fn batch(&self, idx: &[usize], surround: bool, ego: bool, device: &Device) -> Batch {
+        let rows = idx.iter().map(|&k| self.cases.row(k));
+        let p = Prepared::of_rows(self.cases.input(), rows, self.st, self.variant);
+        let all: Vec<usize> = (0..idx.len()).collect();
+        batch(&p, &all, surround, ego, device)
     }
 }
 

@@ -33,7 +33,7 @@ use dlc_models::{
 use serde::{Deserialize, Serialize};
 
 pub use config::{ClassWeight, DsaConfig, Variant};
-pub use data::{Prepared, check_styles, fit_standardizer, std_width};
+pub use data::{Prepared, TrainCases, check_styles, fit_standardizer, fit_standardizer_on, std_width};
 pub use inference::{EvalSet, PREBUILT_MAX_CASES};
 pub use model::DsaNet;
 pub use training::{Trained, train};
@@ -123,8 +123,8 @@ impl Model for DsaModel {
             d.validate()?;
         }
         let variant = self.config.variant;
-        let st = fit_standardizer(data.train, variant)?;
-        let train = Prepared::new(data.train, &st, variant)?;
+        let st = fit_standardizer_on(data.train, variant)?;
+        let train = TrainCases::new(data.train, &st, variant)?;
         let valid = data.valid.map(|v| Prepared::new(v, &st, variant)).transpose()?;
         let reads_test = self.config.selection == dlc_models::Selection::MaxTestOverSteps
             || self.config.also_max_test_over_steps;

@@ -13,7 +13,7 @@ use dlc_core::{N_CLASSES, SplitMix64};
 use dlc_models::{EpochStats, FitReport, ModelError, Result, Selection, SelectionMetric};
 
 use crate::adam::HostAdam;
-use crate::data::{Prepared, batch};
+use crate::data::{Prepared, TrainCases};
 use crate::inference::EvalSet;
 use crate::model::DsaNet;
 use crate::{ClassWeight, DsaConfig};
@@ -92,7 +92,7 @@ pub struct Trained {
 /// Trains a fresh network on `train`; `valid` drives `best_validation`, `test` drives `max_test_over_steps`.
 pub fn train(
     cfg: &DsaConfig,
-    train: &Prepared,
+    train: &TrainCases<'_>,
     valid: Option<&Prepared>,
     test: Option<&Prepared>,
     progress: &dyn Fn(EpochStats),
@@ -165,7 +165,7 @@ pub fn train(
         // another model's whole fit meanwhile (`dlc train` fits models side by side on the pool).
         net = std::thread::scope(|sc| -> Result<DsaNet> {
             let mut net = net;
-            let build = |idx: &[usize]| batch(train, idx, s, e, &device);
+            let build = |idx: &[usize]| train.batch(idx, s, e, &device);
             let ahead = (rayon::current_num_threads() > 1).then(|| {
                 let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_BATCHES);
                 let chunks = &chunks;

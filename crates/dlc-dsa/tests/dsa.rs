@@ -50,7 +50,7 @@ fn learns_a_separable_problem_and_reports_curves() {
     let mut m = DsaModel::new(cfg(Variant::Full, 3, 7));
     let seen = RefCell::new(Vec::new());
     let report =
-        m.fit(FitData { train: &tr, valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e)).unwrap();
+        m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e)).unwrap();
     assert_eq!(seen.borrow().len(), 3);
     assert_eq!(report.curves.len(), 3);
     assert_eq!(report.selection, Selection::BestValidation);
@@ -151,7 +151,7 @@ fn max_test_over_steps_is_labelled() {
     c.selection = Selection::MaxTestOverSteps;
     let mut m = DsaModel::new(c.clone());
     assert!(m.fit(FitData::train(&data), &|_| {}).is_err(), "needs the test split");
-    let r = m.fit(FitData { train: &data, valid: None, test: Some(&data) }, &|_| {}).unwrap();
+    let r = m.fit(FitData { train: Cases::all(&data), valid: None, test: Some(&data) }, &|_| {}).unwrap();
     assert_eq!(r.selection, Selection::MaxTestOverSteps);
     assert!(r.selected_step.is_some());
     assert_eq!(r.reported_accuracy.as_ref().unwrap().0, "test");
@@ -173,7 +173,7 @@ fn max_test_companion_leaves_the_honest_model_untouched() {
         c.also_max_test_over_steps = also;
         c.eval_every_steps = 3;
         let mut m = DsaModel::new(c);
-        let r = m.fit(FitData { train: &tr, valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
+        let r = m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
         (m, r)
     };
     let (plain, plain_report) = fit(false);

@@ -350,10 +350,17 @@ impl Model for ForestModel {
             return Err(ModelError::Input(format!("{KIND}: no training cases")));
         }
         let start = Instant::now();
-        let trees = fit_trees(&self.config, &train.flat(), &train.label)?;
+        // The trees read the training cases flattened (a copy: smartcore takes a matrix of its own).
+        let mut x = Vec::with_capacity(train.len() * FLAT_LEN);
+        for i in train.rows() {
+            train.input().flat_row(i, &mut x);
+        }
+        let labels = train.labels();
+        let trees = fit_trees(&self.config, &x, &labels)?;
+        drop(x);
         self.trees = Some(trees);
         let mut report = one_shot_report(KIND, train.len(), start);
-        let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
+        let acc = crate::accuracy(&train.map_chunks(|chunk| self.predict_proba(chunk))?, &labels);
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)

@@ -266,11 +266,12 @@ impl Model for GapModel {
         }
         data.train.validate()?;
         let start = Instant::now();
-        let sc = scenes(data.train, &self.config.scene);
+        let sc = data.train.map_chunks(|chunk| Ok(scenes(chunk, &self.config.scene)))?;
+        let labels = data.train.labels();
         let (params, acc) = if self.config.fit {
-            fit_params(&sc, &data.train.label, self.config.params, self.config.scene.length)
+            fit_params(&sc, &labels, self.config.params, self.config.scene.length)
         } else {
-            let ok = train_accuracy(&sc, &data.train.label, &self.config.params, self.config.scene.length);
+            let ok = train_accuracy(&sc, &labels, &self.config.params, self.config.scene.length);
             (self.config.params, ok as f64 / data.train.len().max(1) as f64)
         };
         self.params = params;

@@ -230,11 +230,21 @@ impl Standardizer {
     /// Fits on `rows × width` values (row-major), over each column's non-NaN values. Accumulates in f64.
     pub fn fit(values: &[f32], width: usize) -> Standardizer {
         let n = values.len().checked_div(width).unwrap_or(0);
+        let w = width.max(1);
+        Self::fit_rows(width, n, |i, row| row.extend_from_slice(&values[i * w..(i + 1) * w]))
+    }
+
+    /// Fits on `n` rows of `width` values that `fill(i, row)` appends to `row` one at a time (two passes, no
+    /// copy of the matrix), with the arithmetic of [`Standardizer::fit`].
+    pub fn fit_rows(width: usize, n: usize, fill: impl Fn(usize, &mut Vec<f32>)) -> Standardizer {
         let mut sum = vec![0f64; width];
         let mut sq = vec![0f64; width];
         let mut count = vec![0usize; width];
-        for row in values.chunks_exact(width.max(1)).take(n) {
-            for (j, &v) in row.iter().enumerate() {
+        let mut row = Vec::with_capacity(width);
+        for i in 0..n {
+            row.clear();
+            fill(i, &mut row);
+            for (j, &v) in row.iter().enumerate().take(width) {
                 if !v.is_nan() {
                     sum[j] += v as f64;
                     count[j] += 1;
@@ -243,8 +253,10 @@ impl Standardizer {
         }
         let nf: Vec<f64> = count.iter().map(|&c| c.max(1) as f64).collect();
         let mean: Vec<f64> = sum.iter().zip(&nf).map(|(s, n)| s / n).collect();
-        for row in values.chunks_exact(width.max(1)).take(n) {
-            for (j, &v) in row.iter().enumerate() {
+        for i in 0..n {
+            row.clear();
+            fill(i, &mut row);
+            for (j, &v) in row.iter().enumerate().take(width) {
                 if !v.is_nan() {
                     let d = v as f64 - mean[j];
                     sq[j] += d * d;
@@ -263,6 +275,12 @@ impl Standardizer {
     /// Number of columns.
     pub fn width(&self) -> usize {
         self.mean.len()
+    }
+
+    /// Standardises the value `v` of column `j` (what [`Standardizer::apply`] does to each value).
+    pub fn value(&self, j: usize, v: f32) -> f32 {
+        let (m, s) = (self.mean[j], self.std[j]);
+        if s > 0.0 && !v.is_nan() { (v - m) / s } else { 0.0 }
     }
 
     /// Standardises `values` (row-major, [`Standardizer::width`] columns) in place.

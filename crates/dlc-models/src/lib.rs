@@ -6,9 +6,9 @@
 //!   columns map to 0).
 //! - Splits: `random` / `recording` / `vehicle` splits ([`split()`], [`split_indices`] for the validation
 //!   split carved from training data) and [`oversample_lc`] (training side only).
-//! - The [`Model`] trait, [`FitData`], [`EpochStats`], [`FitReport`], [`Selection`] (including the
-//!   authors' `max_test_over_steps`, always labelled), the atomic model-directory writer.
-//! - Baselines: [`LogisticModel`] (linfa multinomial logistic regression), [`ForestModel`] (smartcore random
+//! - The [`Model`] trait, [`FitData`] (training [`Cases`]: rows of one shared input, by index),
+//!   [`EpochStats`], [`FitReport`], [`Selection`] (including the authors' `max_test_over_steps`, always labelled), the atomic model-directory writer.
+//! - Baselines: [`LogisticModel`] (multinomial logistic regression, linfa's objective), [`ForestModel`] (smartcore random
 //!   forest), [`GapModel`] (gap acceptance, Ahmed 1996), [`MobilModel`] (MOBIL with IDM); each reconstructs the
 //!   neighbours' speeds and distances it needs from the factors ([`SceneConfig`]).
 //! - The `predictions` and `splits` stores: [`write_predictions`], [`read_predictions`], [`write_splits`],
@@ -21,12 +21,14 @@
 //! The DSA-DLC network lives in `dlc-dsa` and implements the same trait; `dlc-train`'s registry builds and
 //! loads every model by name.
 
+mod cases;
 mod error;
 mod forest;
 mod gap;
 mod input;
 mod leak;
 mod logistic;
+mod logistic_solve;
 mod mobil;
 mod model;
 mod predictions;
@@ -35,6 +37,7 @@ mod split;
 mod summary;
 mod synthetic;
 
+pub use cases::Cases;
 pub use error::{ModelError, Result};
 pub use forest::{ForestConfig, ForestModel};
 pub use gap::{CriticalGap, GapConfig, GapModel, GapParams};

@@ -1,16 +1,15 @@
-//! Multinomial logistic regression (linfa-logistic `MultiLogisticRegression`, solved in f64) on the
-//! standardised flattened input (10 factors, 7 mask values, 448 DOP values = 465 columns); see
-//! `fit_coefficients` for how the solve is set up so that it converges at 10⁵ cases.
+//! Multinomial logistic regression (linfa-logistic's objective and solver, with f64 sums over the shared
+//! f32 features) on the standardised flattened input (10 factors, 7 mask values, 448 DOP values = 465
+//! columns); see `fit_coefficients` for how the solve is set up so that it converges at 10⁵ cases.
 
 use std::path::Path;
 use std::time::Instant;
 
 use dlc_core::N_CLASSES;
 use dlc_core::{Check, ConfigIssue, Issues};
-use linfa::prelude::*;
-use linfa_logistic::MultiLogisticRegression;
 use serde::{Deserialize, Serialize};
 
+use crate::logistic_solve::{FillRow, Objective, minimise};
 use crate::model::{FORMAT_VERSION, MODEL_JSON, read_json, softmax3, write_json, write_model_dir};
 use crate::{
     EpochStats, FLAT_LEN, FitData, FitReport, Model, ModelError, ModelInput, Result, Selection, Standardizer,
@@ -101,44 +100,35 @@ impl LogisticModel {
     }
 }
 
-pub(crate) fn standardised_flat(input: &ModelInput, st: &Standardizer) -> Vec<f32> {
-    let mut x = input.flat();
-    st.apply(&mut x);
-    x
-}
-
 pub(crate) fn not_fitted(model: &str) -> ModelError {
     ModelError::Fit { model: model.into(), message: "predict before fit".into() }
 }
 
-/// Fits multinomial coefficients on `x` (`labels.len() × d`, row-major, already standardised) and returns
-/// the classes present, the `d × classes` weights (row-major) and the intercepts.
+/// Fits multinomial coefficients on the `labels.len()` standardised rows of `d` columns that `fill`
+/// appends, and returns the classes present, the `d × classes` weights (row-major) and the intercepts.
 ///
-/// linfa minimises the *sum* `−Σ log softmax(x·W + b) + α/2·|W|²` by L-BFGS from `initial_params`, so its
-/// first step is the raw gradient, whose size grows with the number of cases and with the number of
-/// columns that carry the same signal: at 10⁴–10⁵ cases the More–Thuente line search failed on that first
-/// step, L-BFGS exited, and linfa returned its all-zero start (all scores tie, so every case was `keep`)
-/// after wasting the iteration budget on line-search evaluations. Hence:
-/// - the solve is in f64 (f32 sums of 10⁵ terms cannot resolve the line search's sufficient decrease);
+/// The objective is linfa-logistic's: the *sum* `−Σ log softmax(x·W + b) + α/2·|W|²`, minimised by L-BFGS
+/// from a given start, so its first step is the raw gradient, whose size grows with the number of cases
+/// and with the number of columns that carry the same signal: at 10⁴–10⁵ cases the More–Thuente line
+/// search failed on that first step, L-BFGS exited, and the all-zero start came back (all scores tie, so
+/// every case was `keep`) after the iteration budget went on line-search evaluations. Hence:
+/// - the sums are in f64 (f32 sums of 10⁵ terms cannot resolve the line search's sufficient decrease),
+///   over rows read one at a time: the features are never copied, neither to f64 nor to a matrix;
 /// - columns that are constant in training (`std == 0`, all zeros after standardisation) are left out
 ///   (their L2-penalised weights are exactly 0), which shrinks every product;
 /// - the start is `W = 0` with intercepts at the log class frequencies, so the intercepts' gradient is 0;
-/// - `gradient_tolerance` is per case (multiplied by the number of cases for linfa's summed gradient);
+/// - `gradient_tolerance` is per case (multiplied by the number of cases for the summed gradient);
 /// - a fit whose training loss is not below the start's is an error, never a silent all-keep model.
 pub(crate) fn fit_coefficients(
-    x: &[f32],
     d: usize,
+    fill: FillRow<'_>,
     labels: &[u8],
     std: &[f32],
     config: &LogisticConfig,
 ) -> Result<(Vec<u8>, Vec<f64>, Vec<f64>)> {
     let n = labels.len();
-    if x.len() != n * d || std.len() != d {
-        return Err(ModelError::Input(format!(
-            "{KIND}: {} values and {} column scales for {n} cases × {d} columns",
-            x.len(),
-            std.len()
-        )));
+    if std.len() != d {
+        return Err(ModelError::Input(format!("{KIND}: {} column scales for {d} columns", std.len())));
     }
     let present: Vec<u8> = (0..N_CLASSES as u8).filter(|c| labels.contains(c)).collect();
     if present.len() < 2 {
@@ -148,46 +138,22 @@ pub(crate) fn fit_coefficients(
     }
     let kept: Vec<usize> = (0..d).filter(|&j| std[j] > 0.0).collect();
     let k = present.len();
-    let mut records = ndarray016::Array2::<f64>::zeros((n, kept.len()));
-    for (mut out, row) in records.rows_mut().into_iter().zip(x.chunks_exact(d.max(1))) {
-        for (o, &j) in out.iter_mut().zip(&kept) {
-            *o = f64::from(row[j]);
-        }
-    }
-    // Column order of linfa's classes is ascending, as `present`.
-    let targets = ndarray016::Array1::from_iter(labels.iter().map(|&l| l as usize));
-    let mut init = ndarray016::Array2::<f64>::zeros((kept.len() + 1, k));
+    let objective = Objective::new(fill, labels, &present, &kept, config.alpha);
+    let mut init = vec![0f64; objective.len()];
     for (c, &class) in present.iter().enumerate() {
         let count = labels.iter().filter(|&&l| l == class).count();
-        init[[kept.len(), c]] = (count as f64 / n as f64).ln();
+        init[kept.len() * k + c] = (count as f64 / n as f64).ln();
     }
-    let ds = Dataset::new(records, targets);
-    let start_loss = mean_log_loss(&ds, &init, &present);
-    let fitted = MultiLogisticRegression::default()
-        .alpha(config.alpha)
-        .max_iterations(config.max_iterations)
-        .gradient_tolerance(config.gradient_tolerance * n as f64)
-        .initial_params(init)
-        .fit(&ds)
-        .map_err(|e| ModelError::Fit { model: KIND.into(), message: e.to_string() })?;
-    let classes: Vec<u8> = fitted.classes().iter().map(|&c| c as u8).collect();
-    if classes != present {
-        return Err(ModelError::Fit {
-            model: KIND.into(),
-            message: format!("linfa ordered the classes {classes:?}, expected {present:?}"),
-        });
-    }
+    let start_loss = objective.data_loss(&init).0 / n as f64;
+    let check = Objective::new(fill, labels, &present, &kept, config.alpha);
+    let params =
+        minimise(objective, init, config.max_iterations, config.gradient_tolerance * n as f64, KIND)?;
+    let end_loss = check.data_loss(&params).0 / n as f64;
     let mut weights = vec![0f64; d * k];
     for (r, &j) in kept.iter().enumerate() {
-        for c in 0..k {
-            weights[j * k + c] = fitted.params()[[r, c]];
-        }
+        weights[j * k..(j + 1) * k].copy_from_slice(&params[r * k..(r + 1) * k]);
     }
-    let intercept: Vec<f64> = fitted.intercept().to_vec();
-    let mut params = ndarray016::Array2::<f64>::zeros((kept.len() + 1, k));
-    params.slice_mut(ndarray016::s![..kept.len(), ..]).assign(fitted.params());
-    params.row_mut(kept.len()).assign(fitted.intercept());
-    let end_loss = mean_log_loss(&ds, &params, &present);
+    let intercept = params[kept.len() * k..].to_vec();
     let improved = end_loss < start_loss; // false for NaN too
     if !improved || weights.iter().chain(&intercept).any(|w| !w.is_finite()) {
         return Err(ModelError::Fit {
@@ -197,26 +163,43 @@ pub(crate) fn fit_coefficients(
             ),
         });
     }
-    Ok((classes, weights, intercept))
+    Ok((present, weights, intercept))
 }
 
-/// Mean cross-entropy of `params` (`(columns + 1) × classes`, intercepts last) on `ds`.
-fn mean_log_loss(
-    ds: &Dataset<f64, usize, ndarray016::Ix1>,
-    params: &ndarray016::Array2<f64>,
-    classes: &[u8],
-) -> f64 {
-    let x = ds.records();
-    let m = x.ncols();
-    let scores = x.dot(&params.slice(ndarray016::s![..m, ..])) + params.row(m);
-    let mut total = 0.0;
-    for (s, &y) in scores.rows().into_iter().zip(ds.targets().iter()) {
-        let max = s.fold(f64::NEG_INFINITY, |a, &b| a.max(b));
-        let lse = max + s.iter().map(|v| (v - max).exp()).sum::<f64>().ln();
-        let c = classes.iter().position(|&c| usize::from(c) == y).unwrap_or(0);
-        total += lse - s[c];
+/// Case `i` of `input` flattened ([`ModelInput::flat_row`]) and standardised with `st`, appended to `out`.
+fn standardised_row(input: &ModelInput, st: &Standardizer, i: usize, out: &mut Vec<f32>) {
+    let at = out.len();
+    input.flat_row(i, out);
+    for (j, v) in out[at..].iter_mut().enumerate() {
+        *v = st.value(j, *v);
     }
-    total / x.nrows().max(1) as f64
+}
+
+impl Fitted {
+    /// Class probabilities of one standardised flattened row.
+    fn proba(&self, row: &[f32]) -> [f32; N_CLASSES] {
+        let k = self.classes.len();
+        let mut s = [f64::NEG_INFINITY; N_CLASSES];
+        for (j, &c) in self.classes.iter().enumerate() {
+            let mut z = self.intercept[j];
+            for (i, &v) in row.iter().enumerate() {
+                z += v as f64 * self.weights[i * k + j];
+            }
+            s[c as usize] = z;
+        }
+        softmax3(s)
+    }
+
+    /// Class probabilities of the cases of `input` at `rows`, one row flattened at a time.
+    fn proba_rows(&self, input: &ModelInput, rows: impl Iterator<Item = usize>) -> Vec<[f32; N_CLASSES]> {
+        let mut row = Vec::with_capacity(FLAT_LEN);
+        rows.map(|i| {
+            row.clear();
+            standardised_row(input, &self.standardizer, i, &mut row);
+            self.proba(&row)
+        })
+        .collect()
+    }
 }
 
 impl Model for LogisticModel {
@@ -230,15 +213,15 @@ impl Model for LogisticModel {
         train.validate()?;
         let start = Instant::now();
         let n = train.len();
-        let flat = train.flat();
-        let st = Standardizer::fit(&flat, FLAT_LEN);
-        let mut x = flat;
-        st.apply(&mut x);
-        let (classes, weights, intercept) =
-            fit_coefficients(&x, FLAT_LEN, &train.label, &st.std, &self.config)?;
-        self.fitted = Some(Fitted { standardizer: st, classes, weights, intercept });
+        let input = train.input();
+        let st = Standardizer::fit_rows(FLAT_LEN, n, |k, row| input.flat_row(train.row(k), row));
+        let fill = |k: usize, row: &mut Vec<f32>| standardised_row(input, &st, train.row(k), row);
+        let labels = train.labels();
+        let (classes, weights, intercept) = fit_coefficients(FLAT_LEN, &fill, &labels, &st.std, &self.config)?;
+        let fitted = Fitted { standardizer: st, classes, weights, intercept };
+        let acc = crate::accuracy(&fitted.proba_rows(input, train.rows()), &labels);
+        self.fitted = Some(fitted);
         let mut report = one_shot_report(KIND, n, start);
-        let acc = crate::accuracy(&self.predict_proba(train)?, &train.label);
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)
@@ -246,21 +229,7 @@ impl Model for LogisticModel {
 
     fn predict_proba(&self, input: &ModelInput) -> Result<Vec<[f32; N_CLASSES]>> {
         let f = self.fitted.as_ref().ok_or_else(|| not_fitted(KIND))?;
-        let x = standardised_flat(input, &f.standardizer);
-        let k = f.classes.len();
-        Ok(x.chunks_exact(FLAT_LEN)
-            .map(|row| {
-                let mut s = [f64::NEG_INFINITY; N_CLASSES];
-                for (j, &c) in f.classes.iter().enumerate() {
-                    let mut z = f.intercept[j];
-                    for (i, &v) in row.iter().enumerate() {
-                        z += v as f64 * f.weights[i * k + j];
-                    }
-                    s[c as usize] = z;
-                }
-                softmax3(s)
-            })
-            .collect())
+        Ok(f.proba_rows(input, 0..input.len()))
     }
 
     fn save(&self, dir: &Path) -> Result<()> {
@@ -362,6 +331,58 @@ mod tests {
         (x, y)
     }
 
+    /// [`fit_coefficients`] over the rows of the standardised `n × d` matrix `x`.
+    fn fit_rows(
+        x: &[f32],
+        d: usize,
+        y: &[u8],
+        std: &[f32],
+        config: &LogisticConfig,
+    ) -> Result<(Vec<u8>, Vec<f64>, Vec<f64>)> {
+        let fill = |i: usize, row: &mut Vec<f32>| row.extend_from_slice(&x[i * d..(i + 1) * d]);
+        fit_coefficients(d, &fill, y, std, config)
+    }
+
+    /// The solve over rows finds linfa-logistic's coefficients (its objective and solver on an f64 copy of
+    /// the matrix), from the same start, on a problem small enough for both to converge.
+    #[test]
+    fn coefficients_match_linfa_on_a_small_problem() {
+        use linfa::prelude::*;
+        let d = 6;
+        let (mut x, y) = imbalanced(3_000, d, 11);
+        let st = Standardizer::fit(&x, d);
+        st.apply(&mut x);
+        let config = LogisticConfig { max_iterations: 200, gradient_tolerance: 1e-9, ..Default::default() };
+        let (classes, w, b) = fit_rows(&x, d, &y, &st.std, &config).unwrap();
+        let n = y.len();
+        let records = ndarray016::Array2::from_shape_fn((n, d), |(i, j)| f64::from(x[i * d + j]));
+        let targets = ndarray016::Array1::from_iter(y.iter().map(|&l| usize::from(l)));
+        let mut init = ndarray016::Array2::<f64>::zeros((d + 1, classes.len()));
+        for (c, &class) in classes.iter().enumerate() {
+            init[[d, c]] = (y.iter().filter(|&&l| l == class).count() as f64 / n as f64).ln();
+        }
+        let linfa = linfa_logistic::MultiLogisticRegression::default()
+            .alpha(config.alpha)
+            .max_iterations(config.max_iterations)
+            .gradient_tolerance(config.gradient_tolerance * n as f64)
+            .initial_params(init)
+            .fit(&Dataset::new(records, targets))
+            .unwrap();
+        let k = classes.len();
+        let mut worst = 0f64;
+        for j in 0..d {
+            for c in 0..k {
+                worst = worst.max((w[j * k + c] - linfa.params()[[j, c]]).abs());
+            }
+        }
+        for c in 0..k {
+            worst = worst.max((b[c] - linfa.intercept()[c]).abs());
+        }
+        let scale = w.iter().fold(0f64, |a, v| a.max(v.abs()));
+        assert!(scale > 0.1, "the problem has signal: largest weight {scale}");
+        assert!(worst < 1e-5 * scale.max(1.0), "largest coefficient difference {worst} (weights up to {scale})");
+    }
+
     fn predict(x: &[f32], d: usize, classes: &[u8], w: &[f64], b: &[f64]) -> Vec<u8> {
         x.chunks_exact(d)
             .map(|row| {
@@ -386,7 +407,7 @@ mod tests {
         let (mut x, y) = imbalanced(100_000, d, 7);
         let st = Standardizer::fit(&x, d);
         st.apply(&mut x);
-        let (classes, w, b) = fit_coefficients(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
+        let (classes, w, b) = fit_rows(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
         assert_eq!(classes, [0, 1, 2]);
         let (mut tx, ty) = imbalanced(20_000, d, 8);
         st.apply(&mut tx);
@@ -410,11 +431,11 @@ mod tests {
         }
         let st = Standardizer::fit(&x, d);
         st.apply(&mut x);
-        let (classes, w, _) = fit_coefficients(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
+        let (classes, w, _) = fit_rows(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
         assert!(w[2 * classes.len()..].iter().all(|&v| v == 0.0), "weights of the constant column: {w:?}");
         // Nothing to learn: every column constant, so the loss cannot go below the priors'.
         let flat = vec![0f32; x.len()];
-        let err = fit_coefficients(&flat, d, &y, &[0.0; 3], &LogisticConfig::default()).unwrap_err();
+        let err = fit_rows(&flat, d, &y, &[0.0; 3], &LogisticConfig::default()).unwrap_err();
         assert!(err.to_string().contains("did not improve"), "{err}");
     }
 }

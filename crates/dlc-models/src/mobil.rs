@@ -219,7 +219,8 @@ impl Model for MobilModel {
         data.train.validate()?;
         let start = Instant::now();
         let mut report = one_shot_report(KIND, data.train.len(), start);
-        let acc = crate::accuracy(&self.predict_proba(data.train)?, &data.train.label);
+        let probs = data.train.map_chunks(|chunk| self.predict_proba(chunk))?;
+        let acc = crate::accuracy(&probs, &data.train.labels());
         finish_one_shot(&mut report, self, data, acc, progress)?;
         self.report = Some(report.clone());
         Ok(report)

@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 use dlc_core::N_CLASSES;
 
 use crate::error::io;
-use crate::{ModelError, ModelInput, Result};
+use crate::{Cases, ModelError, ModelInput, Result};
 
 /// Name of the JSON file of a model directory (kind, config, standardisation, fit report, parameters).
 pub const MODEL_JSON: &str = "model.json";
@@ -149,8 +149,8 @@ pub struct EpochStats {
 /// The data a fit sees.
 #[derive(Debug, Clone, Copy)]
 pub struct FitData<'a> {
-    /// Training cases (already oversampled if wanted).
-    pub train: &'a ModelInput,
+    /// Training cases (already oversampled if wanted), as rows of the run's shared input.
+    pub train: Cases<'a>,
     /// Validation cases carved from training data (never oversampled), for model selection.
     pub valid: Option<&'a ModelInput>,
     /// Test cases, read only under [`Selection::MaxTestOverSteps`].
@@ -158,9 +158,9 @@ pub struct FitData<'a> {
 }
 
 impl<'a> FitData<'a> {
-    /// Training data only.
+    /// Training data only: every case of `train`.
     pub fn train(train: &'a ModelInput) -> Self {
-        Self { train, valid: None, test: None }
+        Self { train: Cases::all(train), valid: None, test: None }
     }
 }
 

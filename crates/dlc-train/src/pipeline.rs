@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use dlc_core::Check;
 use dlc_core::tables::{CASES, FEATURES};
 use dlc_models::{
-    EpochStats, FitData, FitReport, Model, ModelInput, ModelSummary, PredictionSet, PredictionsInfo,
+    Cases, EpochStats, FitData, FitReport, Model, ModelInput, ModelSummary, PredictionSet, PredictionsInfo,
     Selection, SplitSide, SplitSummary, TRAIN_SUMMARY, TRAIN_SUMMARY_VERSION, TrainSummary, accuracy,
     oversample_lc, read_splits, recall_per_class, split, split_indices, write_predictions,
     write_training_outputs,
@@ -193,12 +193,13 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
         test: outer.test.len(),
     };
     let all_case_ids = input.case_id.clone();
+    // One feature matrix for every model: the training side (oversampled) is rows of `input` by index;
+    // only the smaller validation and test sides are copies.
     let train_idx = oversample_lc(&input, &inner.train, cfg.oversample_lc);
-    let (train_in, valid_in, test_in) =
-        (input.select(&train_idx), input.select(&inner.test), input.select(&outer.test));
+    let train_in = Cases::picked(&input, &train_idx);
+    let (valid_in, test_in) = (input.select(&inner.test), input.select(&outer.test));
     // The leak probe: one stump per input scalar, fitted on the training side, scored on the test side.
     let leak = dlc_models::leak_probe(&input, &inner.train, &outer.test);
-    drop(input);
     if test_in.is_empty() || train_in.is_empty() {
         return Err(TrainError::Data(format!(
             "the {} split left an empty side ({} train, {} test cases): add recordings or change train.split",
@@ -211,7 +212,7 @@ pub fn train(store: &Path, cfg: &TrainConfig, progress: &dyn Progress, build: &s
     let model_root = cfg.model_root(store);
     // The models are fitted side by side on rayon's pool (`--threads`), each on its own seeded state, so
     // the results do not depend on the number of threads (tested); rows keep the config's order.
-    let data = FitData { train: &train_in, valid: Some(&valid_in), test: Some(&test_in) };
+    let data = FitData { train: train_in, valid: Some(&valid_in), test: Some(&test_in) };
     // Nothing is saved until every model has fitted: a failing model (the first in config order is
     // reported) leaves the model folders as they were.
     let fitted: Vec<Result<Vec<Fitted>>> =
