@@ -10,6 +10,7 @@ pub mod peers;
 pub mod simulate;
 pub mod synth;
 pub mod train;
+pub mod train_memory;
 
 /// Errors of the benchmarks.
 #[derive(Debug, thiserror::Error)]

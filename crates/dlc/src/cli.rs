@@ -444,4 +444,20 @@ pub enum BenchCommand {
         #[arg(long, default_value = ".bench")]
         work: PathBuf,
     },
+    /// Peak memory of `dlc train` per model and for the models together, beside the f32 features' size
+    /// (rewrites the store's splits and predictions; model folders go under --work).
+    TrainMemory {
+        /// A featurised store (e.g. a highD-scale simulated one).
+        #[arg(long)]
+        store: PathBuf,
+        /// Models (comma-separated; default the four DSA variants, logistic and MOBIL).
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<String>,
+        /// DSA epochs per run.
+        #[arg(long, default_value_t = 1)]
+        epochs: usize,
+        /// Working folder.
+        #[arg(long, default_value = ".bench")]
+        work: PathBuf,
+    },
 }

@@ -52,6 +52,14 @@ pub fn run(a: BenchArgs, quiet: bool) -> Result<()> {
         BenchCommand::Simulate { recordings, work } => {
             print!("{}", dlc_bench::simulate::run(recordings, &work)?)
         }
+        BenchCommand::TrainMemory { store, models, epochs, work } => {
+            let models = match models.is_empty() {
+                true => dlc_bench::train_memory::DEFAULT_MODELS.map(str::to_string).to_vec(),
+                false => models,
+            };
+            let b = dlc_bench::train_memory::TrainMemoryBench { store, models, epochs, work, dlc_exe: exe };
+            print!("{}", dlc_bench::train_memory::run(&b)?)
+        }
     }
     Ok(())
 }
