@@ -78,7 +78,9 @@ impl fmt::Display for TrainMemoryResult {
 fn feature_cases(store: &Path) -> u64 {
     dlc_store::Store::open_read(store)
         .ok()
-        .and_then(|s| s.table(dlc_core::tables::FEATURES).map(|t| t.partitions.values().map(|p| p.rows).sum()))
+        .and_then(|s| {
+            s.table(dlc_core::tables::FEATURES).map(|t| t.partitions.values().map(|p| p.rows).sum())
+        })
         .unwrap_or(0)
 }
 

@@ -49,8 +49,9 @@ fn learns_a_separable_problem_and_reports_curves() {
     let (tr, va) = (train.select(&v.train), train.select(&v.test));
     let mut m = DsaModel::new(cfg(Variant::Full, 3, 7));
     let seen = RefCell::new(Vec::new());
-    let report =
-        m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e)).unwrap();
+    let report = m
+        .fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e))
+        .unwrap();
     assert_eq!(seen.borrow().len(), 3);
     assert_eq!(report.curves.len(), 3);
     assert_eq!(report.selection, Selection::BestValidation);
@@ -173,7 +174,8 @@ fn max_test_companion_leaves_the_honest_model_untouched() {
         c.also_max_test_over_steps = also;
         c.eval_every_steps = 3;
         let mut m = DsaModel::new(c);
-        let r = m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
+        let r =
+            m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
         (m, r)
     };
     let (plain, plain_report) = fit(false);

@@ -22,10 +22,10 @@ const KIND: &str = "logistic";
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LogisticConfig {
-    /// L2 penalty (linfa `alpha`), default 1.0.
+    /// L2 penalty (linfa-logistic's `alpha`: `α/2·|W|²`, intercepts unpenalised), default 1.0.
     pub alpha: f64,
-    /// Maximum L-BFGS iterations, default 30. linfa's More–Thuente line search has no cap on its
-    /// evaluations (linfa neither exposes one nor the count), and on near-separable data (lane changes ×16)
+    /// Maximum L-BFGS iterations, default 30. The More–Thuente line search (argmin's, as linfa-logistic
+    /// runs it) has no cap on its evaluations, and on near-separable data (lane changes ×16)
     /// the time per iteration grows sharply after 15–20 iterations while the test recalls hardly change,
     /// so 30 bounds the fit's time (docs/benchmarks.md has the figures).
     pub max_iterations: u64,
@@ -217,7 +217,8 @@ impl Model for LogisticModel {
         let st = Standardizer::fit_rows(FLAT_LEN, n, |k, row| input.flat_row(train.row(k), row));
         let fill = |k: usize, row: &mut Vec<f32>| standardised_row(input, &st, train.row(k), row);
         let labels = train.labels();
-        let (classes, weights, intercept) = fit_coefficients(FLAT_LEN, &fill, &labels, &st.std, &self.config)?;
+        let (classes, weights, intercept) =
+            fit_coefficients(FLAT_LEN, &fill, &labels, &st.std, &self.config)?;
         let fitted = Fitted { standardizer: st, classes, weights, intercept };
         let acc = crate::accuracy(&fitted.proba_rows(input, train.rows()), &labels);
         self.fitted = Some(fitted);
@@ -375,12 +376,15 @@ mod tests {
                 worst = worst.max((w[j * k + c] - linfa.params()[[j, c]]).abs());
             }
         }
-        for c in 0..k {
-            worst = worst.max((b[c] - linfa.intercept()[c]).abs());
+        for (bc, lc) in b.iter().zip(linfa.intercept()) {
+            worst = worst.max((bc - lc).abs());
         }
         let scale = w.iter().fold(0f64, |a, v| a.max(v.abs()));
         assert!(scale > 0.1, "the problem has signal: largest weight {scale}");
-        assert!(worst < 1e-5 * scale.max(1.0), "largest coefficient difference {worst} (weights up to {scale})");
+        assert!(
+            worst < 1e-5 * scale.max(1.0),
+            "largest coefficient difference {worst} (weights up to {scale})"
+        );
     }
 
     fn predict(x: &[f32], d: usize, classes: &[u8], w: &[f64], b: &[f64]) -> Vec<u8> {

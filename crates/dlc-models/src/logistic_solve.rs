@@ -17,6 +17,9 @@ use crate::{ModelError, Result};
 /// number of threads.
 const ROWS_PER_JOB: usize = 2048;
 
+/// A point of the parameters with the penalised loss and its gradient there.
+type Evaluation = (Array1<f64>, f64, Array1<f64>);
+
 /// Appends the standardised row `i` (all columns) to the buffer.
 pub(crate) type FillRow<'a> = &'a (dyn Fn(usize, &mut Vec<f32>) + Sync);
 
@@ -32,7 +35,7 @@ pub(crate) struct Objective<'a> {
     pub classes: usize,
     pub alpha: f64,
     /// The last evaluation (argmin asks for the cost and the gradient at the same point separately).
-    last: Mutex<Option<(Array1<f64>, f64, Array1<f64>)>>,
+    last: Mutex<Option<Evaluation>>,
 }
 
 impl<'a> Objective<'a> {
@@ -86,8 +89,8 @@ impl<'a> Objective<'a> {
                     let y = self.class_col[usize::from(self.labels[i])];
                     loss += lse - h[y];
                     let mut diff = [0f64; N_CLASSES];
-                    for c in 0..k {
-                        diff[c] = (h[c] - lse).exp() - if c == y { 1.0 } else { 0.0 };
+                    for (c, (dc, hc)) in diff[..k].iter_mut().zip(&h).enumerate() {
+                        *dc = (hc - lse).exp() - if c == y { 1.0 } else { 0.0 };
                     }
                     for (r, &xr) in x.iter().enumerate() {
                         for (g, d) in grad[r * k..(r + 1) * k].iter_mut().zip(&diff[..k]) {
