@@ -631,6 +631,15 @@ pub fn load_features(store: &Store, recordings: Option<&[u32]>) -> Result<Featur
     keys.sort();
     keys.dedup();
     let mut set = FeatureSet::default();
+    // The largest buffers sized once from the manifest's row counts: growing them by doubling would copy
+    // them at the last doubling, briefly holding twice the features.
+    let rows: u64 = keys.iter().filter_map(|(_, k)| table.partitions.get(k)).map(|p| p.rows).sum();
+    let rows = usize::try_from(rows).unwrap_or(0);
+    if let Some(dop) = rows.checked_mul(DOP_LEN) {
+        set.dop.reserve_exact(dop);
+        set.factors.reserve_exact(rows * N_FACTORS);
+        set.mask.reserve_exact(rows * N_NEIGHBOURS);
+    }
     for (id, key) in keys {
         let part = table.partitions.get(&key).ok_or_else(|| FeaturesError::MissingPartition {
             store: store.root().to_path_buf(),
