@@ -332,6 +332,13 @@ mod tests {
         (x, y)
     }
 
+    /// The cases standardised with their own statistics, and those statistics.
+    fn standardised((mut x, y): (Vec<f32>, Vec<u8>), d: usize) -> (Vec<f32>, Vec<u8>, Standardizer) {
+        let st = Standardizer::fit(&x, d);
+        st.apply(&mut x);
+        (x, y, st)
+    }
+
     /// [`fit_coefficients`] over the rows of the standardised `n × d` matrix `x`.
     fn fit_rows(
         x: &[f32],
@@ -350,9 +357,7 @@ mod tests {
     fn coefficients_match_linfa_on_a_small_problem() {
         use linfa::prelude::*;
         let d = 6;
-        let (mut x, y) = imbalanced(3_000, d, 11);
-        let st = Standardizer::fit(&x, d);
-        st.apply(&mut x);
+        let (x, y, st) = standardised(imbalanced(3_000, d, 11), d);
         let config = LogisticConfig { max_iterations: 200, gradient_tolerance: 1e-9, ..Default::default() };
         let (classes, w, b) = fit_rows(&x, d, &y, &st.std, &config).unwrap();
         let n = y.len();
@@ -408,9 +413,7 @@ mod tests {
     #[test]
     fn learns_both_lane_change_classes_on_100k_imbalanced_cases() {
         let d = 40;
-        let (mut x, y) = imbalanced(100_000, d, 7);
-        let st = Standardizer::fit(&x, d);
-        st.apply(&mut x);
+        let (x, y, st) = standardised(imbalanced(100_000, d, 7), d);
         let (classes, w, b) = fit_rows(&x, d, &y, &st.std, &LogisticConfig::default()).unwrap();
         assert_eq!(classes, [0, 1, 2]);
         let (mut tx, ty) = imbalanced(20_000, d, 8);
