@@ -165,7 +165,8 @@ mod tests {
             selection: dlc_models::Selection::LastEpoch,
             ..crate::DsaConfig::default()
         };
-        let trained = crate::train(&cfg, &p, None, None, &()).unwrap();
+        let train = crate::TrainCases::new(dlc_models::Cases::all(&data), &st, Variant::Full).unwrap();
+        let trained = crate::train(&cfg, &train, None, None, &()).unwrap();
         let net = trained.net.valid();
         let device = Device::flex();
         let want = predict_proba_burn(&net, &p, 1024, &device).unwrap();

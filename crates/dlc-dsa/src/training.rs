@@ -13,7 +13,7 @@ use dlc_core::{N_CLASSES, SplitMix64};
 use dlc_models::{EpochStats, FitProgress, FitReport, ModelError, Result, Selection, SelectionMetric};
 
 use crate::adam::HostAdam;
-use crate::data::{Prepared, batch};
+use crate::data::{Prepared, TrainCases};
 use crate::inference::EvalSet;
 use crate::model::DsaNet;
 use crate::work::FitWork;
@@ -94,7 +94,7 @@ pub struct Trained {
 /// `progress` hears of each epoch and of the fit's work ([`FitWork`]): each step and each scoring.
 pub fn train(
     cfg: &DsaConfig,
-    train: &Prepared,
+    train: &TrainCases<'_>,
     valid: Option<&Prepared>,
     test: Option<&Prepared>,
     progress: &dyn FitProgress,
@@ -173,7 +173,7 @@ pub fn train(
         // another model's whole fit meanwhile (`dlc train` fits models side by side on the pool).
         net = std::thread::scope(|sc| -> Result<DsaNet> {
             let mut net = net;
-            let build = |idx: &[usize]| batch(train, idx, s, e, &device);
+            let build = |idx: &[usize]| train.batch(idx, s, e, &device);
             let ahead = (rayon::current_num_threads() > 1).then(|| {
                 let (tx, rx) = std::sync::mpsc::sync_channel(PREFETCH_BATCHES);
                 let chunks = &chunks;

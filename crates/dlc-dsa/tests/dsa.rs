@@ -49,8 +49,9 @@ fn learns_a_separable_problem_and_reports_curves() {
     let (tr, va) = (train.select(&v.train), train.select(&v.test));
     let mut m = DsaModel::new(cfg(Variant::Full, 3, 7));
     let seen = RefCell::new(Vec::new());
-    let report =
-        m.fit(FitData { train: &tr, valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e)).unwrap();
+    let report = m
+        .fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: None }, &|e| seen.borrow_mut().push(e))
+        .unwrap();
     assert_eq!(seen.borrow().len(), 3);
     assert_eq!(report.curves.len(), 3);
     assert_eq!(report.selection, Selection::BestValidation);
@@ -151,7 +152,7 @@ fn max_test_over_steps_is_labelled() {
     c.selection = Selection::MaxTestOverSteps;
     let mut m = DsaModel::new(c.clone());
     assert!(m.fit(FitData::train(&data), &|_| {}).is_err(), "needs the test split");
-    let r = m.fit(FitData { train: &data, valid: None, test: Some(&data) }, &|_| {}).unwrap();
+    let r = m.fit(FitData { train: Cases::all(&data), valid: None, test: Some(&data) }, &|_| {}).unwrap();
     assert_eq!(r.selection, Selection::MaxTestOverSteps);
     assert!(r.selected_step.is_some());
     assert_eq!(r.reported_accuracy.as_ref().unwrap().0, "test");
@@ -173,7 +174,8 @@ fn max_test_companion_leaves_the_honest_model_untouched() {
         c.also_max_test_over_steps = also;
         c.eval_every_steps = 3;
         let mut m = DsaModel::new(c);
-        let r = m.fit(FitData { train: &tr, valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
+        let r =
+            m.fit(FitData { train: Cases::all(&tr), valid: Some(&va), test: Some(&test) }, &|_| {}).unwrap();
         (m, r)
     };
     let (plain, plain_report) = fit(false);
@@ -295,7 +297,7 @@ fn a_fit_advances_exactly_the_work_it_planned_steps_and_scoring_included() {
     };
     let work = Work::default();
     DsaModel::new(c.clone())
-        .fit_observed(FitData { train: &train, valid: Some(&rest), test: Some(&rest) }, &work)
+        .fit_observed(FitData { train: Cases::all(&train), valid: Some(&rest), test: Some(&rest) }, &work)
         .unwrap();
     // 150 cases at batch 16: 10 steps an epoch, 30 in all; the test split scored at steps 4, 8, …, 28.
     let expect = dlc_dsa::FitWork {
@@ -318,7 +320,9 @@ fn a_fit_advances_exactly_the_work_it_planned_steps_and_scoring_included() {
     // The per-epoch callback of `fit` still sees every epoch.
     let seen = RefCell::new(0);
     DsaModel::new(c)
-        .fit(FitData { train: &train, valid: Some(&rest), test: Some(&rest) }, &|_| *seen.borrow_mut() += 1)
+        .fit(FitData { train: Cases::all(&train), valid: Some(&rest), test: Some(&rest) }, &|_| {
+            *seen.borrow_mut() += 1
+        })
         .unwrap();
     assert_eq!(*seen.borrow(), 3);
 }
