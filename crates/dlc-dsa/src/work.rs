@@ -4,7 +4,7 @@
 /// How many cases the scoring path (forward only, at `predict_batch`) gets through in the time a training
 /// step spends on one case (forward, backward and the optimiser's update at `batch_size`): the ratio of the
 /// two throughputs on the full network, rounded. It only weighs the ETA; the results do not depend on it.
-pub const SCORED_PER_TRAINED_CASE: u64 = 6;
+pub const SCORED_PER_TRAINED_CASE: u64 = 15;
 
 /// What one fit will do: its steps, and the cases it scores after each epoch (validation) and every
 /// `eval_every_steps` steps (the tracked test split).
@@ -72,14 +72,14 @@ mod tests {
         let w =
             FitWork { valid_cases: 200, test_cases: 500, eval_every_steps: 100, ..FitWork::new(1000, 16, 5) };
         assert_eq!((w.steps_per_epoch, w.steps()), (63, 315));
-        // Scoring 16 × 6 cases takes about one step.
-        assert_eq!(w.scoring_units(96), 1);
-        assert_eq!(w.scoring_units(97), 2);
+        // Scoring 16 × 15 cases takes about one step.
+        assert_eq!(w.scoring_units(240), 1);
+        assert_eq!(w.scoring_units(241), 2);
         assert_eq!(w.scoring_units(0), 0);
-        assert_eq!((w.scoring_units(200), w.scoring_units(500)), (3, 6));
+        assert_eq!((w.scoring_units(200), w.scoring_units(500)), (1, 3));
         // Test tracking counts steps across epochs: steps 100, 200 and 300.
         assert_eq!(w.test_scorings(), 3);
-        assert_eq!(w.total(), 315 + 5 * 3 + 3 * 6);
+        assert_eq!(w.total(), 315 + 5 * 1 + 3 * 3);
     }
 
     #[test]
