@@ -236,10 +236,12 @@ impl Check for Experiment {
                     format!("no [[arm]] is named \"{arm}\" (arms: {})", names.join(", ")),
                 );
             }
-            for model in std::iter::once(&f.model).chain(&f.ablation_and_oracle()) {
+            let mut models = vec![("model", f.model.clone()), ("ablation", f.ablation.clone())];
+            models.extend(f.oracle.clone().map(|o| ("oracle", o)));
+            for (key, model) in models {
                 i.require(
-                    dlc_train::entry(model).is_some(),
-                    "findings",
+                    dlc_train::entry(&model).is_some(),
+                    &format!("findings.{key}"),
                     format!(
                         "unknown model \"{model}\" (known: {})",
                         dlc_train::model_names().collect::<Vec<_>>().join(", ")

@@ -165,7 +165,13 @@ pub struct Manifest {
 impl Manifest {
     /// The top manifest of a run in worlds: `base` (the file's config and build) with every world's input
     /// hashes and store generations, keyed `<world>: …`, and the resolved worlds.
-    pub fn of_worlds(mut base: Manifest, worlds: &[(&str, Manifest)], resolved: &[World]) -> Manifest {
+    pub fn of_worlds(
+        mut base: Manifest,
+        worlds: &[(&str, Manifest)],
+        resolved: &[World],
+        store: &Path,
+    ) -> Manifest {
+        base.store = store.display().to_string();
         base.inputs.clear();
         base.store_generations.clear();
         for (name, m) in worlds {

@@ -188,6 +188,9 @@ struct WorldOutput {
     /// Each arm's report and its seed replicas'.
     built: Vec<(dlc_report::BuiltReport, Vec<ReportData>)>,
     comparison: Option<dlc_report::Comparison>,
+    /// In a world: its manifest and its arms' manifests, made while the world's stores are locked, from its
+    /// own stages' timings.
+    manifests: Option<(Manifest, Vec<Vec<u8>>)>,
 }
 
 impl Run<'_> {
@@ -251,6 +254,7 @@ impl Run<'_> {
     /// report data (each arm's, and the comparison of the arms when there are arms).
     fn world_stages(&mut self) -> Result<WorldOutput> {
         let exp = self.exp;
+        let t_world = Instant::now();
         self.simulate()?;
         self.ingest()?;
         // Without arms the experiment is its own arm, in the base store.
@@ -301,7 +305,25 @@ impl Run<'_> {
             None
         };
         self.timings.push(t_report.finish(&self.stage_name("report (metrics)", None), None));
-        Ok(WorldOutput { arms, built, comparison })
+        let manifests = match &self.world {
+            None => None,
+            Some(w) => {
+                let mut timings: Vec<StageTiming> = self
+                    .timings
+                    .iter()
+                    .filter(|t| t.stage.ends_with(&format!("[{w}]")) || t.stage.contains(&format!("[{w}/")))
+                    .cloned()
+                    .collect();
+                timings.push(StageTiming::total(&timings, t_world.elapsed().as_secs_f64()));
+                let of =
+                    |store: &Path| Manifest::new(self.config_path, exp, store, &self.opts.build, &timings);
+                let mut world = of(&exp.ingest.store)?;
+                world.arms = Some(arms.clone());
+                let per_arm = arms.iter().map(|a| of(&a.store)?.to_json()).collect::<Result<Vec<_>>>()?;
+                Some((world, per_arm))
+            }
+        };
+        Ok(WorldOutput { arms, built, comparison, manifests })
     }
 
     /// Writes the report of an experiment without worlds: one report, or the arms' and their comparison.
@@ -391,17 +413,34 @@ impl Run<'_> {
         let mut world_reports = Vec::with_capacity(outs.len());
         let mut manifests = Vec::with_capacity(outs.len());
         for ((w, out), (_, c)) in self.worlds.iter().zip(outs).zip(&comparisons) {
-            let mut m = self.manifest(&w.exp, &w.store)?;
-            m.arms = Some(out.arms.clone());
+            let Some((m, per_arm)) = &out.manifests else {
+                return Err(ExperimentError::UnknownArm {
+                    experiment: top.name.clone(),
+                    message: format!("world {} has no manifest", w.name),
+                });
+            };
+            let arms = out
+                .arms
+                .iter()
+                .zip(&out.built)
+                .zip(per_arm)
+                .map(|((arm, (b, _)), manifest)| dlc_report::ArmReport {
+                    name: &arm.name,
+                    store: &arm.store,
+                    built: b,
+                    extra: vec![("manifest.json", manifest.clone())],
+                })
+                .collect();
             world_reports.push(dlc_report::WorldReport {
                 name: &w.name,
                 comparison: c,
-                arms: self.arm_reports(&w.exp, out)?,
+                arms,
                 extra: vec![("manifest.json", m.to_json()?)],
             });
-            manifests.push((w.name.as_str(), m));
+            manifests.push((w.name.as_str(), m.clone()));
         }
-        let manifest = Manifest::of_worlds(self.top_manifest_base()?, &manifests, self.worlds);
+        let manifest =
+            Manifest::of_worlds(self.top_manifest_base()?, &manifests, self.worlds, &top.ingest.store);
         dlc_report::write_worlds(
             &dir,
             &summary,

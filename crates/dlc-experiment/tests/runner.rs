@@ -241,6 +241,13 @@ fn an_experiment_in_two_worlds_runs_each_on_its_own_data_and_reports_the_finding
         |w: &str| manifest["inputs"][format!("{w}: recording 01")]["tracks"].as_str().unwrap().to_string();
     assert_ne!(tracks("wander"), tracks("still"));
     assert_eq!(manifest["worlds"][1]["store"], d.path().join("store/worlds/still").display().to_string());
+    assert_eq!(manifest["store"], d.path().join("store").display().to_string());
+    // A world's manifest holds its own stages only, with a total of its own.
+    let still = json(&report.join("worlds/still/manifest.json"));
+    let stages: Vec<&str> =
+        still["timings_s"].as_array().unwrap().iter().map(|t| t["stage"].as_str().unwrap()).collect();
+    assert!(stages.iter().all(|s| s.contains("[still") || *s == "total"), "{stages:?}");
+    assert_eq!(stages.last(), Some(&"total"));
     for w in ["wander", "still"] {
         let dir = report.join("worlds").join(w);
         assert!(dir.join("report.md").is_file() && dir.join("arms/paper/report.md").is_file(), "{w}");
@@ -253,7 +260,7 @@ fn an_experiment_in_two_worlds_runs_each_on_its_own_data_and_reports_the_finding
         assert_eq!(row["cells"].as_array().unwrap().len(), 2, "{row}");
     }
     // The ablation has no seeds: its row says so instead of a number.
-    assert_eq!(cmp["findings"]["rows"][2]["cells"][0]["text"], "no seeds");
+    assert_eq!(cmp["findings"]["rows"][2]["cells"][0]["text"], "gap_acceptance has no seeds");
     let md = std::fs::read_to_string(report.join("report.md")).unwrap();
     assert!(md.contains("## Findings\n\n| finding | wander | still |"), "{md}");
     // A second run finds every stage of both worlds current.

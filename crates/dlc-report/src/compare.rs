@@ -115,7 +115,8 @@ pub struct ArmModel {
     /// (each arm's seeds resampled apart, the test cases together), or why it could not be computed; `None`
     /// without a reference arm, for the reference arm itself and for models without seeds in either arm.
     pub against_reference: Option<std::result::Result<Difference, String>>,
-    /// This model's means over seeds minus the reference model's (`[report] reference`, the same selection)
+    /// This model's means over seeds minus the reference model's (the runner's: `[findings] model`, else
+    /// `[report] reference`; the same selection)
     /// in the same arm, with 95 % intervals (each model's seeds resampled apart, the test cases together);
     /// `None` for the reference model itself and for models without seeds.
     #[serde(skip_serializing_if = "Option::is_none")]

@@ -43,11 +43,6 @@ fn default_ablation() -> String {
 }
 
 impl FindingsSpec {
-    /// The ablation and, when named, the oracle.
-    pub fn ablation_and_oracle(&self) -> Vec<String> {
-        std::iter::once(self.ablation.clone()).chain(self.oracle.clone()).collect()
-    }
-
     /// Every bad value, keyed by its field.
     pub fn issues(&self) -> Vec<(String, String)> {
         let mut out = Vec::new();
@@ -147,13 +142,13 @@ fn horizon_points(c: &Comparison) -> Vec<(Horizon, &ArmResult)> {
 }
 
 fn horizon_cell(spec: &FindingsSpec, c: &Comparison) -> FindingCell {
-    let pts = horizon_points(c);
+    let pts: Vec<(Horizon, &ArmModel)> =
+        horizon_points(c).into_iter().filter_map(|(h, a)| honest(a, &spec.model).map(|m| (h, m))).collect();
     let (Some(first), Some(last)) = (pts.first(), pts.last()) else {
         return FindingCell::missing("no sweep");
     };
     let span = format!("of {} points, {} to {}", pts.len(), first.0.label(), last.0.label());
-    for (h, arm) in &pts {
-        let Some(m) = honest(arm, &spec.model) else { continue };
+    for (h, m) in &pts {
         let b = m.metrics.balanced_accuracy;
         if b.is_finite() && b > spec.horizon_threshold {
             return FindingCell {
@@ -175,7 +170,8 @@ fn difference_cell(spec: &FindingsSpec, c: &Comparison, model: &str, sign: f64) 
     };
     let Some(m) = honest(arm, model) else { return FindingCell::missing(format!("{model} not trained")) };
     match &m.against_reference_model {
-        None => FindingCell::missing("no seeds"),
+        None if m.seeds.is_none() => FindingCell::missing(format!("{model} has no seeds")),
+        None => FindingCell::missing(format!("{} has no seeds with this selection", spec.model)),
         Some(Err(why)) => FindingCell::missing(why.clone()),
         Some(Ok(d)) => {
             let x = sign * d.balanced_accuracy;

@@ -55,7 +55,7 @@ pub struct WorldReport<'a> {
     pub extra: Vec<(&'a str, Vec<u8>)>,
 }
 
-/// The union of the worlds' sweep horizons, in the order of their first appearance.
+/// The union of the worlds' sweep horizons: anchors in the order they first appear, offsets ascending.
 fn all_horizons(worlds: &[WorldReport<'_>]) -> Vec<Horizon> {
     let mut out: Vec<Horizon> = Vec::new();
     for w in worlds {
@@ -65,6 +65,14 @@ fn all_horizons(worlds: &[WorldReport<'_>]) -> Vec<Horizon> {
             }
         }
     }
+    let anchors: Vec<_> = out.iter().fold(Vec::new(), |mut v, h| {
+        if !v.contains(&h.anchor) {
+            v.push(h.anchor);
+        }
+        v
+    });
+    let rank = |h: &Horizon| anchors.iter().position(|a| *a == h.anchor).unwrap_or(0);
+    out.sort_by(|a, b| rank(a).cmp(&rank(b)).then(a.offset_s.total_cmp(&b.offset_s)));
     out
 }
 
