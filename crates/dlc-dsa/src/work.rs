@@ -79,7 +79,8 @@ mod tests {
         assert_eq!((w.scoring_units(200), w.scoring_units(500)), (1, 3));
         // Test tracking counts steps across epochs: steps 100, 200 and 300.
         assert_eq!(w.test_scorings(), 3);
-        assert_eq!(w.total(), 315 + 5 * 1 + 3 * 3);
+        // 315 steps, 5 validations of 1 unit each, 3 test scorings of 3.
+        assert_eq!(w.total(), 315 + 5 + 3 * 3);
     }
 
     #[test]
