@@ -443,21 +443,39 @@ pub fn write_report(
                 crate::gallery::draw_gallery(tmp, store_dir, g)?;
             }
         }
-        let write = |name: &str, text: &[u8]| {
-            let path: PathBuf = tmp.join(name);
-            std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
-        };
-        write("report.md", crate::render::markdown(&data).as_bytes())?;
-        write("tables.tex", crate::render::latex(&data).as_bytes())?;
-        let mut json = serde_json::to_vec_pretty(&built.metrics).map_err(|e| err("metrics.json", e))?;
-        json.push(b'\n');
-        write("metrics.json", &json)?;
-        for (name, bytes) in extra {
-            write(name, bytes)?;
-        }
-        Ok(())
+        write_texts(
+            tmp,
+            &crate::render::markdown(&data),
+            &crate::render::latex(&data),
+            ("metrics.json", &built.metrics),
+            extra,
+        )
     })?;
     Ok(data)
+}
+
+/// The text files of a report folder, into `dir`: `report.md`, `tables.tex`, the JSON named `json.0` (pretty,
+/// with a final newline) and the `extra` files.
+pub(crate) fn write_texts(
+    dir: &Path,
+    markdown: &str,
+    latex: &str,
+    json: (&str, &impl serde::Serialize),
+    extra: &[(&str, Vec<u8>)],
+) -> Result<()> {
+    let write = |name: &str, text: &[u8]| {
+        let path: PathBuf = dir.join(name);
+        std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
+    };
+    write("report.md", markdown.as_bytes())?;
+    write("tables.tex", latex.as_bytes())?;
+    let mut bytes = serde_json::to_vec_pretty(json.1).map_err(|e| err(json.0, e))?;
+    bytes.push(b'\n');
+    write(json.0, &bytes)?;
+    for (name, bytes) in extra {
+        write(name, bytes)?;
+    }
+    Ok(())
 }
 
 /// One example lane change per direction (the first DLC events of the first recording that has both), with

@@ -612,7 +612,6 @@ pub fn write_comparison(
     simulated: bool,
     extra: &[(&str, Vec<u8>)],
 ) -> Result<()> {
-    use crate::error::ReportError;
     dlc_core::write_dir_atomic(dir, |tmp| -> Result<()> {
         for a in arms {
             crate::collect::write_report(
@@ -653,19 +652,13 @@ pub fn write_comparison(
                 path: "figures/horizon".into(),
             });
         }
-        let write = |name: &str, text: &[u8]| {
-            let path: PathBuf = tmp.join(name);
-            std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
-        };
-        write("report.md", crate::render::comparison_markdown(comparison, &figs, simulated).as_bytes())?;
-        write("tables.tex", crate::render::comparison_latex(comparison, simulated).as_bytes())?;
-        let mut json = serde_json::to_vec_pretty(comparison).map_err(|e| err("comparison.json", e))?;
-        json.push(b'\n');
-        write("comparison.json", &json)?;
-        for (name, bytes) in extra {
-            write(name, bytes)?;
-        }
-        Ok(())
+        crate::collect::write_texts(
+            tmp,
+            &crate::render::comparison_markdown(comparison, &figs, simulated),
+            &crate::render::comparison_latex(comparison, simulated),
+            ("comparison.json", comparison),
+            extra,
+        )
     })
 }
 

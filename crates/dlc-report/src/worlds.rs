@@ -8,7 +8,6 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::compare::{ArmReport, ArmResult, Comparison, write_comparison};
-use crate::error::ReportError;
 use crate::findings::Findings;
 use crate::{Horizon, Result};
 
@@ -131,20 +130,13 @@ pub fn write_worlds(
             crate::figures::horizon_curves(&tmp.join("figures/horizon"), &horizons, &series)?;
             figure = Some("figures/horizon");
         }
-        let write = |name: &str, text: &[u8]| {
-            let path = tmp.join(name);
-            std::fs::write(&path, text).map_err(|source| ReportError::Io { action: "writing", path, source })
-        };
         let comparisons: Vec<&Comparison> = worlds.iter().map(|w| w.comparison).collect();
-        write("report.md", crate::render::worlds_markdown(summary, &comparisons, figure).as_bytes())?;
-        write("tables.tex", crate::render::findings_latex(summary).as_bytes())?;
-        let mut json =
-            serde_json::to_vec_pretty(summary).map_err(|e| crate::collect::err("comparison.json", e))?;
-        json.push(b'\n');
-        write("comparison.json", &json)?;
-        for (name, bytes) in extra {
-            write(name, bytes)?;
-        }
-        Ok(())
+        crate::collect::write_texts(
+            tmp,
+            &crate::render::worlds_markdown(summary, &comparisons, figure),
+            &crate::render::findings_latex(summary),
+            ("comparison.json", summary),
+            extra,
+        )
     })
 }
