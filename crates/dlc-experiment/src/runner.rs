@@ -145,11 +145,10 @@ fn plan_of(exp: &Experiment) -> Vec<String> {
 
 /// The plan's line of the closed loop.
 fn closed_loop_line(cl: &crate::closed_loop::ClosedLoopSpec) -> String {
-    let references = cl.policy.iter().filter(|p| p.rule == Some(crate::closed_loop::Rule::Mobil)).count();
-    let runs = (references + (cl.policy.len() - references) * cl.shares.len()) * cl.seeds.len();
     format!(
-        "closed loop: {runs} runs ({} policies × {} shares × {} traffic seeds, the MOBIL reference once per seed), \
+        "closed loop: {} runs ({} policies × {} shares × {} traffic seeds, the MOBIL reference once per seed), \
          {} recordings × {} s each",
+        cl.runs(),
         cl.policy.len(),
         cl.shares.len(),
         cl.seeds.len(),

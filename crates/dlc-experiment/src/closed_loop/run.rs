@@ -91,11 +91,7 @@ pub fn run_closed_loop(
 ) -> Result<ClosedLoop> {
     let mut jobs: Vec<Job<'_>> = Vec::new();
     for p in policies {
-        let shares: Vec<Option<f64>> = match p.kind {
-            PolicyKind::Rule(Rule::Mobil) => vec![None],
-            _ => spec.shares.iter().map(|&s| Some(s)).collect(),
-        };
-        for share in shares {
+        for share in spec.shares_of(matches!(p.kind, PolicyKind::Rule(Rule::Mobil))) {
             for &seed in &spec.seeds {
                 jobs.push(Job { policy: p, share, seed });
             }

@@ -65,6 +65,21 @@ pub struct ClosedLoopSpec {
     pub policy: Vec<PolicySpec>,
 }
 
+impl ClosedLoopSpec {
+    /// The shares of controlled vehicles a policy runs at: the reference once with nobody controlled
+    /// (`None`), every other policy at each configured share.
+    pub fn shares_of(&self, reference: bool) -> Vec<Option<f64>> {
+        if reference { vec![None] } else { self.shares.iter().map(|&s| Some(s)).collect() }
+    }
+
+    /// The number of simulation runs: on every traffic seed, each policy at each of its shares.
+    pub fn runs(&self) -> usize {
+        let per_seed: usize =
+            self.policy.iter().map(|p| self.shares_of(p.rule == Some(Rule::Mobil)).len()).sum();
+        per_seed * self.seeds.len()
+    }
+}
+
 fn default_recordings() -> usize {
     4
 }
@@ -209,8 +224,7 @@ fn model_in_arm(
         i.push(&format!("{key}.arm"), format!("no arm is named \"{a}\" (arms: {})", names.join(", ")));
         return None;
     };
-    let (store, train, features, arm_label) =
-        (arm.store.clone(), arm.train.clone(), arm.features.clone(), format!("arm {a}"));
+    let (train, features, arm_label) = (&arm.train, &arm.features, format!("arm {a}"));
     if !train.models.is_empty() && !train.models.iter().any(|m| m == model) {
         i.push(
             &format!("{key}.model"),
@@ -226,7 +240,7 @@ fn model_in_arm(
         return None;
     }
     Some(PolicyKind::Model {
-        dir: train.model_root(&store).join(model),
+        dir: train.model_root(&arm.store).join(model),
         describe: format!("{model} ({arm_label}, {} protocol)", features.protocol),
     })
 }
