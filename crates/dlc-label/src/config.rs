@@ -90,7 +90,9 @@ pub struct LabelConfig {
     pub v_lat_start: f64,
     /// How t_start (and t_end) are found: `"profile"` (the default: the onset and end of a lane-change profile
     /// fitted to the lateral position, which survives lane-keeping wander) or `"threshold"` (SPEC §2's walks
-    /// from t_cross to the first frames under `v_lat_start`, which assume lane keeping without lateral motion).
+    /// from t_cross to the first frames under `v_lat_start`, which assume lane keeping without lateral motion) or
+    /// `"after_crossing"` (the same profile fitted only from just before the crossing to just after the end:
+    /// closer to the onset under wander, far worse with tracker noise on the positions).
     pub t_start_rule: StartRule,
     /// Earliest t_start before t_cross (s): t_start is clamped to `t_cross − start_max_s`.
     pub start_max_s: f64,

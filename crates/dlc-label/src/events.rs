@@ -17,6 +17,11 @@ pub enum StartRule {
     /// ([`fit_profile`]); survives lane-keeping wander. The default.
     #[default]
     Profile,
+    /// The same profile fitted only where the manoeuvre dominates the lateral motion: from just before the
+    /// crossing to just after each candidate end ([`fit_after_crossing`]). Closer to the onset than
+    /// [`StartRule::Profile`] when the lane keeping sways but the manoeuvre itself is clean; much further off
+    /// when the positions carry tracker noise, which nothing averages out over so few rows.
+    AfterCrossing,
 }
 
 impl StartRule {
@@ -25,7 +30,13 @@ impl StartRule {
         match self {
             StartRule::Threshold => "threshold",
             StartRule::Profile => "profile",
+            StartRule::AfterCrossing => "after_crossing",
         }
+    }
+
+    /// True for the rules that read the lateral position (the profile fits).
+    pub fn reads_position(self) -> bool {
+        matches!(self, StartRule::Profile | StartRule::AfterCrossing)
     }
 }
 
@@ -188,41 +199,50 @@ pub struct ProfileFit {
 /// does not move toward the target) the result is `None`. Rows enter only through ratios, so the
 /// fit does not depend on the frame rate.
 pub fn fit_profile(p: &[f64], cross: usize, floor: usize, ceil: usize, t: &Timing) -> Option<ProfileFit> {
-    if p.is_empty() || cross >= p.len() {
-        return None;
-    }
-    let last_row = p.len() - 1;
+    let (grid, last) = Grid::around(p, cross, floor, ceil, t)?;
+    let (s, e) = grid.search(&p[grid.first..=last])?;
+    Some(grid.fit(s, e, p.len() - 1))
+}
+
+/// Lateral motion before the crossing that [`fit_after_crossing`] reads, s.
+const AFTER_CROSSING_LEAD_S: f64 = 0.5;
+
+/// Lane keeping after a candidate end that [`fit_after_crossing`] reads, s: a driver's sway comes back slowly
+/// after a manoeuvre, so a short stretch shows the new level without much of it.
+const AFTER_CROSSING_SETTLE_S: f64 = 0.5;
+
+/// Shapes [`fit_after_crossing`] tries: the weight of the minimum-jerk step, 0 to 1 in tenths. On the few rows
+/// it reads, the shape and the duration trade off, so the grid is finer than [`PROFILE_BLENDS`].
+const AFTER_CROSSING_BLENDS: [f64; 11] = [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0];
+
+/// Most rounds of [`fit_after_crossing`]'s row-by-row search around its best candidate.
+const AFTER_CROSSING_CLIMBS: usize = 20;
+
+/// The after-crossing rule: the profile of [`fit_profile`] (same family, same ranges for onset, end and
+/// midpoint) fitted by least squares only to the rows from [`AFTER_CROSSING_LEAD_S`] before the crossing to
+/// [`AFTER_CROSSING_SETTLE_S`] after each candidate end, candidates ranked by their mean squared residual over
+/// their own rows, the shape on a grid of tenths ([`AFTER_CROSSING_BLENDS`]) and fitted with the timing.
+///
+/// A lane change is symmetric about its midpoint, so its second half fixes the duration and with it the onset
+/// (midpoint − half the duration). From the crossing on, a driver's own lateral motion is the manoeuvre: the sway
+/// of lane keeping has stopped, and it has not yet come back in the new lane. This rule therefore reads the
+/// manoeuvre where it is clean and never the lane keeping before it, where a sway trades off against a
+/// slower-starting shape. It pays for that when the positions themselves are noisy (a tracker's error is there
+/// after the crossing too, and a second of rows does not average it out): then [`fit_profile`], which reads the
+/// whole span, is the better estimate.
+pub fn fit_after_crossing(
+    p: &[f64],
+    cross: usize,
+    floor: usize,
+    ceil: usize,
+    t: &Timing,
+) -> Option<ProfileFit> {
+    let (grid, last) = Grid::around(p, cross, floor, ceil, t)?;
     let rows_of = |seconds: f64| (seconds * t.frame_rate).round() as usize;
-    let margin = rows_of(PROFILE_MARGIN_S);
-    let first = cross.saturating_sub(t.max_rows + margin).max(floor);
-    let last = (cross + t.max_rows + margin).min(ceil).min(last_row);
-    let s_lo = cross.saturating_sub(t.max_rows).max(floor);
-    let s_hi = cross.checked_sub(t.min_rows.max(1))?;
-    let e_lo = cross + t.min_rows.max(1);
-    let e_hi = if ceil < last_row { (cross + t.max_rows).min(ceil) } else { cross + t.max_rows };
-    if s_lo > s_hi || e_lo > e_hi || first >= last {
-        return None;
-    }
-    let grid = Grid {
-        first,
-        cross,
-        s_lo,
-        s_hi,
-        e_lo,
-        e_hi,
-        mid: rows_of(PROFILE_MID_S),
-        step: rows_of(PROFILE_COARSE_S).max(1),
-        settle: rows_of(PROFILE_SETTLE_S),
-    };
-    let (s, e) = grid.search(&p[first..=last])?;
-    Some(ProfileFit {
-        start: ManoeuvreBound { row: s, clamped: s == s_lo || s == s_hi, cut: false },
-        end: ManoeuvreBound {
-            row: e.min(last_row),
-            clamped: e == e_lo || e == e_hi || e > last_row,
-            cut: e > last_row,
-        },
-    })
+    let lead = rows_of(AFTER_CROSSING_LEAD_S);
+    let settle = rows_of(AFTER_CROSSING_SETTLE_S);
+    let (s, e) = grid.search_after_crossing(&p[grid.first..=last], lead, settle)?;
+    Some(grid.fit(s, e, p.len() - 1))
 }
 
 /// The candidates of [`fit_profile`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`, midpoints within `mid` rows of
@@ -241,6 +261,99 @@ struct Grid {
 }
 
 impl Grid {
+    /// The candidates of a profile fit around the crossing at row `cross` of `p` (see [`fit_profile`]), with the
+    /// window's last row; `None` when the track leaves no onset or end to try.
+    fn around(p: &[f64], cross: usize, floor: usize, ceil: usize, t: &Timing) -> Option<(Grid, usize)> {
+        if p.is_empty() || cross >= p.len() {
+            return None;
+        }
+        let last_row = p.len() - 1;
+        let rows_of = |seconds: f64| (seconds * t.frame_rate).round() as usize;
+        let margin = rows_of(PROFILE_MARGIN_S);
+        let first = cross.saturating_sub(t.max_rows + margin).max(floor);
+        let last = (cross + t.max_rows + margin).min(ceil).min(last_row);
+        let s_lo = cross.saturating_sub(t.max_rows).max(floor);
+        let s_hi = cross.checked_sub(t.min_rows.max(1))?;
+        let e_lo = cross + t.min_rows.max(1);
+        let e_hi = if ceil < last_row { (cross + t.max_rows).min(ceil) } else { cross + t.max_rows };
+        if s_lo > s_hi || e_lo > e_hi || first >= last {
+            return None;
+        }
+        let grid = Grid {
+            first,
+            cross,
+            s_lo,
+            s_hi,
+            e_lo,
+            e_hi,
+            mid: rows_of(PROFILE_MID_S),
+            step: rows_of(PROFILE_COARSE_S).max(1),
+            settle: rows_of(PROFILE_SETTLE_S),
+        };
+        Some((grid, last))
+    }
+
+    /// The bounds of the fitted onset `s` and end `e` (a track whose last row is `last_row`).
+    fn fit(&self, s: usize, e: usize, last_row: usize) -> ProfileFit {
+        ProfileFit {
+            start: ManoeuvreBound { row: s, clamped: s == self.s_lo || s == self.s_hi, cut: false },
+            end: ManoeuvreBound {
+                row: e.min(last_row),
+                clamped: e == self.e_lo || e == self.e_hi || e > last_row,
+                cut: e > last_row,
+            },
+        }
+    }
+
+    /// True when (s, e) is a candidate: both in their ranges, the midpoint near the crossing.
+    fn allows(&self, s: usize, e: usize) -> bool {
+        (self.s_lo..=self.s_hi).contains(&s)
+            && (self.e_lo..=self.e_hi).contains(&e)
+            && (s + e).abs_diff(2 * self.cross) <= 2 * self.mid
+    }
+
+    /// [`fit_after_crossing`]'s search over `window` (the rows from `first`): the onset and end whose best
+    /// shape leaves the least mean squared residual over the rows from `lead` before the crossing to `settle`
+    /// after the end; first on the coarse grid, then row by row around the best, every shape each time, until the
+    /// best stays put.
+    fn search_after_crossing(&self, window: &[f64], lead: usize, settle: usize) -> Option<(usize, usize)> {
+        let last = self.first + window.len() - 1;
+        let lo = self.cross.saturating_sub(lead).max(self.first);
+        let rows = &window[lo - self.first..];
+        type Best = Option<(f64, f64, usize, usize)>;
+        let consider = |s: usize, e: usize, blends: &[f64], best: &mut Best| {
+            if !self.allows(s, e) {
+                return;
+            }
+            let hi = (e + settle).min(last);
+            if let Some((v, w)) = best_blend(&rows[..=hi - lo], lo as f64 - s as f64, (e - s) as f64, blends)
+                && best.is_none_or(|c| v < c.0)
+            {
+                *best = Some((v, w, s, e));
+            }
+        };
+        let mut best: Best = None;
+        for s in (self.s_lo..=self.s_hi).step_by(self.step) {
+            for e in (self.e_lo..=self.e_hi).step_by(self.step) {
+                consider(s, e, &AFTER_CROSSING_BLENDS, &mut best);
+            }
+        }
+        // Row by row around the best until it stays put: the shape and the duration trade off along a valley
+        // that can leave the coarse best a few grid steps from the fit.
+        for _ in 0..AFTER_CROSSING_CLIMBS {
+            let (_, _, s0, e0) = best?;
+            for s in s0.saturating_sub(self.step)..=s0 + self.step {
+                for e in e0.saturating_sub(self.step)..=e0 + self.step {
+                    consider(s, e, &AFTER_CROSSING_BLENDS, &mut best);
+                }
+            }
+            if best.is_some_and(|b| (b.2, b.3) == (s0, e0)) {
+                break;
+            }
+        }
+        best.map(|(_, _, s, e)| (s, e))
+    }
+
     /// The best candidate's onset and end over `window` (the rows from `first`). For each shape, the onset and
     /// end with the least squared residual of `y ≈ b + a·S_w` (`a > 0`) over the whole window; of those, the
     /// shape whose levels refitted over the rows from the crossing to [`PROFILE_SETTLE_S`] after its end leave
@@ -304,10 +417,7 @@ impl Grid {
         };
         type Best = Option<(f64, usize, usize)>;
         let consider = |s: usize, e: usize, best: &mut Best| {
-            if s < self.s_lo || s > self.s_hi || e < self.e_lo || e > self.e_hi {
-                return;
-            }
-            if (s + e).abs_diff(2 * self.cross) > 2 * self.mid {
+            if !self.allows(s, e) {
                 return;
             }
             if let Some(v) = sse(s, e)
@@ -330,6 +440,46 @@ impl Grid {
         }
         best
     }
+}
+
+/// The blend of `blends` whose fit `y ≈ b + a·S_w` (`a > 0`, levels in closed form) leaves the least mean squared
+/// residual over `ys`, with that residual; `ys[0]` lies `offset` rows after the onset (negative before it) of a
+/// manoeuvre `duration` rows long. The sums of the two pure steps are taken once, so each blend costs a few
+/// products; `None` when fewer than 3 rows or no blend fixes both levels.
+fn best_blend(ys: &[f64], offset: f64, duration: f64, blends: &[f64]) -> Option<(f64, f64)> {
+    if ys.len() < 3 {
+        return None;
+    }
+    let (mut sc, mut sq, mut scc, mut sqq, mut scq) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let (mut sy, mut syy, mut scy, mut sqy) = (0.0, 0.0, 0.0, 0.0);
+    for (i, &y) in ys.iter().enumerate() {
+        let u = ((offset + i as f64) / duration).clamp(0.0, 1.0);
+        let (c, q) = (cosine_step(u), minimum_jerk_step(u));
+        (sc, sq, scc, sqq, scq) = (sc + c, sq + q, scc + c * c, sqq + q * q, scq + c * q);
+        (sy, syy, scy, sqy) = (sy + y, syy + y * y, scy + c * y, sqy + q * y);
+    }
+    let n = ys.len() as f64;
+    let mut best: Option<(f64, f64)> = None;
+    for &w in blends {
+        let v = 1.0 - w;
+        let sx = v * sc + w * sq;
+        let sxx = v * v * scc + 2.0 * v * w * scq + w * w * sqq;
+        let sxy = v * scy + w * sqy;
+        let det = n * sxx - sx * sx;
+        if det <= 1e-9 * n * n {
+            continue;
+        }
+        let a = (n * sxy - sx * sy) / det;
+        if a <= 0.0 {
+            continue;
+        }
+        let b = (sy - a * sx) / n;
+        let residual = (syy - b * sy - a * sxy) / n;
+        if best.is_none_or(|c| residual < c.0) {
+            best = Some((residual, w));
+        }
+    }
+    best
 }
 
 /// The mean squared residual of `y ≈ b + a·S_w` over `ys` with the levels fitted there, `ys[0]` lying
@@ -384,7 +534,7 @@ pub fn find_end(v_tgt: &[f64], cross: usize, ceil: usize, t: &Timing) -> Manoeuv
 }
 
 /// Detects the lane-change events of a track from its laneIds, lateral velocity (`v_lat`) and lateral position
-/// (`l`, read only by [`StartRule::Profile`]; may be empty otherwise), both positive to the left.
+/// (`l`, read only by the profile rules ([`StartRule::reads_position`]); may be empty otherwise), both positive to the left.
 /// `is_acceleration_lane` decides MLC.
 pub fn detect_events(
     direction_of_travel: u8,
@@ -395,7 +545,7 @@ pub fn detect_events(
     is_acceleration_lane: &dyn Fn(i32) -> bool,
 ) -> Vec<LaneChangeEvent> {
     let switches = lane_switch_rows(lane);
-    let profile = timing.start_rule == StartRule::Profile;
+    let profile = timing.start_rule.reads_position();
     if switches.is_empty() || v_lat.len() != lane.len() || (profile && l.len() != lane.len()) {
         return Vec::new();
     }
@@ -416,7 +566,10 @@ pub fn detect_events(
         let ceil = if k + 1 < switches.len() { switches[k + 1] - 1 } else { lane.len() - 1 };
         let fitted = if profile {
             let p_tgt: Vec<f64> = l.iter().map(|y| y * sign).collect();
-            fit_profile(&p_tgt, cross, floor, ceil, timing)
+            match timing.start_rule {
+                StartRule::AfterCrossing => fit_after_crossing(&p_tgt, cross, floor, ceil, timing),
+                _ => fit_profile(&p_tgt, cross, floor, ceil, timing),
+            }
         } else {
             None
         };
@@ -571,28 +724,58 @@ mod tests {
     /// 30 s of track, the manoeuvre (cosine or minimum-jerk, `dur_s` long) starting at 18 s, wander of
     /// standard deviation `sigma` (m) as a sum of sinusoids at `freqs` (Hz) with phases from `seed`.
     fn wander_track(fr: f64, dur_s: f64, quintic: bool, sigma: f64, freqs: &[f64], seed: u64) -> WanderTrack {
+        swaying_track(fr, dur_s, if quintic { 1.0 } else { 0.0 }, sigma, freqs, seed, 0.0)
+    }
+
+    /// The quintic smoothstep on [0, 1] and its derivative (0 and 1 outside).
+    fn smoothstep(u: f64) -> (f64, f64) {
+        let u = u.clamp(0.0, 1.0);
+        (u * u * u * (10.0 - 15.0 * u + 6.0 * u * u), 30.0 * u * u * (1.0 - u) * (1.0 - u))
+    }
+
+    /// Like [`wander_track`], with the manoeuvre a blend (weight `blend` on the minimum-jerk step) and, for
+    /// `fade_s > 0`, a sway that stops as a driver's does: it fades out over the manoeuvre's first `fade_s`
+    /// (at most its first half) and back in over `fade_s` after its end (smoothly, velocity included).
+    fn swaying_track(
+        fr: f64,
+        dur_s: f64,
+        blend: f64,
+        sigma: f64,
+        freqs: &[f64],
+        seed: u64,
+        fade_s: f64,
+    ) -> WanderTrack {
+        use std::f64::consts::{PI, TAU};
         let n = (30.0 * fr) as usize;
         let onset_s = 18.0;
         let mut rng = dlc_core::SplitMix64::new(seed);
         let amp = sigma * (2.0 / freqs.len() as f64).sqrt();
-        let phases: Vec<f64> = freqs.iter().map(|_| rng.next_f64() * std::f64::consts::TAU).collect();
+        let phases: Vec<f64> = freqs.iter().map(|_| rng.next_f64() * TAU).collect();
         let (mut l, mut v_lat) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for i in 0..n {
             let t = i as f64 / fr;
             let u = ((t - onset_s) / dur_s).clamp(0.0, 1.0);
             let inside = t > onset_s && t < onset_s + dur_s;
-            let (shape, slope) = if quintic {
-                (u * u * u * (10.0 - 15.0 * u + 6.0 * u * u), 30.0 * u * u * (1.0 - u) * (1.0 - u))
-            } else {
-                use std::f64::consts::PI;
-                ((1.0 - (PI * u).cos()) / 2.0, PI / 2.0 * (PI * u).sin())
-            };
+            let (q, dq) = smoothstep(u);
+            let shape = (1.0 - blend) * (1.0 - (PI * u).cos()) / 2.0 + blend * q;
+            let slope = (1.0 - blend) * PI / 2.0 * (PI * u).sin() + blend * dq;
             let mut y = LANE_W * shape;
             let mut v = if inside { LANE_W * slope / dur_s } else { 0.0 };
+            let (gate, dgate) = if fade_s <= 0.0 || t <= onset_s {
+                (1.0, 0.0)
+            } else if inside {
+                let f = fade_s.min(0.5 * dur_s);
+                let (g, dg) = smoothstep((t - onset_s) / f);
+                (1.0 - g, -dg / f)
+            } else {
+                let (g, dg) = smoothstep((t - onset_s - dur_s) / fade_s);
+                (g, dg / fade_s)
+            };
             for (f, ph) in freqs.iter().zip(&phases) {
-                let w = std::f64::consts::TAU * f;
-                y += amp * (w * t + ph).sin();
-                v += amp * w * (w * t + ph).cos();
+                let w = TAU * f;
+                let (sway, dsway) = (amp * (w * t + ph).sin(), amp * w * (w * t + ph).cos());
+                y += gate * sway;
+                v += dgate * sway + gate * dsway;
             }
             l.push(y);
             v_lat.push(v);
@@ -639,6 +822,13 @@ mod tests {
         }
     }
 
+    /// The 95th percentile of `v` (nearest rank).
+    fn percentile_95(v: &[f64]) -> f64 {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[((0.95 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+    }
+
     /// Median and largest of `v`.
     fn median_and_max(mut v: Vec<f64>) -> (f64, f64) {
         v.sort_by(f64::total_cmp);
@@ -671,6 +861,47 @@ mod tests {
                 if sigma > 0.2 {
                     assert!(tm > pm, "{what}");
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn after_crossing_rule_finds_the_onset_without_wander() {
+        for fr in [25.0, 10.0] {
+            for (dur, quintic) in MANOEUVRES {
+                let w = wander_track(fr, dur, quintic, 0.0, &[0.1], 1);
+                let e = start_error_s(&w, StartRule::AfterCrossing);
+                assert!(e <= PROFILE_BOUND_S, "{fr} Hz, {dur} s, quintic {quintic}: error {e} s");
+            }
+        }
+    }
+
+    #[test]
+    fn after_crossing_rule_finds_the_onset_when_the_sway_stops_during_the_manoeuvre() {
+        // Sway in the band drivers wander in, σ 0.2 and 0.5 m, fading out over the manoeuvre's first 2 s (at
+        // most its first half) and back in after its end; blended shapes.
+        let manoeuvres = [(4.0, 0.0), (5.0, 1.0), (6.0, 0.5), (5.5, 0.3), (7.0, 0.8)];
+        for fr in [25.0, 10.0] {
+            for sigma in [0.2, 0.5] {
+                let (mut after, mut profile) = (Vec::new(), Vec::new());
+                for seed in 0..8 {
+                    for (dur, blend) in manoeuvres {
+                        let w = swaying_track(fr, dur, blend, sigma, &[0.05, 0.12, 0.3], seed, 2.0);
+                        after.push(start_error_s(&w, StartRule::AfterCrossing));
+                        profile.push(start_error_s(&w, StartRule::Profile));
+                    }
+                }
+                let (a95, p95) = (percentile_95(&after), percentile_95(&profile));
+                let ((am, ax), (pm, px)) = (median_and_max(after), median_and_max(profile));
+                let what = format!(
+                    "{fr} Hz, σ {sigma} m: after_crossing {am}/{a95}/{ax} s, profile {pm}/{p95}/{px} s \
+                     (median / 95th percentile / largest)"
+                );
+                // The simulated worlds' bounds (median 0.2 s, 95th percentile 0.5 s), in seconds at both frame
+                // rates, and no track far off.
+                assert!(am <= 0.2 && a95 <= 0.5 && ax <= 1.0, "{what}");
+                // Why the rule exists: the whole-span fit trades the sway before the onset against the shape.
+                assert!(p95 > 2.0 * a95, "{what}");
             }
         }
     }

@@ -2,8 +2,9 @@
 //!
 //! * **Events** (`events` store): one row per laneId change of a track — direction (left/right in the
 //!   direction of travel), kind (`MLC` when the origin lane is an acceleration lane, else `DLC`), `start_frame`
-//!   (t_start: by default the onset of a lane-change profile fitted to the lateral position, or with
-//!   `t_start_rule = "threshold"` SPEC §2's walk on the smoothed lateral velocity toward the target lane),
+//!   (t_start: by default the onset of a lane-change profile fitted to the lateral position; with
+//!   `t_start_rule = "after_crossing"` the same profile fitted only around the manoeuvre's second half; with
+//!   `"threshold"` SPEC §2's walk on the smoothed lateral velocity toward the target lane),
 //!   `cross_frame` (first frame in the new lane), `end_frame` (t_end, from the same rule), `decision_frame` (the window end: the horizon anchor t_start or t_cross plus
 //!   `horizon_offset_s`), quality flags and the case status.
 //! * **Cases** (`cases` store): one row per labelled case — label 0 keep, 1 left, 2 right — with its 2-s history
@@ -37,7 +38,7 @@ pub use config::{
 pub use error::{LabelError, Result};
 pub use events::{
     EventKind, LaneChangeEvent, ManoeuvreBound, PROFILE_MARGIN_S, ProfileFit, StartRule, Timing,
-    centred_average, detect_events, find_end, find_start, fit_profile, lane_switch_rows,
+    centred_average, detect_events, find_end, find_start, fit_after_crossing, fit_profile, lane_switch_rows,
 };
 pub use report::{LabellingFile, LabellingReport, RecordingCounts};
 pub use run::{

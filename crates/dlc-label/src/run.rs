@@ -61,7 +61,7 @@ pub fn checked_frame_rate(id: u32, frame_rate: f64, source: &str) -> Result<f64>
 pub fn series_columns(cfg: &LabelConfig) -> &'static [SeriesColumn] {
     match cfg.t_start_rule {
         StartRule::Threshold => &[SeriesColumn::VLat],
-        StartRule::Profile => &[SeriesColumn::VLat, SeriesColumn::L],
+        StartRule::Profile | StartRule::AfterCrossing => &[SeriesColumn::VLat, SeriesColumn::L],
     }
 }
 
@@ -69,10 +69,10 @@ pub fn series_columns(cfg: &LabelConfig) -> &'static [SeriesColumn] {
 /// recording's frame rate; a missing or non-positive one is an error.
 pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> Result<RecordingLabels> {
     let fr = checked_frame_rate(rec.id, rec.frame_rate, "the loaded recording")?;
-    if cfg.t_start_rule == StartRule::Profile && rec.tracks.iter().any(|t| t.l.len() != t.lane.len()) {
+    if cfg.t_start_rule.reads_position() && rec.tracks.iter().any(|t| t.l.len() != t.lane.len()) {
         return Err(LabelError::MissingSeries {
             recording: rec.id,
-            rule: "profile",
+            rule: cfg.t_start_rule.name(),
             column: "lateral position",
         });
     }

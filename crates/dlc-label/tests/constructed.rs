@@ -254,7 +254,7 @@ fn label_commits_follow_the_recordings_order_whichever_finishes_first() {
 }
 
 #[test]
-fn the_t_start_rule_enters_the_lineage_and_both_rules_find_the_onsets() {
+fn the_t_start_rule_enters_the_lineage_and_every_rule_finds_the_onsets() {
     let (_d, store_dir) = scene();
     label_store(&store_dir, &LabelConfig::default(), None, false, &|_| {}).unwrap();
     // Spelling out the default rule keeps the lineage: nothing is relabelled.
@@ -280,5 +280,12 @@ fn the_t_start_rule_enters_the_lineage_and_both_rules_find_the_onsets() {
     // The threshold walks stop where the smoothed lateral speed falls under 0.1 m/s, a few frames inside.
     for (start, end) in onsets() {
         assert!((238..=244).contains(&start) && (357..=364).contains(&end), "threshold: {start}..{end}");
+    }
+    let after = LabelConfig::from_toml_str("t_start_rule = \"after_crossing\"").unwrap();
+    let r = label_store(&store_dir, &after, None, false, &|_| {}).unwrap();
+    assert_eq!(r.relabelled, vec![1, 2], "another rule relabels");
+    // The after-crossing fit reads the second half of the same clean motion: the same frames as the profile.
+    for (start, end) in onsets() {
+        assert!((236..=240).contains(&start) && (361..=365).contains(&end), "after_crossing: {start}..{end}");
     }
 }
