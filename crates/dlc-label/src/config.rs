@@ -92,7 +92,9 @@ pub struct LabelConfig {
     /// fitted to the lateral position, which survives lane-keeping wander) or `"threshold"` (SPEC §2's walks
     /// from t_cross to the first frames under `v_lat_start`, which assume lane keeping without lateral motion) or
     /// `"after_crossing"` (the same profile fitted only from just before the crossing to just after the end:
-    /// closer to the onset under wander, far worse with tracker noise on the positions).
+    /// closer to the onset under wander, far worse with tracker noise on the positions) or `"adaptive"`
+    /// (per recording, `"after_crossing"` when its manoeuvres leave a median residual of at most 1 cm after the
+    /// crossing, else `"profile"`).
     pub t_start_rule: StartRule,
     /// Earliest t_start before t_cross (s): t_start is clamped to `t_cross − start_max_s`.
     pub start_max_s: f64,

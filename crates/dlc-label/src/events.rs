@@ -22,6 +22,10 @@ pub enum StartRule {
     /// [`StartRule::Profile`] when the lane keeping sways but the manoeuvre itself is clean; much further off
     /// when the positions carry tracker noise, which nothing averages out over so few rows.
     AfterCrossing,
+    /// Per recording, [`StartRule::AfterCrossing`] when its manoeuvres are clean — the median root mean squared
+    /// residual of the after-crossing fits over the recording's crossings is at most [`CLEAN_MANOEUVRE_RMS_M`]
+    /// — and [`StartRule::Profile`] otherwise ([`adaptive_rule`]).
+    Adaptive,
 }
 
 impl StartRule {
@@ -31,12 +35,13 @@ impl StartRule {
             StartRule::Threshold => "threshold",
             StartRule::Profile => "profile",
             StartRule::AfterCrossing => "after_crossing",
+            StartRule::Adaptive => "adaptive",
         }
     }
 
     /// True for the rules that read the lateral position (the profile fits).
     pub fn reads_position(self) -> bool {
-        matches!(self, StartRule::Profile | StartRule::AfterCrossing)
+        matches!(self, StartRule::Profile | StartRule::AfterCrossing | StartRule::Adaptive)
     }
 }
 
@@ -230,19 +235,81 @@ const AFTER_CROSSING_CLIMBS: usize = 20;
 /// slower-starting shape. It pays for that when the positions themselves are noisy (a tracker's error is there
 /// after the crossing too, and a second of rows does not average it out): then [`fit_profile`], which reads the
 /// whole span, is the better estimate.
+///
+/// Returns the fit with its root mean squared residual over the rows it read (m).
 pub fn fit_after_crossing(
     p: &[f64],
     cross: usize,
     floor: usize,
     ceil: usize,
     t: &Timing,
-) -> Option<ProfileFit> {
+) -> Option<(ProfileFit, f64)> {
     let (grid, last) = Grid::around(p, cross, floor, ceil, t)?;
     let rows_of = |seconds: f64| (seconds * t.frame_rate).round() as usize;
     let lead = rows_of(AFTER_CROSSING_LEAD_S);
     let settle = rows_of(AFTER_CROSSING_SETTLE_S);
-    let (s, e) = grid.search_after_crossing(&p[grid.first..=last], lead, settle)?;
-    Some(grid.fit(s, e, p.len() - 1))
+    let (residual, s, e) = grid.search_after_crossing(&p[grid.first..=last], lead, settle)?;
+    Some((grid.fit(s, e, p.len() - 1), residual.max(0.0).sqrt()))
+}
+
+/// Largest median root mean squared residual (m) of a recording's after-crossing fits for which
+/// [`StartRule::Adaptive`] trusts them: a few times the 0.01-m resolution of the highD format's positions (whose
+/// rounding alone leaves 0.003 m). A driver's sway has stopped by the crossing, so a manoeuvre that follows the
+/// profile leaves only that; a tracker's error on the positions does not stop, and leaves centimetres.
+pub const CLEAN_MANOEUVRE_RMS_M: f64 = 0.01;
+
+/// The crossings of a track: per laneId switch its row, the earliest row its manoeuvre may start at (the
+/// previous crossing) and the last it may end at (the row before the next one).
+fn crossings(lane: &[i32]) -> Vec<(usize, usize, usize)> {
+    let switches = lane_switch_rows(lane);
+    (0..switches.len())
+        .map(|k| {
+            let floor = if k > 0 { switches[k - 1] } else { 0 };
+            let ceil = if k + 1 < switches.len() { switches[k + 1] - 1 } else { lane.len() - 1 };
+            (switches[k], floor, ceil)
+        })
+        .collect()
+}
+
+/// The sign that makes a lateral series (positive to the left) positive toward the target of the switch at
+/// `cross`.
+fn toward_target(direction_of_travel: u8, lane: &[i32], cross: usize) -> f64 {
+    if LaneLayout::is_left_change(direction_of_travel, lane[cross - 1], lane[cross]) { 1.0 } else { -1.0 }
+}
+
+/// The root mean squared residuals of the after-crossing fits of one track's crossings (those with a fit), for
+/// [`adaptive_rule`]; `l` is the lateral position, positive to the left.
+pub fn after_crossing_residuals(
+    direction_of_travel: u8,
+    lane: &[i32],
+    l: &[f64],
+    timing: &Timing,
+) -> Vec<f64> {
+    if l.len() != lane.len() {
+        return Vec::new();
+    }
+    crossings(lane)
+        .into_iter()
+        .filter_map(|(cross, floor, ceil)| {
+            let sign = toward_target(direction_of_travel, lane, cross);
+            let p: Vec<f64> = l.iter().map(|y| y * sign).collect();
+            fit_after_crossing(&p, cross, floor, ceil, timing).map(|(_, rms)| rms)
+        })
+        .collect()
+}
+
+/// The rule [`StartRule::Adaptive`] takes for a recording whose after-crossing fits left `residuals` (m):
+/// after-crossing when their median is at most [`CLEAN_MANOEUVRE_RMS_M`], else the whole-span profile (also
+/// without any fit).
+pub fn adaptive_rule(residuals: &[f64]) -> StartRule {
+    let mut r: Vec<f64> = residuals.iter().copied().filter(|v| v.is_finite()).collect();
+    if r.is_empty() {
+        return StartRule::Profile;
+    }
+    r.sort_by(f64::total_cmp);
+    let n = r.len();
+    let median = if n % 2 == 1 { r[n / 2] } else { 0.5 * (r[n / 2 - 1] + r[n / 2]) };
+    if median <= CLEAN_MANOEUVRE_RMS_M { StartRule::AfterCrossing } else { StartRule::Profile }
 }
 
 /// The candidates of [`fit_profile`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`, midpoints within `mid` rows of
@@ -312,11 +379,17 @@ impl Grid {
             && (s + e).abs_diff(2 * self.cross) <= 2 * self.mid
     }
 
-    /// [`fit_after_crossing`]'s search over `window` (the rows from `first`): the onset and end whose best
+    /// [`fit_after_crossing`]'s search over `window` (the rows from `first`): the mean squared residual, onset and
+    /// end of the candidate whose best
     /// shape leaves the least mean squared residual over the rows from `lead` before the crossing to `settle`
     /// after the end; first on the coarse grid, then row by row around the best, every shape each time, until the
     /// best stays put.
-    fn search_after_crossing(&self, window: &[f64], lead: usize, settle: usize) -> Option<(usize, usize)> {
+    fn search_after_crossing(
+        &self,
+        window: &[f64],
+        lead: usize,
+        settle: usize,
+    ) -> Option<(f64, usize, usize)> {
         let last = self.first + window.len() - 1;
         let lo = self.cross.saturating_sub(lead).max(self.first);
         let rows = &window[lo - self.first..];
@@ -351,7 +424,7 @@ impl Grid {
                 break;
             }
         }
-        best.map(|(_, _, s, e)| (s, e))
+        best.map(|(v, _, s, e)| (v, s, e))
     }
 
     /// The best candidate's onset and end over `window` (the rows from `first`). For each shape, the onset and
@@ -544,30 +617,31 @@ pub fn detect_events(
     timing: &Timing,
     is_acceleration_lane: &dyn Fn(i32) -> bool,
 ) -> Vec<LaneChangeEvent> {
-    let switches = lane_switch_rows(lane);
+    let crossings = crossings(lane);
     let profile = timing.start_rule.reads_position();
-    if switches.is_empty() || v_lat.len() != lane.len() || (profile && l.len() != lane.len()) {
+    if crossings.is_empty() || v_lat.len() != lane.len() || (profile && l.len() != lane.len()) {
         return Vec::new();
     }
+    // Called on one track, the adaptive rule decides on that track's crossings (labelling decides per recording).
+    let rule = match timing.start_rule {
+        StartRule::Adaptive => adaptive_rule(&after_crossing_residuals(direction_of_travel, lane, l, timing)),
+        rule => rule,
+    };
     let smooth = centred_average(v_lat, timing.smooth_half);
-    let mut out = Vec::with_capacity(switches.len());
-    for (k, &cross) in switches.iter().enumerate() {
+    let mut out = Vec::with_capacity(crossings.len());
+    // Neighbouring events bound the search: the manoeuvre cannot start before the previous crossing nor end
+    // after the next one.
+    for (cross, floor, ceil) in crossings {
         let (from, to) = (lane[cross - 1], lane[cross]);
-        let direction = if LaneLayout::is_left_change(direction_of_travel, from, to) {
-            LaneDirection::Left
-        } else {
-            LaneDirection::Right
-        };
-        let sign = if direction == LaneDirection::Left { 1.0 } else { -1.0 };
+        let sign = toward_target(direction_of_travel, lane, cross);
+        let direction = if sign > 0.0 { LaneDirection::Left } else { LaneDirection::Right };
         let v_tgt: Vec<f64> = smooth.iter().map(|v| v * sign).collect();
-        // Neighbouring events bound the search: the manoeuvre cannot start before the previous crossing nor end
-        // after the next one.
-        let floor = if k > 0 { switches[k - 1] } else { 0 };
-        let ceil = if k + 1 < switches.len() { switches[k + 1] - 1 } else { lane.len() - 1 };
         let fitted = if profile {
             let p_tgt: Vec<f64> = l.iter().map(|y| y * sign).collect();
-            match timing.start_rule {
-                StartRule::AfterCrossing => fit_after_crossing(&p_tgt, cross, floor, ceil, timing),
+            match rule {
+                StartRule::AfterCrossing => {
+                    fit_after_crossing(&p_tgt, cross, floor, ceil, timing).map(|(f, _)| f)
+                }
                 _ => fit_profile(&p_tgt, cross, floor, ceil, timing),
             }
         } else {
@@ -904,6 +978,51 @@ mod tests {
                 assert!(p95 > 2.0 * a95, "{what}");
             }
         }
+    }
+
+    #[test]
+    fn adaptive_rule_trusts_the_after_crossing_fit_only_on_clean_manoeuvres() {
+        use std::f64::consts::TAU;
+        let fr = 25.0;
+        let t = timing_at(fr, StartRule::Adaptive);
+        let mut clean = Vec::new();
+        let mut noisy = Vec::new();
+        for seed in 0..6 {
+            let w = swaying_track(fr, 5.0, 0.4, 0.3, &[0.05, 0.12, 0.3], seed, 2.0);
+            // Positions rounded to the highD format's 0.01 m, as written.
+            let rounded: Vec<f64> = w.l.iter().map(|y| (y * 100.0).round() / 100.0).collect();
+            clean.extend(after_crossing_residuals(1, &w.lane, &rounded, &t));
+            // A tracker's error does not fade during the manoeuvre: 0.1 m at 0.3 Hz on every row.
+            let jittered: Vec<f64> = rounded
+                .iter()
+                .enumerate()
+                .map(|(i, y)| y + 0.1 * (TAU * 0.3 * i as f64 / fr + 1.0).sin())
+                .collect();
+            noisy.extend(after_crossing_residuals(1, &w.lane, &jittered, &t));
+            // On one clean track the adaptive rule places the onset where the after-crossing rule does.
+            let (ev, after) = (
+                detect_events(1, &w.lane, &w.v_lat, &rounded, &t, &|_| false),
+                detect_events(
+                    1,
+                    &w.lane,
+                    &w.v_lat,
+                    &rounded,
+                    &timing_at(fr, StartRule::AfterCrossing),
+                    &|_| false,
+                ),
+            );
+            assert_eq!(ev, after, "seed {seed}");
+        }
+        assert_eq!(clean.len(), 6);
+        assert!(clean.iter().all(|&r| r <= CLEAN_MANOEUVRE_RMS_M), "{clean:?}");
+        assert!(noisy.iter().all(|&r| r > CLEAN_MANOEUVRE_RMS_M), "{noisy:?}");
+        assert_eq!(adaptive_rule(&clean), StartRule::AfterCrossing);
+        assert_eq!(adaptive_rule(&noisy), StartRule::Profile);
+        // The median decides; nothing to go on is the whole-span profile.
+        assert_eq!(adaptive_rule(&[0.002, 0.003, 0.5]), StartRule::AfterCrossing);
+        assert_eq!(adaptive_rule(&[0.002, 0.5, 0.5]), StartRule::Profile);
+        assert_eq!(adaptive_rule(&[]), StartRule::Profile);
+        assert_eq!(adaptive_rule(&[f64::NAN]), StartRule::Profile);
     }
 
     #[test]

@@ -38,14 +38,21 @@ pub struct RecordingCounts {
     /// t_end − t_start of complete events of trucks (s).
     #[serde(default)]
     pub truck_durations_s: Vec<f64>,
+    /// Recordings by the t_start rule that placed their onsets (the configured one, or the one
+    /// `t_start_rule = "adaptive"` chose).
+    #[serde(default)]
+    pub start_rules: BTreeMap<String, u64>,
 }
 
 impl RecordingCounts {
     /// Adds another recording's counts.
     pub fn add(&mut self, o: &RecordingCounts) {
-        for (map, other) in
-            [(&mut self.events, &o.events), (&mut self.cases, &o.cases), (&mut self.drops, &o.drops)]
-        {
+        for (map, other) in [
+            (&mut self.events, &o.events),
+            (&mut self.cases, &o.cases),
+            (&mut self.drops, &o.drops),
+            (&mut self.start_rules, &o.start_rules),
+        ] {
             for (k, v) in other {
                 *map.entry(k.clone()).or_default() += v;
             }
@@ -92,6 +99,9 @@ pub struct LabellingFile {
     pub cases: BTreeMap<String, u64>,
     /// Drops by reason.
     pub drops: BTreeMap<String, u64>,
+    /// Recordings by the t_start rule that placed their onsets.
+    #[serde(default)]
+    pub start_rules: BTreeMap<String, u64>,
     /// t_start − t_cross over DLC events.
     pub start_offset_s: Quantiles,
     /// Ground-truth comparison, when asked for.
@@ -112,6 +122,7 @@ impl From<&LabellingReport> for LabellingFile {
             events: r.totals.events.clone(),
             cases: r.totals.cases.clone(),
             drops: r.totals.drops.clone(),
+            start_rules: r.totals.start_rules.clone(),
             start_offset_s: r.start_offset_s,
             truth: r.truth.clone(),
             calibration: r.calibration.clone(),
@@ -179,6 +190,9 @@ impl fmt::Display for LabellingReport {
             )?;
         }
         writeln!(f, "drops:  {} ({})", sum(&t.drops), show(&t.drops))?;
+        if !t.start_rules.is_empty() {
+            writeln!(f, "t_start rule, recordings: {}", show(&t.start_rules))?;
+        }
         let q = &self.start_offset_s;
         writeln!(
             f,

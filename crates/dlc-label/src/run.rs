@@ -17,7 +17,7 @@ use crate::cases::{
 };
 use crate::config::LabelConfig;
 use crate::error::{LabelError, Result};
-use crate::events::{EventKind, StartRule, Timing, detect_events};
+use crate::events::{EventKind, StartRule, Timing, adaptive_rule, after_crossing_residuals, detect_events};
 use crate::report::{LabellingReport, RecordingCounts};
 use crate::schema::{CaseRecord, EventRecord, cases_batch, cases_schema, events_batch, events_schema};
 use crate::truth::{compare_with_truth, read_truth};
@@ -61,7 +61,9 @@ pub fn checked_frame_rate(id: u32, frame_rate: f64, source: &str) -> Result<f64>
 pub fn series_columns(cfg: &LabelConfig) -> &'static [SeriesColumn] {
     match cfg.t_start_rule {
         StartRule::Threshold => &[SeriesColumn::VLat],
-        StartRule::Profile | StartRule::AfterCrossing => &[SeriesColumn::VLat, SeriesColumn::L],
+        StartRule::Profile | StartRule::AfterCrossing | StartRule::Adaptive => {
+            &[SeriesColumn::VLat, SeriesColumn::L]
+        }
     }
 }
 
@@ -77,7 +79,7 @@ pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> R
         });
     }
     let frames = |s: f64| cfg.frames(s, fr).max(0) as usize;
-    let timing = Timing {
+    let mut timing = Timing {
         smooth_half: frames(cfg.smooth_s) / 2,
         threshold: cfg.v_lat_start,
         min_rows: frames(cfg.start_min_s),
@@ -85,6 +87,15 @@ pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> R
         start_rule: cfg.t_start_rule,
         frame_rate: fr,
     };
+    // The adaptive rule decides once for the whole recording: a tracker's error is the sensor's, not a track's.
+    if timing.start_rule == StartRule::Adaptive {
+        let residuals: Vec<f64> = rec
+            .tracks
+            .iter()
+            .flat_map(|t| after_crossing_residuals(t.driving_direction, &t.lane, &t.l, &timing))
+            .collect();
+        timing.start_rule = adaptive_rule(&residuals);
+    }
     let rules = WindowRules::new(cfg, fr);
     let mut keep_seen = 0usize;
     let layout = match cfg.merge_lanes.get(&rec.id.to_string()) {
@@ -93,6 +104,7 @@ pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> R
     };
     let mut out =
         RecordingLabels { events: Vec::new(), cases: Vec::new(), counts: RecordingCounts::default() };
+    out.counts.start_rules.insert(timing.start_rule.name().to_string(), 1);
     let rid = rec.id as i32;
     for t in &rec.tracks {
         if t.is_empty() {

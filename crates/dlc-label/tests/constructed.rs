@@ -288,4 +288,11 @@ fn the_t_start_rule_enters_the_lineage_and_every_rule_finds_the_onsets() {
     for (start, end) in onsets() {
         assert!((236..=240).contains(&start) && (361..=365).contains(&end), "after_crossing: {start}..{end}");
     }
+    // The scene's manoeuvres are clean, so the adaptive rule takes the after-crossing fit for the recording.
+    let adaptive = LabelConfig::from_toml_str("t_start_rule = \"adaptive\"").unwrap();
+    let after_crossing = onsets();
+    let r = label_store(&store_dir, &adaptive, None, false, &|_| {}).unwrap();
+    assert_eq!(r.relabelled, vec![1, 2], "another rule relabels");
+    assert_eq!(r.totals.start_rules.get("after_crossing"), Some(&2), "{:?}", r.totals.start_rules);
+    assert_eq!(onsets(), after_crossing);
 }
