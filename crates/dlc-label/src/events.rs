@@ -312,9 +312,9 @@ pub fn adaptive_rule(residuals: &[f64]) -> StartRule {
     if median <= CLEAN_MANOEUVRE_RMS_M { StartRule::AfterCrossing } else { StartRule::Profile }
 }
 
-/// The candidates of [`fit_profile`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`, midpoints within `mid` rows of
-/// the crossing, searched on a grid of `step` rows and then row by row around the best; `settle` rows after the
-/// end enter the choice of shape.
+/// The candidates of [`fit_profile`] and [`fit_after_crossing`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`,
+/// midpoints within `mid` rows of the crossing, searched on a grid of `step` rows and then row by row around the
+/// best; `settle` rows after the end enter [`fit_profile`]'s choice of shape.
 struct Grid {
     first: usize,
     cross: usize,
