@@ -271,45 +271,16 @@ fn crossings(lane: &[i32]) -> Vec<(usize, usize, usize)> {
         .collect()
 }
 
-/// The sign that makes a lateral series (positive to the left) positive toward the target of the switch at
-/// `cross`.
-fn toward_target(direction_of_travel: u8, lane: &[i32], cross: usize) -> f64 {
-    if LaneLayout::is_left_change(direction_of_travel, lane[cross - 1], lane[cross]) { 1.0 } else { -1.0 }
-}
-
-/// The root mean squared residuals of the after-crossing fits of one track's crossings (those with a fit), for
-/// [`adaptive_rule`]; `l` is the lateral position, positive to the left.
-pub fn after_crossing_residuals(
-    direction_of_travel: u8,
-    lane: &[i32],
-    l: &[f64],
-    timing: &Timing,
-) -> Vec<f64> {
-    if l.len() != lane.len() {
-        return Vec::new();
-    }
-    crossings(lane)
-        .into_iter()
-        .filter_map(|(cross, floor, ceil)| {
-            let sign = toward_target(direction_of_travel, lane, cross);
-            let p: Vec<f64> = l.iter().map(|y| y * sign).collect();
-            fit_after_crossing(&p, cross, floor, ceil, timing).map(|(_, rms)| rms)
-        })
-        .collect()
-}
-
 /// The rule [`StartRule::Adaptive`] takes for a recording whose after-crossing fits left `residuals` (m):
 /// after-crossing when their median is at most [`CLEAN_MANOEUVRE_RMS_M`], else the whole-span profile (also
 /// without any fit).
 pub fn adaptive_rule(residuals: &[f64]) -> StartRule {
-    let mut r: Vec<f64> = residuals.iter().copied().filter(|v| v.is_finite()).collect();
-    if r.is_empty() {
-        return StartRule::Profile;
+    // NaN (no finite residual) compares false: the profile.
+    if dlc_core::quantiles(residuals).median <= CLEAN_MANOEUVRE_RMS_M {
+        StartRule::AfterCrossing
+    } else {
+        StartRule::Profile
     }
-    r.sort_by(f64::total_cmp);
-    let n = r.len();
-    let median = if n % 2 == 1 { r[n / 2] } else { 0.5 * (r[n / 2 - 1] + r[n / 2]) };
-    if median <= CLEAN_MANOEUVRE_RMS_M { StartRule::AfterCrossing } else { StartRule::Profile }
 }
 
 /// The candidates of [`fit_profile`] and [`fit_after_crossing`]: onsets `s_lo..=s_hi`, ends `e_lo..=e_hi`,
@@ -617,37 +588,79 @@ pub fn detect_events(
     timing: &Timing,
     is_acceleration_lane: &dyn Fn(i32) -> bool,
 ) -> Vec<LaneChangeEvent> {
-    let crossings = crossings(lane);
-    let profile = timing.start_rule.reads_position();
-    if crossings.is_empty() || v_lat.len() != lane.len() || (profile && l.len() != lane.len()) {
-        return Vec::new();
+    let detect = |rule| detect_with(direction_of_travel, lane, v_lat, l, timing, rule, is_acceleration_lane);
+    match timing.start_rule {
+        // Called on one track, the adaptive rule decides on that track's crossings (labelling decides per
+        // recording, with [`detect_events_after_crossing`]).
+        StartRule::Adaptive => {
+            let (after, residuals) = detect(StartRule::AfterCrossing);
+            match adaptive_rule(&residuals) {
+                StartRule::AfterCrossing => after,
+                rule => detect(rule).0,
+            }
+        }
+        rule => detect(rule).0,
     }
-    // Called on one track, the adaptive rule decides on that track's crossings (labelling decides per recording).
-    let rule = match timing.start_rule {
-        StartRule::Adaptive => adaptive_rule(&after_crossing_residuals(direction_of_travel, lane, l, timing)),
-        rule => rule,
-    };
+}
+
+/// [`detect_events`] under [`StartRule::AfterCrossing`] (whatever `timing` says), with the root mean squared
+/// residuals of the after-crossing fits (one per crossing that has a fit): what [`adaptive_rule`] decides on.
+pub fn detect_events_after_crossing(
+    direction_of_travel: u8,
+    lane: &[i32],
+    v_lat: &[f64],
+    l: &[f64],
+    timing: &Timing,
+    is_acceleration_lane: &dyn Fn(i32) -> bool,
+) -> (Vec<LaneChangeEvent>, Vec<f64>) {
+    detect_with(direction_of_travel, lane, v_lat, l, timing, StartRule::AfterCrossing, is_acceleration_lane)
+}
+
+/// [`detect_events`] under one concrete `rule` (the adaptive rule resolved), with the after-crossing fits'
+/// residuals when `rule` is [`StartRule::AfterCrossing`] (empty otherwise).
+fn detect_with(
+    direction_of_travel: u8,
+    lane: &[i32],
+    v_lat: &[f64],
+    l: &[f64],
+    timing: &Timing,
+    rule: StartRule,
+    is_acceleration_lane: &dyn Fn(i32) -> bool,
+) -> (Vec<LaneChangeEvent>, Vec<f64>) {
+    let crossings = crossings(lane);
+    let profile = rule.reads_position();
+    if crossings.is_empty() || v_lat.len() != lane.len() || (profile && l.len() != lane.len()) {
+        return (Vec::new(), Vec::new());
+    }
     let smooth = centred_average(v_lat, timing.smooth_half);
     let mut out = Vec::with_capacity(crossings.len());
+    let mut residuals = Vec::new();
     // Neighbouring events bound the search: the manoeuvre cannot start before the previous crossing nor end
     // after the next one.
     for (cross, floor, ceil) in crossings {
         let (from, to) = (lane[cross - 1], lane[cross]);
-        let sign = toward_target(direction_of_travel, lane, cross);
-        let direction = if sign > 0.0 { LaneDirection::Left } else { LaneDirection::Right };
+        let direction = if LaneLayout::is_left_change(direction_of_travel, from, to) {
+            LaneDirection::Left
+        } else {
+            LaneDirection::Right
+        };
+        let sign = if direction == LaneDirection::Left { 1.0 } else { -1.0 };
         let v_tgt: Vec<f64> = smooth.iter().map(|v| v * sign).collect();
         let fitted = if profile {
             let p_tgt: Vec<f64> = l.iter().map(|y| y * sign).collect();
             match rule {
                 StartRule::AfterCrossing => {
-                    fit_after_crossing(&p_tgt, cross, floor, ceil, timing).map(|(f, _)| f)
+                    fit_after_crossing(&p_tgt, cross, floor, ceil, timing).map(|(f, rms)| {
+                        residuals.push(rms);
+                        f
+                    })
                 }
                 _ => fit_profile(&p_tgt, cross, floor, ceil, timing),
             }
         } else {
             None
         };
-        // Without a fit (too little lane keeping before the crossing) the profile rule falls back to the
+        // Without a fit (too little lane keeping before the crossing) the profile rules fall back to the
         // threshold walks, with the start marked clamped.
         let (start, end) = match fitted {
             Some(f) => (f.start, f.end),
@@ -670,7 +683,7 @@ pub fn detect_events(
             end_unobserved: end.cut && ceil == lane.len() - 1,
         });
     }
-    out
+    (out, residuals)
 }
 
 #[cfg(test)]
@@ -896,13 +909,6 @@ mod tests {
         }
     }
 
-    /// The 95th percentile of `v` (nearest rank).
-    fn percentile_95(v: &[f64]) -> f64 {
-        let mut v = v.to_vec();
-        v.sort_by(f64::total_cmp);
-        v[((0.95 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
-    }
-
     /// Median and largest of `v`.
     fn median_and_max(mut v: Vec<f64>) -> (f64, f64) {
         v.sort_by(f64::total_cmp);
@@ -965,7 +971,7 @@ mod tests {
                         profile.push(start_error_s(&w, StartRule::Profile));
                     }
                 }
-                let (a95, p95) = (percentile_95(&after), percentile_95(&profile));
+                let (a95, p95) = (dlc_core::quantiles(&after).p95, dlc_core::quantiles(&profile).p95);
                 let ((am, ax), (pm, px)) = (median_and_max(after), median_and_max(profile));
                 let what = format!(
                     "{fr} Hz, σ {sigma} m: after_crossing {am}/{a95}/{ax} s, profile {pm}/{p95}/{px} s \
@@ -991,14 +997,14 @@ mod tests {
             let w = swaying_track(fr, 5.0, 0.4, 0.3, &[0.05, 0.12, 0.3], seed, 2.0);
             // Positions rounded to the highD format's 0.01 m, as written.
             let rounded: Vec<f64> = w.l.iter().map(|y| (y * 100.0).round() / 100.0).collect();
-            clean.extend(after_crossing_residuals(1, &w.lane, &rounded, &t));
+            clean.extend(detect_events_after_crossing(1, &w.lane, &w.v_lat, &rounded, &t, &|_| false).1);
             // A tracker's error does not fade during the manoeuvre: 0.1 m at 0.3 Hz on every row.
             let jittered: Vec<f64> = rounded
                 .iter()
                 .enumerate()
                 .map(|(i, y)| y + 0.1 * (TAU * 0.3 * i as f64 / fr + 1.0).sin())
                 .collect();
-            noisy.extend(after_crossing_residuals(1, &w.lane, &jittered, &t));
+            noisy.extend(detect_events_after_crossing(1, &w.lane, &w.v_lat, &jittered, &t, &|_| false).1);
             // On one clean track the adaptive rule places the onset where the after-crossing rule does.
             let (ev, after) = (
                 detect_events(1, &w.lane, &w.v_lat, &rounded, &t, &|_| false),

@@ -37,10 +37,11 @@ pub use config::{
 };
 pub use error::{LabelError, Result};
 pub use events::{
-    EventKind, LaneChangeEvent, ManoeuvreBound, PROFILE_MARGIN_S, ProfileFit, StartRule, Timing,
-    centred_average, detect_events, find_end, find_start, fit_after_crossing, fit_profile, lane_switch_rows,
+    CLEAN_MANOEUVRE_RMS_M, EventKind, LaneChangeEvent, ManoeuvreBound, PROFILE_MARGIN_S, ProfileFit,
+    StartRule, Timing, adaptive_rule, centred_average, detect_events, detect_events_after_crossing, find_end,
+    find_start, fit_after_crossing, fit_profile, lane_switch_rows,
 };
-pub use report::{LabellingFile, LabellingReport, RecordingCounts};
+pub use report::{LabellingFile, LabellingReport, Nullable, RecordingCounts};
 pub use run::{
     ID_STRIDE, LABEL_STAGE, LABEL_STAGE_VERSION, LABELLING_FILE, RecordingLabels, checked_frame_rate,
     label_recording, label_store, partition_lineage, series_columns, simulated_statistics,

@@ -42,7 +42,15 @@ pub struct RecordingCounts {
     /// `t_start_rule = "adaptive"` chose).
     #[serde(default)]
     pub start_rules: BTreeMap<String, u64>,
+    /// Under `t_start_rule = "adaptive"`: per recording, the median root mean squared residual of its
+    /// after-crossing fits (m), on which the rule decided (NaN, written null, without any fit).
+    #[serde(default)]
+    pub after_crossing_rms_m: BTreeMap<u32, Nullable>,
 }
+
+/// An `f64` written as JSON `null` when not finite.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Nullable(#[serde(with = "dlc_core::nan_null")] pub f64);
 
 impl RecordingCounts {
     /// Adds another recording's counts.
@@ -57,6 +65,7 @@ impl RecordingCounts {
                 *map.entry(k.clone()).or_default() += v;
             }
         }
+        self.after_crossing_rms_m.extend(&o.after_crossing_rms_m);
         self.start_offsets_s.extend_from_slice(&o.start_offsets_s);
         self.keep_windows_skipped += o.keep_windows_skipped;
         self.complete_events += o.complete_events;
@@ -102,6 +111,10 @@ pub struct LabellingFile {
     /// Recordings by the t_start rule that placed their onsets.
     #[serde(default)]
     pub start_rules: BTreeMap<String, u64>,
+    /// Under `t_start_rule = "adaptive"`: per recording, the median root mean squared residual of its
+    /// after-crossing fits (m).
+    #[serde(default)]
+    pub after_crossing_rms_m: BTreeMap<u32, Nullable>,
     /// t_start − t_cross over DLC events.
     pub start_offset_s: Quantiles,
     /// Ground-truth comparison, when asked for.
@@ -123,6 +136,7 @@ impl From<&LabellingReport> for LabellingFile {
             cases: r.totals.cases.clone(),
             drops: r.totals.drops.clone(),
             start_rules: r.totals.start_rules.clone(),
+            after_crossing_rms_m: r.totals.after_crossing_rms_m.clone(),
             start_offset_s: r.start_offset_s,
             truth: r.truth.clone(),
             calibration: r.calibration.clone(),
@@ -192,6 +206,14 @@ impl fmt::Display for LabellingReport {
         writeln!(f, "drops:  {} ({})", sum(&t.drops), show(&t.drops))?;
         if !t.start_rules.is_empty() {
             writeln!(f, "t_start rule, recordings: {}", show(&t.start_rules))?;
+        }
+        if !t.after_crossing_rms_m.is_empty() {
+            let rms: Vec<String> = t
+                .after_crossing_rms_m
+                .iter()
+                .map(|(r, v)| format!("{r:02}: {:.1} mm", v.0 * 1000.0))
+                .collect();
+            writeln!(f, "adaptive: median after-crossing residual per recording {}", rms.join(", "))?;
         }
         let q = &self.start_offset_s;
         writeln!(

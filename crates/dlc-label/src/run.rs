@@ -17,7 +17,9 @@ use crate::cases::{
 };
 use crate::config::LabelConfig;
 use crate::error::{LabelError, Result};
-use crate::events::{EventKind, StartRule, Timing, adaptive_rule, after_crossing_residuals, detect_events};
+use crate::events::{
+    EventKind, LaneChangeEvent, StartRule, Timing, adaptive_rule, detect_events, detect_events_after_crossing,
+};
 use crate::report::{LabellingReport, RecordingCounts};
 use crate::schema::{CaseRecord, EventRecord, cases_batch, cases_schema, events_batch, events_schema};
 use crate::truth::{compare_with_truth, read_truth};
@@ -79,7 +81,7 @@ pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> R
         });
     }
     let frames = |s: f64| cfg.frames(s, fr).max(0) as usize;
-    let mut timing = Timing {
+    let timing = Timing {
         smooth_half: frames(cfg.smooth_s) / 2,
         threshold: cfg.v_lat_start,
         min_rows: frames(cfg.start_min_s),
@@ -87,32 +89,57 @@ pub fn label_recording(rec: &dlc_highd::LoadedRecording, cfg: &LabelConfig) -> R
         start_rule: cfg.t_start_rule,
         frame_rate: fr,
     };
-    // The adaptive rule decides once for the whole recording: a tracker's error is the sensor's, not a track's.
-    if timing.start_rule == StartRule::Adaptive {
-        let residuals: Vec<f64> = rec
-            .tracks
-            .iter()
-            .flat_map(|t| after_crossing_residuals(t.driving_direction, &t.lane, &t.l, &timing))
-            .collect();
-        timing.start_rule = adaptive_rule(&residuals);
-    }
     let rules = WindowRules::new(cfg, fr);
     let mut keep_seen = 0usize;
     let layout = match cfg.merge_lanes.get(&rec.id.to_string()) {
         Some(lanes) => rec.layout.clone().with_acceleration_lanes(lanes.clone()),
         None => rec.layout.clone(),
     };
+    let is_acceleration_lane = |l: i32| layout.is_acceleration_lane(l);
+    let detect = |timing: &Timing| -> Vec<Vec<LaneChangeEvent>> {
+        let of = |t: &dlc_highd::TrackSeries| {
+            detect_events(t.driving_direction, &t.lane, &t.v_lat, &t.l, timing, &is_acceleration_lane)
+        };
+        rec.tracks.iter().map(of).collect()
+    };
+    // The adaptive rule decides once for the whole recording (a tracker's error is the sensor's, not a track's);
+    // when it keeps the after-crossing fits, the events they placed are kept too.
+    let (rule, events_by_track, median_rms) = match cfg.t_start_rule {
+        StartRule::Adaptive => {
+            let (after, residuals): (Vec<_>, Vec<Vec<f64>>) = rec
+                .tracks
+                .iter()
+                .map(|t| {
+                    detect_events_after_crossing(
+                        t.driving_direction,
+                        &t.lane,
+                        &t.v_lat,
+                        &t.l,
+                        &timing,
+                        &is_acceleration_lane,
+                    )
+                })
+                .unzip();
+            let residuals = residuals.concat();
+            let median = Some(dlc_core::quantiles(&residuals).median);
+            match adaptive_rule(&residuals) {
+                StartRule::AfterCrossing => (StartRule::AfterCrossing, after, median),
+                rule => (rule, detect(&Timing { start_rule: rule, ..timing }), median),
+            }
+        }
+        rule => (rule, detect(&timing), None),
+    };
     let mut out =
         RecordingLabels { events: Vec::new(), cases: Vec::new(), counts: RecordingCounts::default() };
-    out.counts.start_rules.insert(timing.start_rule.name().to_string(), 1);
+    out.counts.start_rules.insert(rule.name().to_string(), 1);
+    if let Some(m) = median_rms {
+        out.counts.after_crossing_rms_m.insert(rec.id, crate::report::Nullable(m));
+    }
     let rid = rec.id as i32;
-    for t in &rec.tracks {
+    for (t, events) in rec.tracks.iter().zip(events_by_track) {
         if t.is_empty() {
             continue;
         }
-        let events = detect_events(t.driving_direction, &t.lane, &t.v_lat, &t.l, &timing, &|l| {
-            layout.is_acceleration_lane(l)
-        });
         let frame = |row: usize| t.frame[row];
         for (k, e) in events.iter().enumerate() {
             let event_id = rid as i64 * ID_STRIDE + out.events.len() as i64;

@@ -294,5 +294,7 @@ fn the_t_start_rule_enters_the_lineage_and_every_rule_finds_the_onsets() {
     let r = label_store(&store_dir, &adaptive, None, false, &|_| {}).unwrap();
     assert_eq!(r.relabelled, vec![1, 2], "another rule relabels");
     assert_eq!(r.totals.start_rules.get("after_crossing"), Some(&2), "{:?}", r.totals.start_rules);
+    let rms = &r.totals.after_crossing_rms_m;
+    assert!(rms.len() == 2 && rms.values().all(|v| v.0 <= dlc_label::CLEAN_MANOEUVRE_RMS_M), "{rms:?}");
     assert_eq!(onsets(), after_crossing);
 }
