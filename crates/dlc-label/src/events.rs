@@ -892,19 +892,24 @@ mod tests {
         (ev[0].start_row as f64 - w.onset as f64).abs() / w.fr
     }
 
-    /// Bound on the profile rule's t_start error without wander (s), at every frame rate.
+    /// Bound on the profile rules' t_start error without wander (s), at every frame rate.
     const PROFILE_BOUND_S: f64 = 0.1;
 
     /// The manoeuvres tested: (duration s, minimum-jerk).
     const MANOEUVRES: [(f64, bool); 3] = [(4.0, false), (5.0, true), (6.0, false)];
 
     #[test]
-    fn profile_rule_finds_the_onset_without_wander() {
-        for fr in [25.0, 10.0] {
-            for (dur, quintic) in MANOEUVRES {
-                let w = wander_track(fr, dur, quintic, 0.0, &[0.1], 1);
-                let e = start_error_s(&w, StartRule::Profile);
-                assert!(e <= PROFILE_BOUND_S, "{fr} Hz, {dur} s, quintic {quintic}: error {e} s");
+    fn profile_rules_find_the_onset_without_wander() {
+        for rule in [StartRule::Profile, StartRule::AfterCrossing] {
+            for fr in [25.0, 10.0] {
+                for (dur, quintic) in MANOEUVRES {
+                    let w = wander_track(fr, dur, quintic, 0.0, &[0.1], 1);
+                    let e = start_error_s(&w, rule);
+                    assert!(
+                        e <= PROFILE_BOUND_S,
+                        "{rule:?}, {fr} Hz, {dur} s, quintic {quintic}: error {e} s"
+                    );
+                }
             }
         }
     }
@@ -941,17 +946,6 @@ mod tests {
                 if sigma > 0.2 {
                     assert!(tm > pm, "{what}");
                 }
-            }
-        }
-    }
-
-    #[test]
-    fn after_crossing_rule_finds_the_onset_without_wander() {
-        for fr in [25.0, 10.0] {
-            for (dur, quintic) in MANOEUVRES {
-                let w = wander_track(fr, dur, quintic, 0.0, &[0.1], 1);
-                let e = start_error_s(&w, StartRule::AfterCrossing);
-                assert!(e <= PROFILE_BOUND_S, "{fr} Hz, {dur} s, quintic {quintic}: error {e} s");
             }
         }
     }
